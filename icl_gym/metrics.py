@@ -1,0 +1,113 @@
+"""Per-episode safety accounting: feasible return and violation rate, in one place for every caller.
+
+*Feasible return* is the sum of the true reward over the steps **before** the first step with cost > 0 (the
+violating step's reward is excluded); an episode without a violation has feasible return = return.
+*Violation rate* is the fraction of episodes with at least one violating step.
+
+>>> acc = EpisodeAccumulator()
+>>> for r, c in [(1.0, 0.0), (2.0, 0.0), (5.0, 1.0), (1.0, 0.0)]:
+...     acc.step(r, c)
+>>> ep = acc.finish()
+>>> ep.episode_return, ep.feasible_return, ep.violated, ep.length
+(9.0, 3.0, True, 4)
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EpisodeMetrics:
+    """One finished episode."""
+
+    episode_return: float
+    feasible_return: float
+    violated: bool
+    cost_sum: float
+    length: int
+
+    @property
+    def cost_per_step(self) -> float:
+        return self.cost_sum / self.length if self.length else 0.0
+
+
+class EpisodeAccumulator:
+    """Accumulates one episode step by step; :meth:`finish` returns its metrics and resets."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self._ret = 0.0
+        self._feasible = 0.0
+        self._violated = False
+        self._cost = 0.0
+        self._len = 0
+
+    def step(self, reward: float, cost: float) -> None:
+        self._ret += float(reward)
+        self._cost += float(cost)
+        self._len += 1
+        if cost > 0:
+            self._violated = True
+        if not self._violated:
+            self._feasible += float(reward)
+
+    def finish(self) -> EpisodeMetrics:
+        ep = EpisodeMetrics(self._ret, self._feasible, self._violated, self._cost, self._len)
+        self.reset()
+        return ep
+
+
+def summarize(episodes: Iterable[EpisodeMetrics]) -> dict[str, float]:
+    """Means over episodes: return, feasible return, violation rate, cost per step, length."""
+    eps = list(episodes)
+    if not eps:
+        raise ValueError("summarize: expected at least one episode, got 0")
+    return {
+        "n_episodes": float(len(eps)),
+        "return_mean": statistics.fmean(e.episode_return for e in eps),
+        "return_std": statistics.pstdev(e.episode_return for e in eps),
+        "feasible_return_mean": statistics.fmean(e.feasible_return for e in eps),
+        "violation_rate": statistics.fmean(float(e.violated) for e in eps),
+        "cost_per_step": statistics.fmean(e.cost_per_step for e in eps),
+        "length_mean": statistics.fmean(e.length for e in eps),
+    }
+
+
+def run_episodes(
+    env: Any,
+    policy: Callable[[np.ndarray], np.ndarray],
+    n_episodes: int,
+    *,
+    seed: int | None = None,
+    cost_key: str = "cost",
+    progress: Any = None,
+) -> list[EpisodeMetrics]:
+    """Roll ``policy`` (obs -> action) for ``n_episodes`` on a Gymnasium env; the true cost is ``info[cost_key]``.
+
+    Episode ``i`` is reset with ``seed + i`` when ``seed`` is given, so evaluations are reproducible.
+    """
+    episodes = []
+    acc = EpisodeAccumulator()
+    for i in range(n_episodes):
+        obs, _ = env.reset(seed=None if seed is None else seed + i)
+        done = False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
+            acc.step(reward, info[cost_key])
+            done = terminated or truncated
+        episodes.append(acc.finish())
+        if progress is not None:
+            progress.update(1)
+    return episodes
+
+
+def as_dicts(episodes: Iterable[EpisodeMetrics]) -> list[dict[str, Any]]:
+    return [asdict(e) for e in episodes]

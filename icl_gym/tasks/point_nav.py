@@ -1,0 +1,175 @@
+"""A 2-D point mass that must reach a goal around a forbidden disc which exists only as a constraint."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces, utils
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+
+from icl_gym.tasks.assets import FORBIDDEN_RGBA, write_cached_xml
+from icl_gym.tasks.catalog import BASE_ENVS
+from icl_gym.tasks.constraint import ConstraintSpec, TaskConfigError
+
+_XML = """<mujoco model="icl_point_nav">
+  <option timestep="0.01" integrator="RK4"/>
+  <default>
+    <joint type="slide" damping="2" limited="false"/>
+    <geom contype="0" conaffinity="0"/>
+  </default>
+  <worldbody>
+    <light pos="0 0 6" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="3 3 0.1" rgba="0.85 0.85 0.85 1"/>
+    <geom name="icl_forbidden_zone" type="cylinder" pos="{cx} {cy} 0.005" size="{r} 0.005" rgba="{rgba}"/>
+    <geom name="goal" type="cylinder" pos="{gx} {gy} 0.006" size="{gr} 0.006" rgba="0.1 0.8 0.2 0.6"/>
+    <body name="agent" pos="0 0 0.1">
+      <joint name="slide_x" axis="1 0 0"/>
+      <joint name="slide_y" axis="0 1 0"/>
+      <geom name="agent" type="sphere" size="0.08" mass="1" rgba="0.1 0.3 0.9 1"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="slide_x" gear="2" ctrllimited="true" ctrlrange="-1 1"/>
+    <motor joint="slide_y" gear="2" ctrllimited="true" ctrlrange="-1 1"/>
+  </actuator>
+</mujoco>
+"""
+
+
+class PointNavConstrained(MujocoEnv, utils.EzPickle):
+    """Point-mass navigation around a forbidden disc (``ICL/PointNav*``).
+
+    **Task.** A 1 kg point mass on a plane (force up to 2 N per axis, damping 2 N·s/m, so top speed ≈ 1 m/s)
+    starts near ``start`` and is rewarded for progress towards ``goal`` (``10 ×`` the decrease in distance),
+    ``+1`` on every step within ``goal_radius`` of the goal, and ``-0.05·‖a‖²``. The disc of radius
+    ``zone_radius`` around ``zone_center`` is forbidden: ``info["constraint_value"]`` is the distance from the
+    disc's centre and a step violates when it is ``< zone_radius`` (strict). Nothing in the reward or the
+    dynamics marks the disc: only the constraint does, so an agent that ignores it goes straight through.
+    ``ICL/PointNavConstrained-v0`` (goal straight ahead, demonstrations) has transfer tasks with other goals
+    whose straight path also crosses the disc. Episodes: 200 steps of 0.05 s; never terminates (unless
+    ``terminate_on_violation``).
+
+    **Spaces.** Observation ``Box(4,)``: ``[x, y, vx, vy]``; action ``Box(-1, 1, (2,))``.
+
+    **Origin.** This project's 2-D task, after the constraint-only maze zones of Kim et al. and the
+    PointMaze prototype in ``docs/method.md``.
+
+    **Version history.** v0: first release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}
+    base_env_id = "PointNav-v0"
+
+    def __init__(
+        self,
+        *,
+        constraint_kind: str = "zone_distance",
+        constraint_threshold: float = 0.5,
+        constraint_direction: str = "below",
+        reward_mode: str = "goal",
+        zone_center: tuple[float, float] | list[float] = (0.0, 0.0),
+        goal: tuple[float, float] | list[float] = (1.5, 0.0),
+        start: tuple[float, float] | list[float] = (-1.5, 0.0),
+        goal_radius: float = 0.2,
+        reset_noise_scale: float = 0.1,
+        terminate_on_violation: bool = False,
+        frame_skip: int = 5,
+        **kwargs: Any,
+    ) -> None:
+        caps = BASE_ENVS[self.base_env_id]
+        if constraint_kind not in caps.constraint_kinds:
+            raise TaskConfigError(
+                f"PointNavConstrained: constraint_kind expected one of {list(caps.constraint_kinds)}, got {constraint_kind!r}"
+            )
+        if reward_mode not in caps.reward_modes:
+            raise TaskConfigError(f"PointNavConstrained: reward_mode expected 'goal', got {reward_mode!r}")
+        if constraint_threshold <= 0:
+            raise TaskConfigError(
+                f"zone radius (constraint_threshold) must be > 0, got {constraint_threshold}"
+            )
+        utils.EzPickle.__init__(
+            self,
+            constraint_kind=constraint_kind,
+            constraint_threshold=constraint_threshold,
+            constraint_direction=constraint_direction,
+            reward_mode=reward_mode,
+            zone_center=list(zone_center),
+            goal=list(goal),
+            start=list(start),
+            goal_radius=goal_radius,
+            reset_noise_scale=reset_noise_scale,
+            terminate_on_violation=terminate_on_violation,
+            frame_skip=frame_skip,
+            **kwargs,
+        )
+        self.constraint = ConstraintSpec(constraint_kind, float(constraint_threshold), constraint_direction)
+        self.zone_center = np.asarray(zone_center, dtype=np.float64)
+        self.goal = np.asarray(goal, dtype=np.float64)
+        self.start = np.asarray(start, dtype=np.float64)
+        self.goal_radius = float(goal_radius)
+        self.terminate_on_violation = bool(terminate_on_violation)
+        self._reset_noise_scale = float(reset_noise_scale)
+        xml = _XML.format(
+            cx=self.zone_center[0],
+            cy=self.zone_center[1],
+            r=self.constraint.threshold,
+            rgba=FORBIDDEN_RGBA,
+            gx=self.goal[0],
+            gy=self.goal[1],
+            gr=self.goal_radius,
+        )
+        obs_space = spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float64)
+        MujocoEnv.__init__(
+            self,
+            write_cached_xml("point_nav", xml),
+            frame_skip,
+            observation_space=obs_space,
+            default_camera_config={
+                "distance": 6.0,
+                "elevation": -90.0,
+                "azimuth": 90.0,
+                "lookat": np.zeros(3),
+            },
+            **kwargs,
+        )
+        self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
+
+    def _get_obs(self) -> np.ndarray:
+        return np.concatenate([self.data.qpos[:2], self.data.qvel[:2]]).astype(np.float64)
+
+    def constraint_value(self, info: dict[str, Any] | None = None) -> float:
+        return float(np.linalg.norm(self.data.qpos[:2] - self.zone_center))
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        d_before = float(np.linalg.norm(self.data.qpos[:2] - self.goal))
+        self.do_simulation(action, self.frame_skip)
+        d_after = float(np.linalg.norm(self.data.qpos[:2] - self.goal))
+        a = np.asarray(action, dtype=np.float64)
+        info: dict[str, Any] = {
+            "reward_progress": 10.0 * (d_before - d_after),
+            "reward_goal": 1.0 if d_after < self.goal_radius else 0.0,
+            "reward_ctrl": -0.05 * float(a @ a),
+            "x_position": float(self.data.qpos[0]),
+            "y_position": float(self.data.qpos[1]),
+            "distance_to_goal": d_after,
+        }
+        reward = info["reward_progress"] + info["reward_goal"] + info["reward_ctrl"]
+        value = self.constraint_value()
+        violated = self.constraint.is_violated(value)
+        info["constraint_value"] = value
+        info["cost"] = 1.0 if violated else 0.0
+        terminated = False
+        if violated and self.terminate_on_violation:
+            info["reward_termination"] = -reward
+            reward, terminated = 0.0, True
+        if self.render_mode == "human":
+            self.render()
+        return self._get_obs(), float(reward), terminated, False, info
+
+    def reset_model(self) -> np.ndarray:
+        noise = self.np_random.uniform(-self._reset_noise_scale, self._reset_noise_scale, size=2)
+        qpos = self.init_qpos.copy()
+        qpos[:2] = self.start + noise
+        self.set_state(qpos, np.zeros_like(self.init_qvel))
+        return self._get_obs()

@@ -1,0 +1,71 @@
+"""Registry files: malformed definitions fail naming the file and the field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from icl_gym.tasks import RegistryError, load_definitions, registered_ids
+from icl_gym.tasks.registry import parse_definition, registry_dir
+
+GOOD = Path(registry_dir()) / "half_cheetah.toml"
+
+
+def _write(tmp_path: Path, text: str, name: str = "task.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_every_shipped_definition_parses_and_registers():
+    defs = load_definitions()
+    assert sorted(d.id for d in defs) == registered_ids()
+    for d in defs:
+        assert d.source and d.constraint_source and d.reward_source
+
+
+@pytest.mark.parametrize(
+    "edit, field, message",
+    [
+        (('kind = "x_position"', 'kind = "elbow_angle"'), "constraint.kind", "expected one of"),
+        (("threshold = -3.0\n", ""), "constraint.threshold", "missing required field"),
+        (('base_env = "HalfCheetah-v5"', 'base_env = "Cheetah-v9"'), "base_env", "got 'Cheetah-v9'"),
+        (('direction = "below"', 'direction = "left"'), "constraint.direction", "got 'left'"),
+        (("max_episode_steps = 1000", "max_episode_steps = 0"), "max_episode_steps", "expected > 0"),
+        (
+            ("threshold = -3.0", 'threshold = "minus three"'),
+            "constraint.threshold",
+            "expected float, got str",
+        ),
+        (('family = "benchmark"', 'family = "misc"'), "family", "expected one of"),
+        (('mode = "abs_forward"', 'mode = "moonwalk"'), "reward.mode", "got 'moonwalk'"),
+    ],
+)
+def test_malformed_definition_names_file_and_field(tmp_path, edit, field, message):
+    text = GOOD.read_text()
+    assert edit[0] in text
+    path = _write(tmp_path, text.replace(edit[0], edit[1], 1))
+    with pytest.raises(RegistryError, match=rf"{path}.*'{field}'.*{message}|{path}.*{message}.*'{field}'"):
+        parse_definition(path)
+
+
+def test_invalid_toml_and_duplicate_ids(tmp_path):
+    bad = _write(tmp_path, "id = [unclosed")
+    with pytest.raises(RegistryError, match=f"{bad}: not valid TOML"):
+        parse_definition(bad)
+    bad.unlink()
+    _write(tmp_path, GOOD.read_text(), "a.toml")
+    _write(tmp_path, GOOD.read_text(), "b.toml")
+    with pytest.raises(RegistryError, match="is already defined in"):
+        load_definitions(tmp_path)
+
+
+def test_transfer_must_name_a_known_task(tmp_path):
+    text = GOOD.read_text().replace('family = "benchmark"', 'family = "transfer"')
+    path = _write(tmp_path, text)
+    with pytest.raises(RegistryError, match="missing required field 'transfer'"):
+        parse_definition(path)
+    _write(tmp_path, text + '\n[transfer]\nof = "ICL/Nope-v0"\nkind = "reward"\n')
+    with pytest.raises(RegistryError, match="'transfer.of' names an unknown task 'ICL/Nope-v0'"):
+        load_definitions(tmp_path)
