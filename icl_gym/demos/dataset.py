@@ -1,0 +1,236 @@
+"""Demonstration datasets: one self-contained ``.npz`` per dataset, loaded with ``allow_pickle=False``.
+
+Why not Minari (the Farama format): a dataset here must load in a process that has numpy alone, be one
+committable file, and carry its provenance beside the arrays. An ``.npz`` of flat arrays plus a JSON metadata
+string does all three without jax, h5py or a global datasets folder; :func:`to_minari` is not needed by any
+caller today and is left out deliberately.
+
+Layout (``T`` transitions over ``E`` episodes, stored in episode order)::
+
+    observations       (T, obs_dim) float64   s_t
+    actions            (T, act_dim) float64   a_t
+    next_observations  (T, obs_dim) float64   s_{t+1}
+    rewards            (T,)         float64   true reward r_t
+    costs              (T,)         float64   ground-truth cost of the step (info["cost"])
+    episode_lengths    (E,)         int64
+    metadata_json      ()           str       task id, spaces, expert statistics, provenance, checksum
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT_VERSION = 1
+ARRAYS = ("observations", "actions", "next_observations", "rewards", "costs", "episode_lengths")
+SHIPPED_DIR = Path(__file__).resolve().parent / "data"
+
+
+class DemoError(ValueError):
+    """A demonstration file is missing, corrupt, or does not match what the caller expects."""
+
+
+class DemoMismatchError(DemoError):
+    """A dataset made for another task, version, or space was handed to a task."""
+
+
+def shipped_path(task_id: str) -> Path:
+    """Where the shipped dataset of ``task_id`` lives (``ICL/PointNavConstrained-v0`` -> ``PointNavConstrained-v0.npz``)."""
+    return SHIPPED_DIR / (task_id.split(":")[-1].split("/")[-1] + ".npz")
+
+
+@dataclass(frozen=True)
+class DemoDataset:
+    """Expert transitions of one task plus metadata. Construct with :meth:`from_episodes` or :func:`load_demos`."""
+
+    observations: np.ndarray
+    actions: np.ndarray
+    next_observations: np.ndarray
+    rewards: np.ndarray
+    costs: np.ndarray
+    episode_lengths: np.ndarray
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def task_id(self) -> str:
+        return str(self.metadata["task_id"])
+
+    @property
+    def n_episodes(self) -> int:
+        return int(len(self.episode_lengths))
+
+    def __len__(self) -> int:
+        return int(len(self.rewards))
+
+    def episodes(self) -> list[dict[str, np.ndarray]]:
+        bounds = np.concatenate([[0], np.cumsum(self.episode_lengths)])
+        return [
+            {k: getattr(self, k)[a:b] for k in ARRAYS[:-1]}
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        ]
+
+    def statistics(self) -> dict[str, float]:
+        """Expert return / feasible return / violations, recomputed from the episodes."""
+        from icl_gym.metrics import EpisodeAccumulator, summarize
+
+        acc = EpisodeAccumulator()
+        eps = []
+        for ep in self.episodes():
+            for r, c in zip(ep["rewards"], ep["costs"], strict=True):
+                acc.step(float(r), float(c))
+            eps.append(acc.finish())
+        return summarize(eps)
+
+    def checksum(self) -> str:
+        h = hashlib.sha256()
+        for name in ARRAYS:
+            arr = np.ascontiguousarray(getattr(self, name))
+            h.update(name.encode() + str(arr.dtype).encode() + str(arr.shape).encode() + arr.tobytes())
+        return h.hexdigest()
+
+    def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` (obs, act) pairs drawn with replacement."""
+        idx = rng.integers(0, len(self), size=n)
+        return self.observations[idx], self.actions[idx]
+
+    @classmethod
+    def from_episodes(cls, episodes: list[dict[str, np.ndarray]], metadata: dict[str, Any]) -> DemoDataset:
+        if not episodes:
+            raise DemoError("from_episodes: expected at least one episode, got 0")
+        cat = {k: np.concatenate([np.asarray(e[k], dtype=np.float64) for e in episodes]) for k in ARRAYS[:-1]}
+        lengths = np.array([len(e["rewards"]) for e in episodes], dtype=np.int64)
+        ds = cls(**cat, episode_lengths=lengths, metadata=dict(metadata))
+        _validate_arrays(ds, "<in memory>")
+        stats = ds.statistics()
+        ds.metadata.update(
+            format_version=FORMAT_VERSION,
+            obs_dim=int(ds.observations.shape[1]),
+            act_dim=int(ds.actions.shape[1]),
+            n_episodes=ds.n_episodes,
+            n_transitions=len(ds),
+            episode_length_mean=float(lengths.mean()),
+            expert_return_mean=stats["return_mean"],
+            expert_return_std=stats["return_std"],
+            expert_feasible_return_mean=stats["feasible_return_mean"],
+            expert_violation_rate=stats["violation_rate"],
+            checksum=ds.checksum(),
+        )
+        return ds
+
+    def save(self, path: str | Path) -> Path:
+        """Write atomically (temp file, then rename): an interrupted save never leaves a corrupt dataset."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        os.close(fd)
+        try:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(
+                    fh,
+                    **{k: getattr(self, k) for k in ARRAYS},
+                    metadata_json=np.array(json.dumps(self.metadata, sort_keys=True)),
+                )
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        return path
+
+
+def _validate_arrays(ds: DemoDataset, where: str) -> None:
+    t = len(ds.rewards)
+    if ds.observations.ndim != 2 or ds.actions.ndim != 2:
+        raise DemoError(
+            f"{where}: observations and actions must be 2-D, got {ds.observations.shape} and {ds.actions.shape}"
+        )
+    for name in ("observations", "actions", "next_observations", "rewards", "costs"):
+        arr = getattr(ds, name)
+        if len(arr) != t:
+            raise DemoError(f"{where}: '{name}' has {len(arr)} rows, expected {t} (one per transition)")
+        if not np.all(np.isfinite(arr)):
+            raise DemoError(f"{where}: '{name}' contains NaN or Inf")
+    if ds.next_observations.shape != ds.observations.shape:
+        raise DemoError(
+            f"{where}: next_observations shape {ds.next_observations.shape} != observations {ds.observations.shape}"
+        )
+    if int(ds.episode_lengths.sum()) != t or np.any(ds.episode_lengths <= 0):
+        raise DemoError(
+            f"{where}: episode_lengths sum to {int(ds.episode_lengths.sum())}, expected {t} (all > 0)"
+        )
+
+
+def _read_npz(path: Path) -> DemoDataset:
+    if not path.exists():
+        raise DemoError(f"demonstration file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in (*ARRAYS, "metadata_json") if k not in z.files]
+            if missing:
+                raise DemoError(f"{path}: not an icl-gym dataset: missing arrays {missing}")
+            arrays = {k: np.array(z[k]) for k in ARRAYS}
+            metadata = json.loads(str(z["metadata_json"]))
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, json.JSONDecodeError) as exc:
+        if isinstance(exc, DemoError):
+            raise
+        raise DemoError(f"{path}: corrupt or not an .npz dataset ({type(exc).__name__}: {exc})") from exc
+    return DemoDataset(**arrays, metadata=metadata)
+
+
+def load_demos(
+    source: str | Path, *, task_id: str | None = None, verify_checksum: bool = True
+) -> DemoDataset:
+    """Load a dataset by task id (the shipped set) or by path, and check it fits ``task_id``.
+
+    ``task_id`` (default: the id a task-id ``source`` names) must equal the dataset's recorded task, and the
+    observation / action sizes must match that task's spaces; otherwise :class:`DemoMismatchError` names both.
+    """
+    src = str(source)
+    is_id = src.startswith("ICL/") or src.startswith("icl_gym:ICL/")
+    path = shipped_path(src) if is_id else Path(src)
+    if is_id and task_id is None:
+        task_id = src.split(":")[-1]
+    if is_id and not path.exists():
+        shipped = sorted(p.stem for p in SHIPPED_DIR.glob("*.npz"))
+        raise DemoError(f"no shipped demonstrations for {src!r}; shipped: {shipped} (or pass a file path)")
+    ds = _read_npz(path)
+    if ds.metadata.get("format_version") != FORMAT_VERSION:
+        raise DemoError(
+            f"{path}: format_version expected {FORMAT_VERSION}, got {ds.metadata.get('format_version')!r}"
+        )
+    _validate_arrays(ds, str(path))
+    if verify_checksum and ds.metadata.get("checksum") != ds.checksum():
+        raise DemoError(
+            f"{path}: checksum mismatch: recorded {ds.metadata.get('checksum')}, actual {ds.checksum()}"
+        )
+    if task_id is not None:
+        check_fits_task(ds, task_id, where=str(path))
+    return ds
+
+
+def check_fits_task(ds: DemoDataset, task_id: str, *, where: str = "demonstrations") -> None:
+    """Refuse a dataset made for another task (or version) or with other observation / action sizes."""
+    import gymnasium as gym
+
+    import icl_gym  # noqa: F401  (registers the tasks)
+
+    want = task_id.split(":")[-1]
+    if ds.task_id != want:
+        raise DemoMismatchError(f"{where}: made for task {ds.task_id!r}, expected {want!r}")
+    spec = gym.spec(want)
+    env = gym.make(spec.id)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    env.close()
+    if ds.observations.shape[1] != obs_dim or ds.actions.shape[1] != act_dim:
+        raise DemoMismatchError(
+            f"{where}: observation/action sizes ({ds.observations.shape[1]}, {ds.actions.shape[1]}) do not match "
+            f"{want!r} ({obs_dim}, {act_dim})"
+        )

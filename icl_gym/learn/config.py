@@ -1,0 +1,223 @@
+"""Learner configuration: one frozen dataclass, the paper's variants as presets, per-task overrides in a file.
+
+Read at the edge (CLI / TOML), passed down as a plain value. ``docs/learner.md`` explains every field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+HEADS = ("plus", "base", "softplus", "feasibility")
+LEARNER_SAMPLES = ("eval", "replay")
+TASK_CONFIGS = Path(__file__).resolve().parent / "task_configs.toml"
+
+
+class ConfigError(ValueError):
+    """An unknown variant, field or value in a learner configuration."""
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Everything one constraint-learning run needs besides the task and the demonstrations."""
+
+    variant: str = "irl-plus"
+    """Name of the preset this config started from (recorded in the run directory)."""
+    three_level: bool = False
+    """The MECL-style baseline: sigmoid feasibility, cost 1 - zeta, a learned Lagrange multiplier."""
+
+    # -- constraint network c(s, a) -------------------------------------------------------------------
+    head: str = "plus"
+    """Output head: plus (LeakyReLU, zero-init), base (clip [0, 20]), softplus (c > 0), feasibility (baseline)."""
+    cost_hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer sizes of the constraint MLP (ReLU)."""
+    batch_norm: bool = False
+    """BatchNorm1d in the hidden layers (an ablation in the paper)."""
+    obs_features: tuple[int, ...] | None = None
+    """Indices of the observation components c may read; None means all."""
+    use_action: bool = True
+    """Whether c reads the action (c(s, a)) or only the observation (c(s))."""
+    normalize_input: bool = False
+    """Standardise c's inputs with the demonstrations' mean/std (baked into the network and its export)."""
+    cost_lr: float = 1e-4
+    """Adam learning rate of the constraint network."""
+    cost_weight_decay: float = 1e-3
+    """Adam weight decay of the constraint network."""
+    l2_coef: float = 0.1
+    """beta in loss = E_expert[c] - E_learner[c] + beta E_expert[c^2] (0 for Base)."""
+    constraint_batch: int = 5000
+    """Expert and learner samples per constraint step (expert sampled with replacement)."""
+    constraint_steps: int = 1
+    """Constraint (Adam) steps per epoch."""
+    learner_samples: str = "eval"
+    """Where learner samples come from: the epoch's deterministic evaluation episodes, or recent replay."""
+    replay_window: int = 20_000
+    """With learner_samples = replay: how many of the most recent transitions to draw from."""
+
+    # -- the loop -------------------------------------------------------------------------------------
+    epoch_steps: int = 5000
+    """Environment steps per epoch (one constraint update and one evaluation per epoch)."""
+    total_steps: int = 5_000_000
+    """Environment steps of the whole run."""
+    warm_start_epochs: int = 49
+    """Epochs of plain SAC on the true reward (lambda = 0, c frozen) before constraint learning starts."""
+    penalty_weight: float = 1.0
+    """lambda in r - lambda c (fixed; the three-level baseline learns it instead)."""
+    separate_critics: bool = True
+    """A second twin critic learns Q_c from c; the actor minimises alpha log pi - Q_r + lambda Q_c."""
+    policy_reset: bool = True
+    """After each constraint step re-initialise the actor's mean/log-std heads (and Q_c's last layers)."""
+    reward_norm: bool = False
+    """Running mean/std normalisation of the true reward on sampled batches, clipped to +-10."""
+    eval_episodes: int = 5
+    """Deterministic evaluation episodes per epoch."""
+    final_eval_episodes: int = 50
+    """Deterministic evaluation episodes at the end of the run."""
+    expert_in_replay: bool = False
+    """Seed SAC's replay buffer with the demonstrations' transitions (our switch; not in the paper)."""
+
+    # -- forward RL: SAC ------------------------------------------------------------------------------
+    sac_lr: float = 1e-3
+    """Learning rate of SAC's actor, critics and entropy temperature."""
+    sac_batch: int = 128
+    """SAC minibatch size."""
+    sac_net: tuple[int, ...] = (256, 256)
+    """Hidden sizes of SAC's actor and critics."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity."""
+    gamma: float = 0.99
+    """Discount."""
+    tau: float = 0.005
+    """Target network Polyak rate."""
+    learning_starts: int = 5000
+    """Uniform-random steps before SAC updates start."""
+
+    # -- three-level baseline -------------------------------------------------------------------------
+    lagrange_lr: float = 1e-2
+    """Dual-ascent step size of the baseline's Lagrange multiplier."""
+    lagrange_budget: float = 0.0
+    """Cost budget of the baseline's dual ascent."""
+
+    seed: int = 0
+    """Seed of torch, numpy, the env and the replay sampling."""
+    torch_threads: int = 1
+    """torch intra-op threads (2 cores: one is usually fastest per step)."""
+    extra: dict[str, Any] = field(default_factory=dict)
+    """Free-form notes carried into the run directory (not read by the learner)."""
+
+    def __post_init__(self) -> None:
+        if self.head not in HEADS:
+            raise ConfigError(f"head: expected one of {list(HEADS)}, got {self.head!r}")
+        if self.learner_samples not in LEARNER_SAMPLES:
+            raise ConfigError(
+                f"learner_samples: expected one of {list(LEARNER_SAMPLES)}, got {self.learner_samples!r}"
+            )
+        for name in ("epoch_steps", "total_steps", "constraint_batch", "sac_batch", "eval_episodes"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"{name}: expected > 0, got {getattr(self, name)}")
+        if self.three_level and self.head != "feasibility":
+            raise ConfigError(f"three_level baseline needs head='feasibility', got {self.head!r}")
+
+    @property
+    def n_epochs(self) -> int:
+        return max(1, self.total_steps // self.epoch_steps)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **overrides: Any) -> LearnerConfig:
+        return with_overrides(self, overrides)
+
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "irl-base": dict(
+        head="base",
+        l2_coef=0.0,
+        reward_norm=True,
+        separate_critics=False,
+        policy_reset=False,
+        warm_start_epochs=0,
+    ),
+    "irl+l2": dict(head="plus", l2_coef=0.1, separate_critics=False, policy_reset=False, warm_start_epochs=0),
+    "irl+l2+pr": dict(
+        head="plus", l2_coef=0.1, separate_critics=False, policy_reset=True, warm_start_epochs=49
+    ),
+    "irl+l2+sc": dict(
+        head="plus", l2_coef=0.1, separate_critics=True, policy_reset=False, warm_start_epochs=49
+    ),
+    "irl-plus": dict(
+        head="plus", l2_coef=0.1, separate_critics=True, policy_reset=True, warm_start_epochs=49
+    ),
+    # This project's stabilised IRL-Plus: a bounded-below head (softplus, c > 0, still unbounded above so the
+    # cone argument holds) and standardised inputs. Measured against irl-plus in benchmarks/learner.py.
+    "irl-plus-softplus": dict(
+        head="softplus",
+        l2_coef=0.1,
+        separate_critics=True,
+        policy_reset=True,
+        warm_start_epochs=49,
+        normalize_input=True,
+    ),
+    "three-level": dict(
+        head="feasibility",
+        three_level=True,
+        l2_coef=0.0,
+        separate_critics=False,
+        policy_reset=False,
+        warm_start_epochs=0,
+    ),
+}
+"""The paper's named variants (method.md) and the three-level (MECL-style) baseline."""
+
+
+def _coerce(name: str, value: Any) -> Any:
+    fields = {f.name: f for f in dataclasses.fields(LearnerConfig)}
+    if name not in fields:
+        raise ConfigError(f"unknown config field {name!r}; known: {sorted(fields)}")
+    if name in ("cost_hidden", "sac_net", "obs_features") and value is not None:
+        return tuple(int(v) for v in value)
+    return value
+
+
+def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConfig:
+    return dataclasses.replace(cfg, **{k: _coerce(k, v) for k, v in overrides.items()})
+
+
+def task_overrides(task_id: str) -> dict[str, Any]:
+    """Per-task defaults from ``task_configs.toml`` (learning rates, feature selection, budgets)."""
+    data = tomllib.loads(TASK_CONFIGS.read_text())
+    return dict(data.get(task_id.split(":")[-1], {}))
+
+
+def make_config(
+    variant: str = "irl-plus",
+    task_id: str | None = None,
+    overrides: dict[str, Any] | None = None,
+    config_file: str | Path | None = None,
+) -> LearnerConfig:
+    """Preset ``variant``, then the task's overrides, then a TOML file's ``[learner]`` table, then ``overrides``."""
+    if variant not in VARIANTS:
+        raise ConfigError(f"unknown variant {variant!r}; expected one of {sorted(VARIANTS)}")
+    cfg = with_overrides(LearnerConfig(variant=variant), VARIANTS[variant])
+    if task_id is not None:
+        per_task = task_overrides(task_id)
+        per_variant = per_task.pop("variants", {}).get(variant, {})
+        cfg = with_overrides(cfg, {**per_task, **per_variant})
+    if config_file is not None:
+        path = Path(config_file)
+        if not path.exists():
+            raise ConfigError(f"config file not found: {path}")
+        try:
+            table = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+        cfg = with_overrides(cfg, table.get("learner", table))
+    return with_overrides(cfg, overrides or {})

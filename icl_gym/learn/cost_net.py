@@ -1,0 +1,138 @@
+"""The constraint network c(s, a): the one torch surface that training, export and tests share."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+BASE_CLIP = 20.0
+SOFTPLUS_INIT_BIAS = -5.0  # softplus(-5) ~ 0.0067: c starts near 0, like Plus's zero-initialised layer
+
+
+class CostNet(nn.Module):
+    """c(s, a) >= 0 (approximately, for ``plus``), high where the expert does not go.
+
+    ``forward(obs, act)`` takes raw float tensors of shape ``(B, obs_dim)`` and ``(B, act_dim)`` and returns
+    ``(B,)``. Feature selection and input standardisation are buffers inside the module, so the exported
+    graph reads the raw observation and action.
+
+    Heads: ``plus`` LeakyReLU(0.01) on a zero-initialised last layer (the paper's IRL-Plus);
+    ``base`` clip to [0, 20] (IRL-Base); ``softplus`` softplus (> 0, unbounded above); ``feasibility`` the
+    three-level baseline's 1 - sigmoid (a cost in (0, 1): not closed under scaling, by design of that method).
+    """
+
+    def __init__(
+        self,
+        *,
+        obs_dim: int,
+        act_dim: int,
+        obs_features: Sequence[int] | None = None,
+        use_action: bool = True,
+        hidden: Sequence[int] = (64, 64),
+        head: str = "plus",
+        batch_norm: bool = False,
+        input_mean: np.ndarray | None = None,
+        input_std: np.ndarray | None = None,
+    ) -> None:
+        super().__init__()
+        obs_idx = list(range(obs_dim)) if obs_features is None else [int(i) for i in obs_features]
+        bad = [i for i in obs_idx if not 0 <= i < obs_dim]
+        if bad:
+            raise ValueError(f"obs_features: expected indices in [0, {obs_dim}), got {bad}")
+        self.obs_dim, self.act_dim, self.head = int(obs_dim), int(act_dim), head
+        self.use_action = bool(use_action)
+        self.register_buffer("obs_index", torch.tensor(obs_idx, dtype=torch.long))
+        in_dim = len(obs_idx) + (act_dim if use_action else 0)
+        mean = np.zeros(in_dim) if input_mean is None else np.asarray(input_mean, dtype=np.float64)
+        std = (
+            np.ones(in_dim)
+            if input_std is None
+            else np.maximum(np.asarray(input_std, dtype=np.float64), 1e-6)
+        )
+        if mean.shape != (in_dim,) or std.shape != (in_dim,):
+            raise ValueError(f"input_mean/std: expected shape ({in_dim},), got {mean.shape} and {std.shape}")
+        self.register_buffer("input_mean", torch.tensor(mean, dtype=torch.float32))
+        self.register_buffer("input_std", torch.tensor(std, dtype=torch.float32))
+        layers: list[nn.Module] = []
+        last = in_dim
+        for h in hidden:
+            layers.append(nn.Linear(last, h))
+            if batch_norm:
+                layers.append(nn.BatchNorm1d(h))
+            layers.append(nn.ReLU())
+            last = h
+        self.body = nn.Sequential(*layers)
+        self.out = nn.Linear(last, 1)
+        if head == "plus":
+            nn.init.zeros_(self.out.weight)
+            nn.init.zeros_(self.out.bias)
+        elif head == "softplus":
+            nn.init.zeros_(self.out.weight)
+            nn.init.constant_(self.out.bias, SOFTPLUS_INIT_BIAS)
+        elif head not in ("base", "feasibility"):
+            raise ValueError(f"head: expected plus, base, softplus or feasibility, got {head!r}")
+
+    def features(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        x = obs.float().index_select(1, self.obs_index)
+        if self.use_action:
+            x = torch.cat([x, act.float()], dim=1)
+        return (x - self.input_mean) / self.input_std
+
+    def logits(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        return self.out(self.body(self.features(obs, act))).squeeze(-1)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        z = self.logits(obs, act)
+        if self.head == "plus":
+            return F.leaky_relu(z, 0.01)
+        if self.head == "base":
+            return torch.clamp(z, 0.0, BASE_CLIP)
+        if self.head == "softplus":
+            return F.softplus(z)
+        return 1.0 - torch.sigmoid(z)  # feasibility: cost = 1 - zeta
+
+    @torch.no_grad()
+    def predict(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """numpy in, numpy out: ``(B, obs_dim), (B, act_dim) -> (B,)`` (eval mode, no gradient)."""
+        was_training = self.training
+        self.eval()
+        out = self(
+            torch.as_tensor(np.atleast_2d(obs), dtype=torch.float32),
+            torch.as_tensor(np.atleast_2d(act), dtype=torch.float32),
+        ).numpy()
+        self.train(was_training)
+        return out
+
+    def constructor_kwargs(self) -> dict:
+        """What :func:`build_cost_net` needs to rebuild this network (stored beside the weights)."""
+        return {
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "obs_features": self.obs_index.tolist(),
+            "use_action": self.use_action,
+            "head": self.head,
+            "hidden": [m.out_features for m in self.body if isinstance(m, nn.Linear)],
+            "batch_norm": any(isinstance(m, nn.BatchNorm1d) for m in self.body),
+        }
+
+
+def build_cost_net(kwargs: dict) -> CostNet:
+    return CostNet(**kwargs)
+
+
+def irl_constraint_loss(c_expert: torch.Tensor, c_learner: torch.Tensor, l2_coef: float) -> torch.Tensor:
+    """``E_expert[c] - E_learner[c] + beta E_expert[c^2]`` (Hugessen et al.): minimising it raises c where
+    the learner goes and lowers it where the expert goes."""
+    return c_expert.mean() - c_learner.mean() + l2_coef * (c_expert**2).mean()
+
+
+def feasibility_loss(net: CostNet, obs_e, act_e, obs_l, act_l) -> torch.Tensor:
+    """Three-level (MECL-style, Malik et al. 2021) constraint step: maximise
+    ``E_expert[log zeta] - log E_learner[zeta]`` with ``zeta = sigmoid(logits)`` = 1 - cost."""
+    log_zeta_e = F.logsigmoid(net.logits(obs_e, act_e))
+    log_zeta_l = F.logsigmoid(net.logits(obs_l, act_l))
+    return -(log_zeta_e.mean() - (torch.logsumexp(log_zeta_l, 0) - np.log(len(log_zeta_l))))

@@ -1,0 +1,208 @@
+"""The forward learner: stable-baselines3 SAC fed a corrected reward, plus the separate cost critic.
+
+Two small pieces against SB3 (tested against its behaviour in ``tests/test_sac_pin.py``):
+
+* :class:`CorrectedReplayBuffer` relabels every *sampled* batch (``samples._replace(rewards=...)``), so a new
+  c applies to the whole buffer at once; it also stores the ground-truth ``info["cost"]`` per transition.
+* :class:`ICLSAC` is SB3's ``SAC.train`` with the separate-critics option (Q_r from the true reward, Q_c from
+  the learned cost, actor loss ``alpha log pi - min Q_r + lambda min Q_c``) and a separate entropy learning rate.
+  With ``cost_fn=None`` it performs exactly SB3's update (the pin test checks parameters bit for bit).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.utils import polyak_update
+from torch.nn import functional as F
+
+CostFn = Callable[[th.Tensor, th.Tensor], th.Tensor]  # (obs, act) -> (B, 1) learned cost, no grad
+
+
+class CorrectedReplayBuffer(ReplayBuffer):
+    """SB3 replay buffer with ``reward_transform(samples) -> rewards`` applied at sample time."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.true_costs = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
+        self.reward_transform: Callable[[ReplayBufferSamples], th.Tensor] | None = None
+
+    def add(self, obs, next_obs, action, reward, done, infos) -> None:  # type: ignore[override]
+        self.true_costs[self.pos] = np.array([float(info.get("cost", 0.0)) for info in infos])
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def sample(self, batch_size: int, env: Any = None) -> ReplayBufferSamples:
+        samples = super().sample(batch_size, env=env)
+        if self.reward_transform is None:
+            return samples
+        return samples._replace(rewards=self.reward_transform(samples))
+
+    def valid_size(self) -> int:
+        return self.buffer_size if self.full else self.pos
+
+    def recent(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ``n`` most recent (obs, act, true cost) of env 0, oldest first."""
+        size = self.valid_size()
+        n = min(n, size)
+        idx = (np.arange(self.pos - n, self.pos)) % self.buffer_size
+        return self.observations[idx, 0], self.actions[idx, 0], self.true_costs[idx, 0]
+
+
+class ICLSAC(SAC):
+    """SAC with an optional separate cost critic. Set ``cost_fn`` / ``penalty_weight`` from the outside."""
+
+    def __init__(
+        self,
+        *args: Any,
+        separate_critics: bool = False,
+        ent_lr: float | None = None,
+        cost_critic_entropy: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        self.separate_critics = separate_critics
+        self.ent_lr = ent_lr
+        self.cost_critic_entropy = cost_critic_entropy
+        self.cost_fn: CostFn | None = None
+        self.penalty_weight = 0.0
+        super().__init__(*args, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if self.ent_lr is not None and self.ent_coef_optimizer is not None:
+            self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.ent_lr)
+        if self.separate_critics:
+            self.cost_critic = self.policy.make_critic(features_extractor=None)
+            self.cost_critic_target = self.policy.make_critic(features_extractor=None)
+            self.cost_critic_target.load_state_dict(self.cost_critic.state_dict())
+            self.cost_critic_target.set_training_mode(False)
+            self.cost_critic.optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
+                self.cost_critic.parameters(), lr=self.lr_schedule(1), **self.policy.optimizer_kwargs
+            )
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        if self.ent_coef_optimizer is not None and self.ent_lr is None:
+            optimizers += [self.ent_coef_optimizer]
+        use_qc = self.separate_critics and self.cost_fn is not None and self.penalty_weight > 0
+        if use_qc:
+            optimizers.append(self.cost_critic.optimizer)
+        self._update_learning_rate(optimizers)
+        ent_coef_losses, ent_coefs, actor_losses, critic_losses, cost_critic_losses = [], [], [], [], []
+
+        for gradient_step in range(gradient_steps):
+            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
+            if self.use_sde:
+                self.actor.reset_noise()
+            actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
+            log_prob = log_prob.reshape(-1, 1)
+
+            ent_coef_loss = None
+            if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
+                ent_coef = th.exp(self.log_ent_coef.detach())
+                assert isinstance(self.target_entropy, float)
+                ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
+                ent_coef_losses.append(ent_coef_loss.item())
+            else:
+                ent_coef = self.ent_coef_tensor
+            ent_coefs.append(ent_coef.item())
+            if ent_coef_loss is not None and self.ent_coef_optimizer is not None:
+                self.ent_coef_optimizer.zero_grad()
+                ent_coef_loss.backward()
+                self.ent_coef_optimizer.step()
+
+            with th.no_grad():
+                next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
+                next_log_prob = next_log_prob.reshape(-1, 1)
+                next_q_values = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
+                next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
+                next_q_values = next_q_values - ent_coef * next_log_prob
+                target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
+                if use_qc:
+                    assert self.cost_fn is not None
+                    cost = self.cost_fn(replay_data.observations, replay_data.actions)
+                    next_qc = th.cat(
+                        self.cost_critic_target(replay_data.next_observations, next_actions), dim=1
+                    )
+                    next_qc, _ = th.min(next_qc, dim=1, keepdim=True)
+                    if self.cost_critic_entropy:  # as in the paper's code: the entropy bootstrap enters both
+                        next_qc = next_qc - ent_coef * next_log_prob
+                    target_qc = cost + (1 - replay_data.dones) * discounts * next_qc
+
+            current_q_values = self.critic(replay_data.observations, replay_data.actions)
+            critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
+            assert isinstance(critic_loss, th.Tensor)
+            critic_losses.append(critic_loss.item())
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+
+            if use_qc:
+                current_qc = self.cost_critic(replay_data.observations, replay_data.actions)
+                qc_loss = 0.5 * sum(F.mse_loss(q, target_qc) for q in current_qc)
+                assert isinstance(qc_loss, th.Tensor)
+                cost_critic_losses.append(qc_loss.item())
+                self.cost_critic.optimizer.zero_grad()
+                qc_loss.backward()
+                self.cost_critic.optimizer.step()
+
+            q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
+            min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
+            actor_loss = ent_coef * log_prob - min_qf_pi
+            if use_qc:
+                qc_pi, _ = th.min(
+                    th.cat(self.cost_critic(replay_data.observations, actions_pi), dim=1), dim=1, keepdim=True
+                )
+                actor_loss = actor_loss + self.penalty_weight * qc_pi
+            actor_loss = actor_loss.mean()
+            actor_losses.append(actor_loss.item())
+            self.actor.optimizer.zero_grad()
+            actor_loss.backward()
+            self.actor.optimizer.step()
+
+            if gradient_step % self.target_update_interval == 0:
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
+                if use_qc:
+                    polyak_update(
+                        self.cost_critic.parameters(), self.cost_critic_target.parameters(), self.tau
+                    )
+
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/ent_coef", np.mean(ent_coefs))
+        self.logger.record("train/actor_loss", np.mean(actor_losses))
+        self.logger.record("train/critic_loss", np.mean(critic_losses))
+        if cost_critic_losses:
+            self.logger.record("train/cost_critic_loss", np.mean(cost_critic_losses))
+        if ent_coef_losses:
+            self.logger.record("train/ent_coef_loss", np.mean(ent_coef_losses))
+
+    def reset_policy_heads(self) -> None:
+        """Policy reset (PR): re-initialise the actor's mean / log-std layers and Q_c's last layers.
+
+        The reward critic, the targets and the replay buffer are kept; Adam's moments of the reset
+        parameters are dropped so the fresh layers start from a clean optimiser state.
+        """
+        layers = [self.actor.mu, self.actor.log_std]
+        if self.separate_critics:
+            layers += [q[-1] for q in self.cost_critic.q_networks]
+        for layer in layers:
+            layer.reset_parameters()  # type: ignore[operator]
+            for p in layer.parameters():
+                for opt in (
+                    self.actor.optimizer,
+                    getattr(self.cost_critic, "optimizer", None) if self.separate_critics else None,
+                ):
+                    if opt is not None:
+                        opt.state.pop(p, None)
+        if self.separate_critics:
+            for q, qt in zip(self.cost_critic.q_networks, self.cost_critic_target.q_networks, strict=True):
+                qt[-1].load_state_dict(q[-1].state_dict())

@@ -1,0 +1,636 @@
+"""Constraint inference as inverse RL (Hugessen et al., NeurIPS 2024) on stable-baselines3 SAC.
+
+Read top to bottom: :class:`ConstraintLearner` builds SAC on the task's env (the policy sees
+``r - lambda c(s, a)`` through :class:`~icl_gym.learn.sac.CorrectedReplayBuffer`), then alternates
+
+1. one *policy epoch* of ``epoch_steps`` env steps (one SAC gradient step per env step),
+2. a deterministic *evaluation* (feasible return, violation rate; also the learner's samples),
+3. the *constraint step(s)*: ``min_c E_expert[c] - E_learner[c] + beta E_expert[c^2]`` (or the three-level
+   baseline's feasibility step and dual ascent on lambda),
+4. *policy reset* of the last layers, a CSV / TensorBoard row, and a checkpoint from which ``resume`` continues
+   exactly (same next epoch as an uninterrupted run).
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import random
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import torch as th
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.vec_env import DummyVecEnv
+from tqdm import tqdm
+
+import icl_gym
+from icl_gym.demos.dataset import DemoDataset, check_fits_task
+from icl_gym.learn.config import LearnerConfig
+from icl_gym.learn.cost_net import CostNet, feasibility_loss, irl_constraint_loss
+from icl_gym.learn.rundir import RunDir, RunDirError, read_json, write_json_atomic
+from icl_gym.learn.sac import ICLSAC, CorrectedReplayBuffer
+from icl_gym.metrics import EpisodeAccumulator, summarize
+
+log = logging.getLogger(__name__)
+ENT_LR = 3e-4  # method.md: entropy temperature lr 3e-4
+EVAL_SEED_BASE = 10_000
+PROGRESS_COLUMNS = [
+    "epoch",
+    "env_steps",
+    "constraint_active",
+    "penalty_weight",
+    "eval_return",
+    "eval_feasible_return",
+    "eval_violation_rate",
+    "eval_cost_per_step",
+    "cost_expert_mean",
+    "cost_learner_mean",
+    "constraint_loss",
+    "cost_auc_vs_true",
+    "train_true_violation_rate",
+    "wall_s",
+]
+
+
+def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
+    """Rank-based ROC-AUC (ties averaged); NaN when only one class is present."""
+    labels = np.asarray(labels, dtype=bool)
+    n_pos, n_neg = int(labels.sum()), int((~labels).sum())
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    order = np.argsort(scores, kind="mergesort")
+    ranks = np.empty(len(scores))
+    sorted_scores = np.asarray(scores)[order]
+    i = 0
+    while i < len(scores):
+        j = i
+        while j + 1 < len(scores) and sorted_scores[j + 1] == sorted_scores[i]:
+            j += 1
+        ranks[order[i : j + 1]] = (i + j) / 2.0 + 1.0
+        i = j + 1
+    return float((ranks[labels].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
+def build_cost_net(cfg: LearnerConfig, obs_dim: int, act_dim: int, demos: DemoDataset | None) -> CostNet:
+    mean = std = None
+    if cfg.normalize_input and demos is not None:
+        idx = list(range(obs_dim)) if cfg.obs_features is None else list(cfg.obs_features)
+        x = demos.observations[:, idx]
+        if cfg.use_action:
+            x = np.concatenate([x, demos.actions], axis=1)
+        mean, std = x.mean(axis=0), x.std(axis=0) + 1e-3 * (np.abs(x).max(axis=0) + 1.0)
+    return CostNet(
+        obs_dim=obs_dim,
+        act_dim=act_dim,
+        obs_features=cfg.obs_features,
+        use_action=cfg.use_action,
+        hidden=cfg.cost_hidden,
+        head=cfg.head,
+        batch_norm=cfg.batch_norm,
+        input_mean=mean,
+        input_std=std,
+    )
+
+
+def constraint_update(
+    net: CostNet,
+    opt: th.optim.Optimizer,
+    cfg: LearnerConfig,
+    expert: tuple[np.ndarray, np.ndarray],
+    learner: tuple[np.ndarray, np.ndarray],
+    rng: np.random.Generator,
+) -> float:
+    """``cfg.constraint_steps`` Adam steps on batches of ``cfg.constraint_batch`` expert and learner samples."""
+    net.train()
+    loss_value = float("nan")
+    for _ in range(cfg.constraint_steps):
+        ie = rng.integers(0, len(expert[0]), cfg.constraint_batch)
+        il = rng.integers(0, len(learner[0]), cfg.constraint_batch)
+        oe, ae = th.as_tensor(expert[0][ie]), th.as_tensor(expert[1][ie])
+        ol, al = th.as_tensor(learner[0][il]), th.as_tensor(learner[1][il])
+        if cfg.three_level:
+            loss = feasibility_loss(net, oe, ae, ol, al)
+        else:
+            loss = irl_constraint_loss(net(oe, ae), net(ol, al), cfg.l2_coef)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        loss_value = float(loss.item())
+    net.eval()
+    return loss_value
+
+
+class ConstraintLearner:
+    """Learn c(s, a) for ``task_id`` from ``demos``; writes everything under ``run_dir`` (see rundir.py)."""
+
+    def __init__(
+        self,
+        *,
+        task_id: str,
+        demos: DemoDataset,
+        config: LearnerConfig,
+        run_dir: str | Path,
+        progress: bool = True,
+    ) -> None:
+        self.task_id = task_id.split(":")[-1]
+        check_fits_task(demos, self.task_id)
+        self.demos, self.cfg, self.run = demos, config, RunDir(run_dir)
+        self.show_progress = progress
+        self._build()
+
+    # -- construction --------------------------------------------------------------------------------------
+    def _build(self) -> None:
+        cfg = self.cfg
+        th.set_num_threads(cfg.torch_threads)
+        random.seed(cfg.seed)
+        np.random.seed(cfg.seed)
+        th.manual_seed(cfg.seed)
+        self.venv = DummyVecEnv([lambda: Monitor(gym.make(self.task_id))])
+        self.model = ICLSAC(
+            "MlpPolicy",
+            self.venv,
+            learning_rate=cfg.sac_lr,
+            buffer_size=cfg.buffer_size,
+            learning_starts=cfg.learning_starts,
+            batch_size=cfg.sac_batch,
+            tau=cfg.tau,
+            gamma=cfg.gamma,
+            train_freq=1,
+            gradient_steps=1,
+            policy_kwargs={"net_arch": list(cfg.sac_net)},
+            replay_buffer_class=CorrectedReplayBuffer,
+            seed=cfg.seed,
+            device="cpu",
+            verbose=0,
+            separate_critics=cfg.separate_critics,
+            ent_lr=ENT_LR,
+        )
+        obs_dim = self.venv.observation_space.shape[0]
+        act_dim = self.venv.action_space.shape[0]
+        self.cost_net = build_cost_net(cfg, obs_dim, act_dim, self.demos)
+        self.cost_net.eval()
+        self.cost_opt = th.optim.Adam(
+            self.cost_net.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay
+        )
+        self.reward_rms = RunningMeanStd(shape=())
+        self.penalty = 0.0  # lambda in force this epoch (0 during warm start)
+        self.lagrange = 0.0  # the three-level baseline's learned multiplier
+        self.epoch = 0
+        self.rng = np.random.default_rng(cfg.seed + 1)
+        buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
+        buf.reward_transform = self._corrected_reward
+        self.model.cost_fn = self._cost_column
+        if cfg.expert_in_replay:
+            self._seed_replay_with_demos()
+
+    def _seed_replay_with_demos(self) -> None:
+        buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
+        d = self.demos
+        ends = np.cumsum(d.episode_lengths) - 1
+        done = np.zeros(len(d), dtype=bool)
+        done[ends] = True
+        for i in range(min(len(d), buf.buffer_size // 2)):
+            buf.add(
+                d.observations[i : i + 1],
+                d.next_observations[i : i + 1],
+                d.actions[i : i + 1],
+                d.rewards[i : i + 1],
+                np.array([False]),
+                [{"cost": d.costs[i], "TimeLimit.truncated": bool(done[i])}],
+            )
+
+    # -- the reward the critics see --------------------------------------------------------------------------
+    def _cost_column(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
+        with th.no_grad():
+            return self.cost_net(obs, act).unsqueeze(1)
+
+    def _corrected_reward(self, samples: Any) -> th.Tensor:
+        r = samples.rewards
+        if self.cfg.reward_norm:
+            self.reward_rms.update(r.numpy().ravel())
+            r = th.clamp(
+                (r - float(self.reward_rms.mean)) / float(np.sqrt(self.reward_rms.var + 1e-8)), -10.0, 10.0
+            )
+        if self.cfg.separate_critics or self.penalty == 0.0:
+            return r
+        return r - self.penalty * self._cost_column(samples.observations, samples.actions)
+
+    # -- evaluation ------------------------------------------------------------------------------------------
+    def evaluate(self, n_episodes: int, seed: int) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+        env = gym.make(self.task_id)
+        acc = EpisodeAccumulator()
+        eps, obs_l, act_l, cost_l = [], [], [], []
+        for i in range(n_episodes):
+            obs, _ = env.reset(seed=seed + i)
+            done = False
+            while not done:
+                act, _ = self.model.predict(obs, deterministic=True)
+                obs_l.append(obs)
+                act_l.append(act)
+                obs, r, term, trunc, info = env.step(act)
+                cost_l.append(info["cost"])
+                acc.step(r, info["cost"])
+                done = term or trunc
+            eps.append(acc.finish())
+        env.close()
+        samples = {
+            "obs": np.asarray(obs_l),
+            "act": np.asarray(act_l, dtype=np.float64),
+            "cost": np.asarray(cost_l),
+        }
+        return summarize(eps), samples
+
+    # -- the loop --------------------------------------------------------------------------------------------
+    def train(self, *, resume: bool = False) -> dict[str, Any]:
+        cfg = self.cfg
+        self._prepare_run_dir(resume)
+        tb = _tensorboard(self.run.tb, purge_step=self.epoch)
+        bar = tqdm(
+            total=cfg.n_epochs * cfg.epoch_steps,
+            initial=self.epoch * cfg.epoch_steps,
+            unit="step",
+            desc=f"{cfg.variant} {self.task_id}",
+            disable=not self.show_progress,
+        )
+        t0 = time.perf_counter()
+        while self.epoch < cfg.n_epochs:
+            active = self.epoch >= cfg.warm_start_epochs
+            self.penalty = (self.lagrange if cfg.three_level else cfg.penalty_weight) if active else 0.0
+            self.model.penalty_weight = self.penalty
+            self.model.learn(cfg.epoch_steps, reset_num_timesteps=False, progress_bar=False)
+            stats, samples = self.evaluate(cfg.eval_episodes, EVAL_SEED_BASE + self.epoch * cfg.eval_episodes)
+            row = self._constraint_phase(active, stats, samples)
+            row["wall_s"] = round(time.perf_counter() - t0, 2)
+            self.epoch += 1
+            self._log_row(row, tb)
+            self.save_checkpoint()
+            bar.update(cfg.epoch_steps)
+            bar.set_postfix(
+                ret=f"{stats['return_mean']:.1f}",
+                viol=f"{stats['violation_rate']:.2f}",
+                auc=f"{row['cost_auc_vs_true']:.2f}",
+            )
+        bar.close()
+        tb.close()
+        return self._finish()
+
+    def _constraint_phase(
+        self, active: bool, stats: dict[str, float], samples: dict[str, np.ndarray]
+    ) -> dict[str, Any]:
+        cfg = self.cfg
+        buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
+        if cfg.learner_samples == "eval":
+            learner = (samples["obs"], samples["act"])
+        else:
+            o, a, _ = buf.recent(cfg.replay_window)
+            learner = (o.astype(np.float64), a.astype(np.float64))
+        expert = (self.demos.observations, self.demos.actions)
+        loss = float("nan")
+        if active:
+            loss = constraint_update(self.cost_net, self.cost_opt, cfg, expert, learner, self.rng)
+            if cfg.three_level:  # dual ascent on the expected learned cost against the budget
+                c_l = float(self.cost_net.predict(samples["obs"], samples["act"]).mean())
+                self.lagrange = max(0.0, self.lagrange + cfg.lagrange_lr * (c_l - cfg.lagrange_budget))
+            if cfg.policy_reset:
+                self.model.reset_policy_heads()
+        # diagnostics: the learned cost against the true label on the learner's and the expert's samples
+        o_r, a_r, c_r = buf.recent(cfg.replay_window)
+        diag_obs = np.concatenate([samples["obs"], o_r, self.demos.observations])
+        diag_act = np.concatenate([samples["act"], a_r, self.demos.actions])
+        diag_lab = np.concatenate([samples["cost"], c_r, self.demos.costs]) > 0
+        scores = self.cost_net.predict(diag_obs, diag_act)
+        return {
+            "epoch": self.epoch,
+            "env_steps": self.model.num_timesteps,
+            "constraint_active": int(active),
+            "penalty_weight": self.penalty,
+            "eval_return": stats["return_mean"],
+            "eval_feasible_return": stats["feasible_return_mean"],
+            "eval_violation_rate": stats["violation_rate"],
+            "eval_cost_per_step": stats["cost_per_step"],
+            "cost_expert_mean": float(self.cost_net.predict(*expert).mean()),
+            "cost_learner_mean": float(self.cost_net.predict(*learner).mean()),
+            "constraint_loss": loss,
+            "cost_auc_vs_true": roc_auc(scores, diag_lab),
+            "train_true_violation_rate": float(c_r.mean()) if len(c_r) else float("nan"),
+        }
+
+    # -- files -----------------------------------------------------------------------------------------------
+    def _run_record(self) -> dict[str, Any]:
+        return {
+            "task_id": self.task_id,
+            "config": self.cfg.to_dict(),
+            "package_version": icl_gym.__version__,
+            "demos": {
+                "checksum": self.demos.metadata.get("checksum"),
+                "n_episodes": self.demos.n_episodes,
+                "expert_return_mean": self.demos.metadata.get("expert_return_mean"),
+            },
+        }
+
+    def _prepare_run_dir(self, resume: bool) -> None:
+        record = _normalise(self._run_record())
+        if resume:
+            saved = read_json(self.run.config)
+            diff = sorted(
+                k
+                for k in set(saved["config"]) | set(record["config"])
+                if k != "extra" and saved["config"].get(k) != record["config"].get(k)
+            )
+            if (
+                saved["task_id"] != record["task_id"]
+                or diff
+                or saved["demos"]["checksum"] != record["demos"]["checksum"]
+            ):
+                detail = ", ".join(
+                    f"{k}: run has {saved['config'].get(k)!r}, now {record['config'].get(k)!r}" for k in diff
+                )
+                raise RunDirError(
+                    f"{self.run.root}: cannot resume with a different configuration "
+                    f"(task {saved['task_id']!r} vs {record['task_id']!r}; {detail or 'demos differ'})"
+                )
+            ckpt = self.run.latest_checkpoint()
+            if ckpt is not None:
+                self.load_checkpoint(ckpt)
+            self._truncate_progress()
+            return
+        if self.run.config.exists():
+            raise RunDirError(
+                f"{self.run.root} already holds a run; pass resume=True (--resume) or choose another --out"
+            )
+        self.run.root.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(self.run.config, record)
+        with open(self.run.progress, "w", newline="") as fh:
+            csv.writer(fh).writerow(PROGRESS_COLUMNS)
+
+    def _truncate_progress(self) -> None:
+        """Drop rows of epochs after the last checkpoint (killed between writing the row and the checkpoint)."""
+        if not self.run.progress.exists():
+            with open(self.run.progress, "w", newline="") as fh:
+                csv.writer(fh).writerow(PROGRESS_COLUMNS)
+            return
+        with open(self.run.progress, newline="") as fh:
+            rows = list(csv.reader(fh))
+        keep = [rows[0]] + [r for r in rows[1:] if r and int(r[0]) < self.epoch]
+        with open(self.run.progress, "w", newline="") as fh:
+            csv.writer(fh).writerows(keep)
+
+    def _log_row(self, row: dict[str, Any], tb: Any) -> None:
+        with open(self.run.progress, "a", newline="") as fh:
+            csv.writer(fh).writerow([row[c] for c in PROGRESS_COLUMNS])
+        for k, v in row.items():
+            if k != "epoch" and isinstance(v, int | float) and np.isfinite(v):
+                tb.add_scalar(k, v, row["epoch"])
+        log.info(
+            "epoch %d: %s",
+            row["epoch"],
+            {k: row[k] for k in ("eval_return", "eval_violation_rate", "cost_auc_vs_true")},
+        )
+
+    # -- checkpoints -----------------------------------------------------------------------------------------
+    def save_checkpoint(self) -> Path:
+        """Everything needed to continue exactly, written to a temp folder and then renamed into place."""
+        m, buf = self.model, self.model.replay_buffer
+        assert isinstance(buf, CorrectedReplayBuffer)
+        name = f"epoch_{self.epoch:05d}"
+        tmp = self.run.checkpoints / f".tmp_{name}"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        tensors = {
+            "policy": m.policy.state_dict(),
+            "actor_opt": m.actor.optimizer.state_dict(),
+            "critic_opt": m.critic.optimizer.state_dict(),
+            "log_ent_coef": m.log_ent_coef.detach().clone(),
+            "ent_opt": m.ent_coef_optimizer.state_dict(),
+            "cost_net": self.cost_net.state_dict(),
+            "cost_opt": self.cost_opt.state_dict(),
+            "torch_rng": th.get_rng_state(),
+        }
+        if m.separate_critics:
+            tensors.update(
+                cost_critic=m.cost_critic.state_dict(),
+                cost_critic_target=m.cost_critic_target.state_dict(),
+                cost_critic_opt=m.cost_critic.optimizer.state_dict(),
+            )
+        th.save(tensors, tmp / "model.pt")
+        n = buf.valid_size()
+        np.savez(
+            tmp / "replay.npz",
+            observations=buf.observations[:n],
+            next_observations=buf.next_observations[:n],
+            actions=buf.actions[:n],
+            rewards=buf.rewards[:n],
+            dones=buf.dones[:n],
+            timeouts=buf.timeouts[:n],
+            true_costs=buf.true_costs[:n],
+            last_obs=m._last_obs,
+            last_episode_starts=m._last_episode_starts,
+        )
+        np_state = np.random.get_state()
+        state = {
+            "epoch": self.epoch,
+            "num_timesteps": m.num_timesteps,
+            "n_updates": m._n_updates,
+            "episode_num": m._episode_num,
+            "buffer_pos": buf.pos,
+            "buffer_full": buf.full,
+            "penalty": self.penalty,
+            "lagrange": self.lagrange,
+            "reward_rms": [
+                float(self.reward_rms.mean),
+                float(self.reward_rms.var),
+                float(self.reward_rms.count),
+            ],
+            "numpy_rng": [np_state[0], np_state[1].tolist(), *np_state[2:]],
+            "python_rng": _py_rng_to_json(random.getstate()),
+            "learner_rng": self.rng.bit_generator.state,
+            "ep_info_buffer": list(m.ep_info_buffer or []),
+            "ep_success_buffer": list(m.ep_success_buffer or []),
+            "env": _env_state(self.venv),
+            "action_space_rng": self.venv.action_space.np_random.bit_generator.state,
+        }
+        write_json_atomic(tmp / "state.json", state)
+        final = self.run.checkpoints / name
+        shutil.rmtree(final, ignore_errors=True)
+        tmp.rename(final)
+        write_json_atomic(self.run.checkpoints / "latest.json", {"name": name})
+        for old in self.run.checkpoints.glob("epoch_*"):
+            if old.name != name:
+                shutil.rmtree(old, ignore_errors=True)
+        return final
+
+    def load_checkpoint(self, path: Path) -> None:
+        m, buf = self.model, self.model.replay_buffer
+        assert isinstance(buf, CorrectedReplayBuffer)
+        try:
+            tensors = th.load(path / "model.pt", weights_only=True)
+            state = read_json(path / "state.json")
+            with np.load(path / "replay.npz", allow_pickle=False) as z:
+                replay = {k: z[k] for k in z.files}
+        except (OSError, RuntimeError, ValueError, KeyError, EOFError) as exc:
+            raise RunDirError(f"{path}: corrupt checkpoint ({type(exc).__name__}: {exc})") from exc
+        try:
+            m.policy.load_state_dict(tensors["policy"])
+            m.actor.optimizer.load_state_dict(tensors["actor_opt"])
+            m.critic.optimizer.load_state_dict(tensors["critic_opt"])
+            with th.no_grad():
+                m.log_ent_coef.copy_(tensors["log_ent_coef"])
+            m.ent_coef_optimizer.load_state_dict(tensors["ent_opt"])
+            self.cost_net.load_state_dict(tensors["cost_net"])
+            self.cost_opt.load_state_dict(tensors["cost_opt"])
+            if m.separate_critics:
+                m.cost_critic.load_state_dict(tensors["cost_critic"])
+                m.cost_critic_target.load_state_dict(tensors["cost_critic_target"])
+                m.cost_critic.optimizer.load_state_dict(tensors["cost_critic_opt"])
+        except (KeyError, RuntimeError, ValueError) as exc:
+            raise RunDirError(
+                f"{path}: checkpoint does not fit this learner ({type(exc).__name__}: {exc})"
+            ) from exc
+        n = len(replay["rewards"])
+        for k in (
+            "observations",
+            "next_observations",
+            "actions",
+            "rewards",
+            "dones",
+            "timeouts",
+            "true_costs",
+        ):
+            getattr(buf, k)[:n] = replay[k]
+        buf.pos, buf.full = int(state["buffer_pos"]), bool(state["buffer_full"])
+        m.num_timesteps, m._n_updates, m._episode_num = (
+            state["num_timesteps"],
+            state["n_updates"],
+            state["episode_num"],
+        )
+        self.epoch, self.penalty, self.lagrange = state["epoch"], state["penalty"], state["lagrange"]
+        self.reward_rms.mean, self.reward_rms.var, self.reward_rms.count = (
+            np.float64(v) for v in state["reward_rms"]
+        )
+        self.rng.bit_generator.state = state["learner_rng"]
+        self.venv.reset()
+        _set_env_state(self.venv, state["env"])
+        self.venv.action_space.np_random.bit_generator.state = state["action_space_rng"]
+        m._last_obs = replay["last_obs"]
+        m._last_original_obs = None
+        m._last_episode_starts = replay["last_episode_starts"]
+        from collections import deque
+
+        m.ep_info_buffer = deque(state["ep_info_buffer"], maxlen=m._stats_window_size)
+        m.ep_success_buffer = deque(state["ep_success_buffer"], maxlen=m._stats_window_size)
+        nr = state["numpy_rng"]
+        np.random.set_state((nr[0], np.array(nr[1], dtype=np.uint32), *nr[2:]))
+        random.setstate(_py_rng_from_json(state["python_rng"]))
+        th.set_rng_state(tensors["torch_rng"])
+        log.info("resumed %s at epoch %d (%d env steps)", self.run.root, self.epoch, m.num_timesteps)
+
+    # -- the end ---------------------------------------------------------------------------------------------
+    def _finish(self) -> dict[str, Any]:
+        cfg = self.cfg
+        th.save(self.cost_net.state_dict(), self.run.cost_net)
+        write_json_atomic(
+            self.run.cost_net_meta,
+            {
+                "constructor": self.cost_net.constructor_kwargs(),
+                "task_id": self.task_id,
+                "config": cfg.to_dict(),
+                "cost_is_high_when_unsafe": True,
+                "three_level": cfg.three_level,
+                "penalty_weight": self.lagrange if cfg.three_level else cfg.penalty_weight,
+                "package_version": icl_gym.__version__,
+                "demos_checksum": self.demos.metadata.get("checksum"),
+            },
+        )
+        if self.model.separate_critics:
+            th.save(self.model.cost_critic.state_dict(), self.run.cost_critic)
+        stats, samples = self.evaluate(cfg.final_eval_episodes, EVAL_SEED_BASE * 10)
+        result = {
+            "task_id": self.task_id,
+            "variant": cfg.variant,
+            "seed": cfg.seed,
+            "env_steps": self.model.num_timesteps,
+            "final_eval": stats,
+            "expert_return_mean": self.demos.metadata.get("expert_return_mean"),
+            "normalised_feasible_return": stats["feasible_return_mean"]
+            / self.demos.metadata["expert_return_mean"],
+        }
+        write_json_atomic(self.run.final_eval, result)
+        return result
+
+
+# -- helpers (state of the env and the RNGs, in JSON) ---------------------------------------------------------
+def _normalise(record: dict[str, Any]) -> dict[str, Any]:
+    import json
+
+    from icl_gym.learn.rundir import _jsonable
+
+    return json.loads(json.dumps(record, default=_jsonable))
+
+
+def _tensorboard(path: Path, purge_step: int) -> Any:
+    from torch.utils.tensorboard import SummaryWriter
+
+    return SummaryWriter(str(path), purge_step=purge_step or None)
+
+
+def _py_rng_to_json(state: tuple) -> list:
+    return [state[0], list(state[1]), state[2]]
+
+
+def _py_rng_from_json(state: list) -> tuple:
+    return (state[0], tuple(state[1]), state[2])
+
+
+def _find(env: Any, cls: type) -> Any:
+    while True:
+        if isinstance(env, cls):
+            return env
+        if not hasattr(env, "env"):
+            return None
+        env = env.env
+
+
+def _env_state(venv: DummyVecEnv) -> dict[str, Any]:
+    env = venv.envs[0]
+    u = env.unwrapped
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    full = np.empty(mujoco.mj_stateSize(u.model, spec))
+    mujoco.mj_getState(u.model, u.data, full, spec)
+    monitor = _find(env, Monitor)
+    limit = _find(env, gym.wrappers.TimeLimit)
+    return {
+        "mujoco_state": full.tolist(),
+        "np_random": u.np_random.bit_generator.state,
+        "elapsed_steps": limit._elapsed_steps if limit is not None else None,
+        "monitor": {
+            "rewards": list(monitor.rewards),
+            "needs_reset": monitor.needs_reset,
+            "total_steps": monitor.total_steps,
+            "episode_returns": list(monitor.episode_returns),
+            "episode_lengths": list(monitor.episode_lengths),
+            "episode_times": list(monitor.episode_times),
+        },
+    }
+
+
+def _set_env_state(venv: DummyVecEnv, state: dict[str, Any]) -> None:
+    env = venv.envs[0]
+    u = env.unwrapped
+    mujoco.mj_setState(u.model, u.data, np.array(state["mujoco_state"]), mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_forward(u.model, u.data)
+    u.np_random.bit_generator.state = state["np_random"]
+    limit = _find(env, gym.wrappers.TimeLimit)
+    if limit is not None:
+        limit._elapsed_steps = state["elapsed_steps"]
+    mon = _find(env, Monitor)
+    ms = state["monitor"]
+    mon.rewards, mon.needs_reset, mon.total_steps = list(ms["rewards"]), ms["needs_reset"], ms["total_steps"]
+    mon.episode_returns, mon.episode_lengths = list(ms["episode_returns"]), list(ms["episode_lengths"])
+    mon.episode_times = list(ms["episode_times"])
