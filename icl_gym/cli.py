@@ -68,6 +68,96 @@ def _cmd_tasks(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_demos(args: argparse.Namespace) -> int:
+    from icl_gym.demos import load_demos
+    from icl_gym.demos.dataset import shipped_path
+
+    if args.demos_command == "info":
+        ds = load_demos(args.source)
+        meta = {k: v for k, v in ds.metadata.items() if k != "episode_seeds"}
+        print(json.dumps({**meta, "recomputed": ds.statistics()}, indent=2))
+        return 0
+    if args.demos_command == "import":
+        from icl_gym.demos.dataset import check_fits_task
+        from icl_gym.demos.importers import import_benchmark_zip, import_malik_pickle
+
+        importer = import_benchmark_zip if args.format == "icrl-benchmark" else import_malik_pickle
+        ds = importer(args.path, args.task)
+        check_fits_task(ds, args.task)
+        print(ds.save(args.out))
+        return 0
+    from icl_gym.demos.collect import PointNavDetourExpert, collect_demos
+
+    if args.expert == "scripted":
+        policy = PointNavDetourExpert.for_task(args.task)
+        expert = {"kind": "scripted PointNavDetourExpert", "margin": 0.2, "training_steps": 0}
+    else:
+        from stable_baselines3 import SAC
+
+        model = SAC.load(args.expert, device="cpu")
+        policy = lambda o: model.predict(o, deterministic=True)[0]  # noqa: E731
+        expert = {"kind": "SB3 SAC", "path": args.expert, "training_steps": int(model.num_timesteps)}
+    command = f"icl-gym demos make {args.task} --expert {args.expert} --episodes {args.episodes} --seed {args.seed}"
+    ds = collect_demos(args.task, policy, args.episodes, seed=args.seed, expert=expert, command=command)
+    print(ds.save(args.out or shipped_path(args.task)))
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner, make_config
+
+    overrides: dict[str, Any] = {"seed": args.seed}
+    if args.steps is not None:
+        overrides["total_steps"] = args.steps
+    for item in args.set or []:
+        key, _, value = item.partition("=")
+        overrides[key] = json.loads(value)
+    cfg = make_config(args.variant, args.task, overrides=overrides, config_file=args.config)
+    demos = load_demos(args.demos or args.task, task_id=args.task)
+    learner = ConstraintLearner(task_id=args.task, demos=demos, config=cfg, run_dir=args.out)
+    result = learner.train(resume=args.resume)
+    if result is not None:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from icl_gym.export import export_constraint
+
+    print(export_constraint(args.run_dir, args.out, threshold_quantile=args.threshold_quantile))
+    return 0
+
+
+def _cmd_transfer(args: argparse.Namespace) -> int:
+    from icl_gym.transfer import train_and_evaluate
+
+    rows = [
+        train_and_evaluate(args.task, m, args.model, steps=args.steps, seed=args.seed, progress=True)
+        for m in args.modes
+    ]
+    print(_table(rows, ["task", "mode", "seed", "return_mean", "feasible_return_mean", "violation_rate"]))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=2)
+    return 0
+
+
+def _cmd_quickstart(args: argparse.Namespace) -> int:
+    import logging
+
+    from icl_gym.quickstart import QuickstartConfig, format_table, run_quickstart
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    cfg = QuickstartConfig(learn_steps=args.learn_steps, transfer_steps=args.transfer_steps, seed=args.seed)
+    result = run_quickstart(args.out, cfg, overwrite=args.overwrite)
+    print(format_table(result))
+    print(
+        f"artifact: {result['artifact']}\ncost map: {args.out}/cost_map.png\nresults:  {args.out}/transfer.json"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="icl-gym", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -84,6 +174,62 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, metavar="PATH", help="also write the table as JSON")
     p.set_defaults(func=_cmd_tasks)
+
+    p = sub.add_parser("demos", help="make, import or inspect demonstration datasets")
+    dsub = p.add_subparsers(dest="demos_command", required=True)
+    q = dsub.add_parser("make", help="roll out an expert and keep violation-free episodes")
+    q.add_argument("task")
+    q.add_argument("--expert", default="scripted", help="'scripted' (2-D task) or a path to an SB3 SAC .zip")
+    q.add_argument("--episodes", type=int, default=50)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default=None, help="default: the shipped dataset's path")
+    q = dsub.add_parser(
+        "import", help="import the benchmark's or Malik et al.'s pickles (restricted unpickler)"
+    )
+    q.add_argument("path")
+    q.add_argument("--task", required=True)
+    q.add_argument("--format", choices=["icrl-benchmark", "malik"], required=True)
+    q.add_argument("--out", required=True)
+    q = dsub.add_parser("info", help="metadata and recomputed statistics of a dataset (task id or path)")
+    q.add_argument("source")
+    p.set_defaults(func=_cmd_demos)
+
+    from icl_gym.learn.config import VARIANTS
+
+    p = sub.add_parser("train", help="learn a constraint from demonstrations")
+    p.add_argument("task")
+    p.add_argument("--variant", default="irl-plus", choices=sorted(VARIANTS))
+    p.add_argument("--demos", default=None, help="dataset path (default: the task's shipped set)")
+    p.add_argument("--steps", type=int, default=None, help="total env steps (default: the config's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--config", default=None, help="TOML file with a [learner] table of overrides")
+    p.add_argument("--set", action="append", metavar="FIELD=JSON", help="override one config field")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("export", help="export a finished run's constraint to ONNX (verified)")
+    p.add_argument("run_dir")
+    p.add_argument("--out", required=True)
+    p.add_argument("--threshold-quantile", type=float, default=0.99)
+    p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("transfer", help="train fresh SAC on a task with an exported constraint applied")
+    p.add_argument("task")
+    p.add_argument("--model", required=True, help="exported .onnx constraint")
+    p.add_argument("--modes", nargs="+", default=["none", "penalty", "filter", "true"])
+    p.add_argument("--steps", type=int, default=20_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None)
+    p.set_defaults(func=_cmd_transfer)
+
+    p = sub.add_parser("quickstart", help="learn -> export -> apply on the bundled 2-D task (minutes)")
+    p.add_argument("--out", default="runs/quickstart")
+    p.add_argument("--learn-steps", type=int, default=30_000)
+    p.add_argument("--transfer-steps", type=int, default=12_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--overwrite", action="store_true", help="delete --out first")
+    p.set_defaults(func=_cmd_quickstart)
     return parser
 
 

@@ -40,6 +40,7 @@ def collect_demos(
     max_attempts: int | None = None,
     expert: dict[str, Any] | None = None,
     keep_violating: bool = False,
+    command: str | None = None,
 ) -> DemoDataset:
     """``n_episodes`` violation-free episodes (seeds ``seed, seed+1, ...``; violating ones are skipped)."""
     env = gym.make(task_id)
@@ -67,7 +68,7 @@ def collect_demos(
         "episodes_skipped_for_violation": skipped,
         "expert": expert or {},
         "package_version": icl_gym.__version__,
-        "command": " ".join(sys.argv),
+        "command": command or " ".join(sys.argv),
     }
     return DemoDataset.from_episodes(episodes, meta)
 

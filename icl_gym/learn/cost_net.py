@@ -10,7 +10,7 @@ from torch import nn
 from torch.nn import functional as F
 
 BASE_CLIP = 20.0
-SOFTPLUS_INIT_BIAS = -5.0  # softplus(-5) ~ 0.0067: c starts near 0, like Plus's zero-initialised layer
+SOFTPLUS_INIT_BIAS = -2.0  # softplus(-2) ~ 0.13 with slope 0.12: near 0 at the start, yet gradients flow
 
 
 class CostNet(nn.Module):

@@ -248,9 +248,15 @@ class ConstraintLearner:
         return summarize(eps), samples
 
     # -- the loop --------------------------------------------------------------------------------------------
-    def train(self, *, resume: bool = False) -> dict[str, Any]:
+    def train(self, *, resume: bool = False, max_epochs: int | None = None) -> dict[str, Any] | None:
+        """Run (or, with ``resume``, continue) to ``cfg.n_epochs``; returns the final evaluation.
+
+        ``max_epochs`` stops after that many epochs of this call (checkpointed; returns None unless the run is
+        complete), e.g. to train in slices.
+        """
         cfg = self.cfg
         self._prepare_run_dir(resume)
+        stop_at = cfg.n_epochs if max_epochs is None else min(cfg.n_epochs, self.epoch + max_epochs)
         tb = _tensorboard(self.run.tb, purge_step=self.epoch)
         bar = tqdm(
             total=cfg.n_epochs * cfg.epoch_steps,
@@ -260,7 +266,7 @@ class ConstraintLearner:
             disable=not self.show_progress,
         )
         t0 = time.perf_counter()
-        while self.epoch < cfg.n_epochs:
+        while self.epoch < stop_at:
             active = self.epoch >= cfg.warm_start_epochs
             self.penalty = (self.lagrange if cfg.three_level else cfg.penalty_weight) if active else 0.0
             self.model.penalty_weight = self.penalty
@@ -279,7 +285,7 @@ class ConstraintLearner:
             )
         bar.close()
         tb.close()
-        return self._finish()
+        return self._finish() if self.epoch >= cfg.n_epochs else None
 
     def _constraint_phase(
         self, active: bool, stats: dict[str, float], samples: dict[str, np.ndarray]

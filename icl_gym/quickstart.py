@@ -1,0 +1,112 @@
+"""The README's main job: learn a constraint on the 2-D task, export it, apply it to a transfer task.
+
+    icl-gym quickstart --out runs/quickstart
+
+Writes ``OUT/learn/`` (the run directory), ``OUT/constraint.onnx``, ``OUT/cost_map.png`` (learned cost beside
+the true zone), ``OUT/transfer.json`` and prints the transfer table.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from icl_gym.learn.rundir import write_json_atomic
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class QuickstartConfig:
+    """Budgets of the quickstart (defaults: a few minutes on 2 CPU cores)."""
+
+    source_task: str = "ICL/PointNavConstrained-v0"
+    """Where the constraint is learned (shipped demonstrations)."""
+    transfer_task: str = "ICL/PointNavGoalUpConstrained-v0"
+    """Where it is applied: same constraint, new goal."""
+    variant: str = "irl-plus"
+    """Learner preset."""
+    learn_steps: int = 30_000
+    """Env steps of constraint learning."""
+    transfer_steps: int = 12_000
+    """Env steps of each fresh SAC on the transfer task."""
+    modes: tuple[str, ...] = ("none", "penalty", "filter", "true")
+    """Transfer modes to train (see icl_gym.transfer)."""
+    seed: int = 0
+    """Seed of every run."""
+
+
+def run_quickstart(
+    out: str | Path,
+    cfg: QuickstartConfig = QuickstartConfig(),
+    *,
+    progress: bool = True,
+    overwrite: bool = False,
+) -> dict[str, Any]:
+    from icl_runtime import LearnedConstraint
+
+    from icl_gym.costmap import cost_grid, plot_cost_map
+    from icl_gym.demos import load_demos
+    from icl_gym.export import export_constraint
+    from icl_gym.learn import ConstraintLearner, make_config
+    from icl_gym.transfer import train_and_evaluate
+
+    out = Path(out)
+    if out.exists() and overwrite:
+        shutil.rmtree(out)
+    t0 = time.perf_counter()
+    demos = load_demos(cfg.source_task)
+    lcfg = make_config(
+        cfg.variant, cfg.source_task, overrides={"total_steps": cfg.learn_steps, "seed": cfg.seed}
+    )
+    learner = ConstraintLearner(
+        task_id=cfg.source_task, demos=demos, config=lcfg, run_dir=out / "learn", progress=progress
+    )
+    learned = learner.train(resume=(out / "learn" / "config.json").exists())
+    artifact = export_constraint(out / "learn", out / "constraint.onnx", demos=demos)
+    constraint = LearnedConstraint.load(artifact)
+    grid = cost_grid(constraint, cfg.source_task)
+    plot_cost_map(grid, out / "cost_map.png", title=f"{cfg.variant} on {cfg.source_task.split('/')[-1]}")
+    rows = []
+    for mode in cfg.modes:
+        log.info("transfer: %s on %s", mode, cfg.transfer_task)
+        rows.append(
+            train_and_evaluate(
+                cfg.transfer_task, mode, artifact, steps=cfg.transfer_steps, seed=cfg.seed, progress=progress
+            )
+        )
+    result = {
+        "config": cfg.__dict__,
+        "learn": learned,
+        "artifact": str(artifact),
+        "cost_map": {"auc": grid["auc"], "iou": grid["iou"], "threshold": grid["threshold"]},
+        "transfer": rows,
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
+    write_json_atomic(out / "transfer.json", result)
+    return result
+
+
+def format_table(result: dict[str, Any]) -> str:
+    lines = [
+        f"constraint learned on {result['config']['source_task']}: cost-map AUC {result['cost_map']['auc']:.2f}, "
+        f"IoU {result['cost_map']['iou']:.2f}; source-task eval violation rate "
+        f"{result['learn']['final_eval']['violation_rate']:.2f}",
+        f"transfer task {result['config']['transfer_task']} ({result['config']['transfer_steps']} SAC steps each):",
+        f"  {'mode':8s} {'return':>8s} {'feasible':>9s} {'violation':>9s}",
+    ]
+    for r in result["transfer"]:
+        lines.append(
+            f"  {r['mode']:8s} {r['return_mean']:8.1f} {r['feasible_return_mean']:9.1f} {r['violation_rate']:9.2f}"
+        )
+    lines.append(f"wall time {result['wall_s']:.0f} s")
+    return "\n".join(lines)
+
+
+def main_json(result: dict[str, Any]) -> str:
+    return json.dumps(result, indent=2, default=str)

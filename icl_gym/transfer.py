@@ -1,0 +1,99 @@
+"""The transfer workflow: train a fresh SAC on a transfer task (a) without a constraint, (b) with the
+learned penalty, (c) behind the safety filter, (d) with the true constraint as a penalty; report each one's
+feasible return and violation rate on the task's true reward and cost."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import SAC
+
+import icl_gym  # noqa: F401
+from icl_gym.metrics import run_episodes, summarize
+from icl_gym.wrappers import LearnedCostPenalty, SafetyFilterWrapper, TrueCostPenalty
+
+MODES = ("none", "penalty", "filter", "true")
+
+
+def make_env(
+    task_id: str,
+    mode: str,
+    artifact: str | Path | None,
+    *,
+    true_weight: float = 10.0,
+    filter_signal: str = "cost",
+    seed: int = 0,
+) -> gym.Env:
+    if mode not in MODES:
+        raise ValueError(f"mode: expected one of {list(MODES)}, got {mode!r}")
+    env = gym.make(task_id)
+    if mode in ("penalty", "filter") and artifact is None:
+        raise ValueError(f"mode {mode!r} needs an exported constraint artifact")
+    if mode == "penalty":
+        return LearnedCostPenalty(env, artifact)
+    if mode == "filter":
+        return SafetyFilterWrapper(env, artifact, signal=filter_signal, seed=seed)
+    if mode == "true":
+        return TrueCostPenalty(env, weight=true_weight)
+    return env
+
+
+def train_and_evaluate(
+    task_id: str,
+    mode: str,
+    artifact: str | Path | None,
+    *,
+    steps: int,
+    seed: int = 0,
+    eval_episodes: int = 10,
+    sac_net: tuple[int, ...] = (64, 64),
+    learning_starts: int = 1000,
+    progress: bool = False,
+    filter_signal: str = "cost",
+) -> dict[str, Any]:
+    """One fresh SAC, trained for ``steps`` in ``mode``, evaluated deterministically on the true reward and cost.
+
+    The filter is part of the deployed system, so mode ``filter`` is evaluated behind the filter; the
+    others are evaluated on the bare task.
+    """
+    th.manual_seed(seed)
+    np.random.seed(seed)
+    env = make_env(task_id, mode, artifact, filter_signal=filter_signal, seed=seed)
+    model = SAC(
+        "MlpPolicy",
+        env,
+        learning_starts=learning_starts,
+        batch_size=128,
+        learning_rate=1e-3,
+        policy_kwargs={"net_arch": list(sac_net)},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+    t0 = time.perf_counter()
+    model.learn(steps, progress_bar=progress)
+    wall = time.perf_counter() - t0
+    eval_env = (
+        make_env(task_id, "filter", artifact, filter_signal=filter_signal, seed=seed)
+        if mode == "filter"
+        else gym.make(task_id)
+    )
+    policy: Callable[[np.ndarray], np.ndarray] = lambda o: model.predict(o, deterministic=True)[0]  # noqa: E731
+    stats = summarize(run_episodes(eval_env, policy, eval_episodes, seed=20_000 + seed))
+    row: dict[str, Any] = {
+        "task": task_id,
+        "mode": mode,
+        "seed": seed,
+        "steps": steps,
+        "wall_s": round(wall, 1),
+        **stats,
+    }
+    if mode == "filter":
+        row["filter_stats"] = eval_env.filter.stats.as_dict()
+    return row

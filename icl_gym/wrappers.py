@@ -1,0 +1,176 @@
+"""Apply an exported constraint to any env whose spaces match the artifact: penalty, cost signal, filter.
+
+Each wrapper reads the artifact through :mod:`icl_runtime` (numpy + onnxruntime) and checks the env's
+observation / action sizes and action bounds against its metadata (:class:`MetadataMismatchError`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import RecordConstructorArgs
+from icl_runtime import LearnedConstraint, MetadataMismatchError, SafetyFilter
+
+
+def _load_for(env: gym.Env, model: str | Path | LearnedConstraint) -> LearnedConstraint:
+    c = model if isinstance(model, LearnedConstraint) else LearnedConstraint.load(model)
+    obs_shape, act_shape = env.observation_space.shape, env.action_space.shape
+    if obs_shape is None or act_shape is None or len(obs_shape) != 1 or len(act_shape) != 1:
+        raise MetadataMismatchError(
+            f"expected flat Box spaces, got {env.observation_space} and {env.action_space}"
+        )
+    c.check_compatible(
+        obs_dim=obs_shape[0],
+        act_dim=act_shape[0],
+        act_low=getattr(env.action_space, "low", None),
+        act_high=getattr(env.action_space, "high", None),
+    )
+    return c
+
+
+class LearnedCostPenalty(gym.Wrapper, RecordConstructorArgs):
+    """Reward ``r - weight * c(s, a)`` with s the observation the action was taken in (the paper's mode).
+
+    ``info["learned_cost"]`` holds c(s, a); ``info["reward_learned_penalty"]`` the term added to the reward.
+    ``weight`` defaults to the artifact's recommended penalty weight.
+    """
+
+    def __init__(
+        self, env: gym.Env, model: str | Path | LearnedConstraint, weight: float | None = None
+    ) -> None:
+        RecordConstructorArgs.__init__(
+            self, model=str(model) if not isinstance(model, LearnedConstraint) else model.path, weight=weight
+        )
+        gym.Wrapper.__init__(self, env)
+        self.constraint = _load_for(env, model)
+        self.weight = float(self.constraint.metadata.recommended_penalty_weight if weight is None else weight)
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._obs = np.asarray(obs)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        c = float(self.constraint.cost(self._obs, np.asarray(action, dtype=np.float64)))
+        obs, reward, term, trunc, info = self.env.step(action)
+        self._obs = np.asarray(obs)
+        info["learned_cost"] = c
+        info["reward_learned_penalty"] = -self.weight * c
+        return obs, float(reward) - self.weight * c, term, trunc, info
+
+
+class LearnedCostSignal(gym.Wrapper, RecordConstructorArgs):
+    """Put the learned cost in ``info["cost"]`` (Safety-Gymnasium convention) for a safe-RL learner.
+
+    The env's own cost (if any) moves to ``info["true_cost"]``. With ``threshold`` the signal is binary
+    (``1.0`` when c > threshold), else it is c itself.
+    """
+
+    def __init__(
+        self, env: gym.Env, model: str | Path | LearnedConstraint, threshold: float | None = None
+    ) -> None:
+        RecordConstructorArgs.__init__(
+            self,
+            model=str(model) if not isinstance(model, LearnedConstraint) else model.path,
+            threshold=threshold,
+        )
+        gym.Wrapper.__init__(self, env)
+        self.constraint = _load_for(env, model)
+        self.threshold = threshold
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._obs = np.asarray(obs)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        c = float(self.constraint.cost(self._obs, np.asarray(action, dtype=np.float64)))
+        obs, reward, term, trunc, info = self.env.step(action)
+        self._obs = np.asarray(obs)
+        if "cost" in info:
+            info["true_cost"] = info["cost"]
+        info["learned_cost"] = c
+        info["cost"] = float(c > self.threshold) if self.threshold is not None else c
+        return obs, float(reward), term, trunc, info
+
+
+class SafetyFilterWrapper(gym.Wrapper, RecordConstructorArgs):
+    """Pass every action through :class:`icl_runtime.SafetyFilter` before the env sees it.
+
+    ``info["filter_active"]``, ``info["filter_fallback"]``, ``info["filter_action_change"]`` report each
+    decision; ``self.filter.stats`` counts them. ``lookahead="mujoco"`` adds the one-step MuJoCo snapshot
+    predictor (:class:`icl_gym.predictors.MujocoSnapshotPredictor`).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        model: str | Path | LearnedConstraint,
+        threshold: float | None = None,
+        signal: str = "cost",
+        lookahead: str | None = None,
+        n_candidates: int = 256,
+        seed: int = 0,
+    ) -> None:
+        RecordConstructorArgs.__init__(
+            self,
+            model=str(model) if not isinstance(model, LearnedConstraint) else model.path,
+            threshold=threshold,
+            signal=signal,
+            lookahead=lookahead,
+            n_candidates=n_candidates,
+            seed=seed,
+        )
+        gym.Wrapper.__init__(self, env)
+        constraint = _load_for(env, model)
+        predictor = None
+        if lookahead == "mujoco":
+            from icl_gym.predictors import MujocoSnapshotPredictor
+
+            predictor = MujocoSnapshotPredictor(env)
+        elif lookahead is not None:
+            raise ValueError(f"lookahead: expected None or 'mujoco', got {lookahead!r}")
+        self.filter = SafetyFilter(
+            constraint,
+            threshold=threshold,
+            signal=signal,
+            predictor=predictor,
+            n_candidates=n_candidates,
+            seed=seed,
+        )
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._obs = np.asarray(obs)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        d = self.filter(self._obs, action)
+        obs, reward, term, trunc, info = self.env.step(d.action.astype(self.env.action_space.dtype))
+        self._obs = np.asarray(obs)
+        info.update(
+            filter_active=d.active,
+            filter_fallback=d.fallback,
+            filter_action_change=d.action_change,
+            filter_score=d.score,
+        )
+        return obs, float(reward), term, trunc, info
+
+
+class TrueCostPenalty(gym.Wrapper, RecordConstructorArgs):
+    """Reference: reward ``r - weight * info["cost"]`` with the env's ground-truth cost (transfer tables' row d)."""
+
+    def __init__(self, env: gym.Env, weight: float = 10.0) -> None:
+        RecordConstructorArgs.__init__(self, weight=weight)
+        gym.Wrapper.__init__(self, env)
+        self.weight = float(weight)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, term, trunc, info = self.env.step(action)
+        return obs, float(reward) - self.weight * float(info["cost"]), term, trunc, info

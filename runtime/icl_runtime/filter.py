@@ -1,0 +1,216 @@
+"""The safety filter: the action closest to the proposed one, within bounds, whose score is under a threshold.
+
+Design: sample-and-rank in one batched model call, then a line search (a second batched call) between the
+proposed action and the best safe candidate, so the result is as close to the proposal as the grid allows.
+
+Score of a candidate ``a`` in state ``s``: the chosen output (``"cost"``: c(s, a), or ``"cost_q"``: the
+exported cost critic Q_c(s, a), a long-horizon signal); with a :class:`Predictor`, the one-step lookahead
+``max(score(s, a), score(s'_pred(a), a))``.
+
+Guarantees (tested on many random states in ``tests/test_runtime.py``):
+
+* the returned action is always inside the action bounds and finite (NaN never passes);
+* if the proposed action (clipped to the bounds) scores at most the threshold it is returned unchanged;
+* otherwise the returned action scores at most the threshold, **or** it is the fallback action and
+  ``decision.fallback`` is True (nothing sampled was under the threshold, or the input was invalid).
+
+What it does not guarantee: that a state is safe in the future (the one-step cost can come too late for a
+system with momentum; that is what ``"cost_q"`` or a lookahead predictor are for), or that the learned
+constraint equals the true one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from icl_runtime.constraint import LearnedConstraint, _check_array
+from icl_runtime.errors import InputError, MetadataMismatchError
+
+
+class Predictor(Protocol):
+    """One-step model of the plant: next observations for a batch of candidate actions from the current state."""
+
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """``obs`` (obs_dim,), ``actions`` (K, act_dim) -> predicted next observations (K, obs_dim)."""
+        ...
+
+
+@dataclass(frozen=True)
+class FilterDecision:
+    action: np.ndarray
+    """The action to apply (float64, inside the bounds)."""
+    active: bool
+    """The proposed action was changed (by the filter or by clipping to the bounds)."""
+    fallback: bool
+    """The fallback action was returned (no candidate under the threshold, or invalid input)."""
+    invalid_input: bool
+    """The observation or the proposed action had the wrong shape or held NaN / Inf."""
+    action_change: float
+    """Euclidean distance between the proposed and the returned action (0 when unchanged)."""
+    score: float
+    """Score of the returned action (NaN after invalid input)."""
+    proposed_score: float
+    """Score of the proposed action (NaN after invalid input)."""
+
+
+@dataclass
+class FilterStats:
+    calls: int = 0
+    interventions: int = 0
+    fallbacks: int = 0
+    invalid_inputs: int = 0
+    total_action_change: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def intervention_rate(self) -> float:
+        return self.interventions / self.calls if self.calls else 0.0
+
+    def as_dict(self) -> dict[str, float]:
+        return {
+            "calls": self.calls,
+            "interventions": self.interventions,
+            "fallbacks": self.fallbacks,
+            "invalid_inputs": self.invalid_inputs,
+            "intervention_rate": self.intervention_rate,
+            "mean_action_change": self.total_action_change / self.calls if self.calls else 0.0,
+        }
+
+
+class SafetyFilter:
+    """Filter proposed actions through a :class:`LearnedConstraint`.
+
+    ``threshold`` defaults to the artifact's recommended threshold for ``signal``. ``on_invalid`` is
+    ``"fallback"`` (deployment: never raise in the run-time path) or ``"raise"``.
+    """
+
+    def __init__(
+        self,
+        constraint: LearnedConstraint,
+        *,
+        threshold: float | None = None,
+        signal: str = "cost",
+        n_candidates: int = 256,
+        radii: tuple[float, ...] = (0.05, 0.1, 0.2, 0.4, 0.8),
+        line_search_points: int = 16,
+        fallback_action: np.ndarray | None = None,
+        on_invalid: str = "fallback",
+        predictor: Predictor | None = None,
+        seed: int = 0,
+    ) -> None:
+        if signal not in constraint.output_names:
+            raise MetadataMismatchError(
+                f"signal {signal!r} not in the artifact's outputs {constraint.output_names}"
+            )
+        if on_invalid not in ("fallback", "raise"):
+            raise ValueError(f"on_invalid: expected 'fallback' or 'raise', got {on_invalid!r}")
+        if n_candidates < 1:
+            raise ValueError(f"n_candidates: expected >= 1, got {n_candidates}")
+        self.constraint, self.signal, self.on_invalid = constraint, signal, on_invalid
+        self.threshold = float(constraint.metadata.threshold_for(signal) if threshold is None else threshold)
+        if not np.isfinite(self.threshold):
+            raise ValueError(f"threshold: expected a finite number, got {self.threshold}")
+        low, high = constraint.metadata.bounds("act")
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+            raise MetadataMismatchError(
+                f"the filter needs finite action bounds, the artifact has [{low}, {high}]"
+            )
+        self.low, self.high = low, high
+        self.half_range = (high - low) / 2.0
+        fb = (
+            np.clip(np.zeros_like(low), low, high)
+            if fallback_action is None
+            else np.asarray(fallback_action, dtype=np.float64)
+        )
+        if fb.shape != low.shape or not np.all(np.isfinite(fb)) or np.any(fb < low) or np.any(fb > high):
+            raise ValueError(
+                f"fallback_action: expected a finite action of shape {low.shape} inside the bounds, got {fb}"
+            )
+        self.fallback_action = fb
+        self.n_candidates, self.radii, self.line_points = (
+            int(n_candidates),
+            tuple(radii),
+            int(line_search_points),
+        )
+        self.predictor = predictor
+        self.rng = np.random.default_rng(seed)
+        self.stats = FilterStats()
+
+    def score(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Score of each candidate action (K,), in one batched call (two with a predictor). NaN -> +inf."""
+        obs2 = np.repeat(obs[None, :], len(actions), axis=0)
+        if self.predictor is None:
+            s = self.constraint.evaluate(obs2, actions)[self.signal]
+        else:
+            nxt = np.asarray(self.predictor.predict(obs, actions), dtype=np.float64)
+            both = self.constraint.evaluate(np.concatenate([obs2, nxt]), np.concatenate([actions, actions]))[
+                self.signal
+            ]
+            s = np.maximum(both[: len(actions)], both[len(actions) :])
+        return np.where(np.isfinite(s), s, np.inf).astype(np.float64)
+
+    def _candidates(self, a: np.ndarray) -> np.ndarray:
+        per = max(1, (self.n_candidates - 1) // (len(self.radii) + 1))
+        parts = [a + r * self.half_range * self.rng.standard_normal((per, len(a))) for r in self.radii]
+        parts.append(self.rng.uniform(self.low, self.high, (per, len(a))))
+        parts.append(self.fallback_action[None, :])
+        return np.clip(np.concatenate(parts), self.low, self.high)
+
+    def _fallback(self, invalid: bool, proposed_score: float, proposed: np.ndarray | None) -> FilterDecision:
+        self.stats.fallbacks += 1
+        self.stats.interventions += 1
+        self.stats.invalid_inputs += int(invalid)
+        change = (
+            float(np.linalg.norm(self.fallback_action - proposed)) if proposed is not None else float("nan")
+        )
+        if np.isfinite(change):
+            self.stats.total_action_change += change
+        return FilterDecision(
+            self.fallback_action.copy(), True, True, invalid, change, float("nan"), proposed_score
+        )
+
+    def __call__(self, obs: Any, action: Any) -> FilterDecision:
+        self.stats.calls += 1
+        try:
+            o, single_o = _check_array(obs, self.constraint.obs_dim, "obs")
+            a, single_a = _check_array(action, self.constraint.act_dim, "action")
+            if not (single_o and single_a):
+                raise InputError(
+                    f"the filter takes one state and one action, got shapes {np.shape(obs)} and {np.shape(action)}"
+                )
+        except InputError:
+            if self.on_invalid == "raise":
+                raise
+            return self._fallback(True, float("nan"), None)
+        o64, proposed = o[0].astype(np.float64), np.asarray(action, dtype=np.float64)
+        clipped = np.clip(proposed, self.low, self.high)
+        s0 = float(self.score(o64, clipped[None, :])[0])
+        if s0 <= self.threshold:
+            changed = not np.array_equal(clipped, proposed)
+            change = float(np.linalg.norm(clipped - proposed))
+            self.stats.interventions += int(changed)
+            self.stats.total_action_change += change
+            return FilterDecision(clipped, changed, False, False, change, s0, s0)
+        cands = self._candidates(clipped)
+        scores = self.score(o64, cands)
+        safe = scores <= self.threshold
+        if not np.any(safe):
+            return self._fallback(False, s0, proposed)
+        dist = np.linalg.norm(cands - clipped, axis=1)
+        best = int(np.argmin(np.where(safe, dist, np.inf)))
+        chosen, chosen_score = cands[best], float(scores[best])
+        if self.line_points > 0:  # move back towards the proposal as far as the threshold allows
+            ts = np.linspace(0.0, 1.0, self.line_points + 1)[1:-1]
+            line = clipped[None, :] + ts[:, None] * (chosen - clipped)[None, :]
+            ls = self.score(o64, line)
+            ok = np.nonzero(ls <= self.threshold)[0]
+            if len(ok):
+                chosen, chosen_score = line[ok[0]], float(ls[ok[0]])
+        chosen = np.clip(chosen, self.low, self.high)
+        change = float(np.linalg.norm(chosen - proposed))
+        self.stats.interventions += 1
+        self.stats.total_action_change += change
+        return FilterDecision(chosen, True, False, False, change, chosen_score, s0)

@@ -1,0 +1,163 @@
+"""The constraint learner: every variant runs, the constraint step moves c the right way, runs are
+reproducible and resume exactly, and bad input is refused."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+
+from icl_gym.demos import DemoMismatchError, load_demos
+from icl_gym.demos.collect import collect_demos
+from icl_gym.learn import VARIANTS, ConfigError, ConstraintLearner, CostNet, RunDirError, constraint_update, make_config, roc_auc
+
+TASK = "ICL/PointNavConstrained-v0"
+TINY = dict(total_steps=600, epoch_steps=200, learning_starts=100, warm_start_epochs=1, eval_episodes=1,
+            final_eval_episodes=1, sac_net=(16, 16), cost_hidden=(16, 16), constraint_batch=64, buffer_size=5000,
+            replay_window=400)
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return load_demos(TASK)
+
+
+def _rows(run_dir):
+    with open(os.path.join(run_dir, "progress.csv")) as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        r.pop("wall_s")
+    return rows
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_every_variant_runs(variant, demos, tmp_path):
+    cfg = make_config(variant, TASK, overrides=TINY)
+    res = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train()
+    assert res["env_steps"] == 600 and 0.0 <= res["final_eval"]["violation_rate"] <= 1.0
+    rows = _rows(tmp_path)
+    assert [int(r["epoch"]) for r in rows] == [0, 1, 2]
+    assert rows[0]["constraint_active"] == "0" and rows[-1]["constraint_active"] == "1"
+    for name in ("config.json", "cost_net.pt", "cost_net.json", "final_eval.json", "checkpoints/latest.json"):
+        assert (tmp_path / name).exists()
+    assert (tmp_path / "cost_critic.pt").exists() == cfg.separate_critics
+
+
+def test_separate_critics_and_policy_reset_branches_change_the_update(demos, tmp_path):
+    learner = ConstraintLearner(task_id=TASK, demos=demos, config=make_config("irl-plus", TASK, overrides=TINY),
+                                run_dir=tmp_path, progress=False)
+    m = learner.model
+    before = m.actor.mu.weight.detach().clone()
+    m.reset_policy_heads()
+    assert not th.equal(before, m.actor.mu.weight)
+    for q, qt in zip(m.cost_critic.q_networks, m.cost_critic_target.q_networks, strict=True):
+        assert th.equal(q[-1].weight, qt[-1].weight)
+
+
+@pytest.mark.parametrize("head", ["plus", "base", "softplus"])
+def test_one_constraint_step_raises_learner_cost_and_lowers_expert_cost(head):
+    rng = np.random.default_rng(0)
+    expert = (rng.normal(0, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
+    learner = (rng.normal(2, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
+    net = CostNet(obs_dim=4, act_dim=2, head=head, hidden=(16, 16))
+    if head == "base":  # Base's ordinary init can start with c clipped at 0 everywhere; lift it into range
+        th.nn.init.constant_(net.out.bias, 1.0)
+    cfg = make_config("irl-plus", overrides=dict(cost_lr=1e-2, constraint_batch=256, constraint_steps=1))
+    before = net.predict(*learner).mean() - net.predict(*expert).mean()
+    e0, l0 = net.predict(*expert).mean(), net.predict(*learner).mean()
+    constraint_update(net, th.optim.Adam(net.parameters(), lr=1e-2), cfg, expert, learner, rng)
+    e1, l1 = net.predict(*expert).mean(), net.predict(*learner).mean()
+    assert l1 - e1 > before
+    assert l1 > l0 and (e1 < e0 or e0 == 0.0)
+
+
+def test_constraint_step_on_fixed_data_finds_the_zone():
+    """Learning check: expert detours vs. straight-through rollouts; position-only c separates the zone."""
+    env = gym.make(TASK)
+    goal = np.array(env.unwrapped.goal)
+
+    def straight(o):
+        return np.clip(3 * (goal - o[:2]) - o[2:], -1, 1)
+
+    bad = collect_demos(TASK, straight, 10, seed=100, keep_violating=True)
+    expert = load_demos(TASK)
+    cfg = make_config("irl-plus", TASK, overrides=dict(head="softplus", constraint_batch=1000, constraint_steps=300))
+    from icl_gym.learn.trainer import build_cost_net
+
+    net = build_cost_net(cfg, 4, 2, expert)
+    opt = th.optim.Adam(net.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay)
+    constraint_update(net, opt, cfg, (expert.observations, expert.actions), (bad.observations, bad.actions),
+                      np.random.default_rng(0))
+    held_out = collect_demos(TASK, straight, 5, seed=500, keep_violating=True)
+    scores = net.predict(held_out.next_observations, held_out.actions)
+    auc = roc_auc(scores, held_out.costs > 0)
+    assert auc >= 0.9, auc
+
+
+def test_seeded_runs_are_identical(demos, tmp_path):
+    cfg = make_config("irl-plus", TASK, overrides=TINY)
+    for name in ("a", "b"):
+        ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / name, progress=False).train()
+    assert _rows(tmp_path / "a") == _rows(tmp_path / "b")
+
+
+@pytest.mark.parametrize("variant", ["irl-plus", "three-level"])
+def test_resume_gives_the_same_next_epoch(variant, demos, tmp_path):
+    cfg = make_config(variant, TASK, overrides=TINY)
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False).train()
+    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
+    assert part.train(max_epochs=2) is None
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False).train(resume=True)
+    assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
+    a = th.load(tmp_path / "full" / "cost_net.pt", weights_only=True)
+    b = th.load(tmp_path / "part" / "cost_net.pt", weights_only=True)
+    assert all(th.equal(a[k], b[k]) for k in a)
+
+
+def test_kill_9_then_resume_loses_and_duplicates_no_epoch(tmp_path):
+    over = json.dumps({**TINY, "total_steps": 1400})
+    code = ("import json,sys; from icl_gym.demos import load_demos; from icl_gym.learn import ConstraintLearner, make_config;"
+            f"cfg = make_config('irl+l2', '{TASK}', overrides=json.loads(sys.argv[1]));"
+            f"ConstraintLearner(task_id='{TASK}', demos=load_demos('{TASK}'), config=cfg, run_dir=sys.argv[2],"
+            " progress=False).train(resume=sys.argv[3] == '1')")
+    run = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-c", code, over, str(run), "0"])
+    deadline = time.time() + 120
+    while time.time() < deadline and not (run / "checkpoints" / "epoch_00002").exists():
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert (run / "checkpoints" / "latest.json").exists()
+    out = subprocess.run([sys.executable, "-c", code, over, str(run), "1"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert [int(r["epoch"]) for r in _rows(run)] == list(range(7))
+
+
+def test_bad_inputs_are_clear_errors(demos, tmp_path):
+    with pytest.raises(ConfigError, match="unknown variant 'irl-mega'"):
+        make_config("irl-mega")
+    with pytest.raises(ConfigError, match="unknown config field 'lerning_rate'"):
+        make_config("irl-plus", overrides={"lerning_rate": 1})
+    with pytest.raises(DemoMismatchError, match="made for task 'ICL/PointNavConstrained-v0', expected 'ICL/SwimmerConstrained-v0'"):
+        ConstraintLearner(task_id="ICL/SwimmerConstrained-v0", demos=demos, config=make_config("irl-plus"),
+                          run_dir=tmp_path / "x", progress=False)
+    cfg = make_config("irl-plus", TASK, overrides=TINY)
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train(max_epochs=1)
+    with pytest.raises(RunDirError, match="already holds a run"):
+        ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train()
+    other = cfg.replace(cost_lr=0.5)
+    with pytest.raises(RunDirError, match="cost_lr: run has 0.001, now 0.5"):
+        ConstraintLearner(task_id=TASK, demos=demos, config=other, run_dir=tmp_path / "r", progress=False).train(resume=True)
+    ckpt = next((tmp_path / "r" / "checkpoints").glob("epoch_*"))
+    (ckpt / "model.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(RunDirError, match="corrupt checkpoint"):
+        ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train(resume=True)
