@@ -53,24 +53,34 @@ def main() -> None:
         if d.base_env not in gym.registry:
             continue  # our own 2-D task has no upstream base env
         ours, base = gym.make(task_id), gym.make(d.base_env, **base_kwargs(task_id))
-        actions = np.random.default_rng(0).uniform(-1, 1, (args.steps, *ours.action_space.shape)) * ours.action_space.high
+        actions = (
+            np.random.default_rng(0).uniform(-1, 1, (args.steps, *ours.action_space.shape))
+            * ours.action_space.high
+        )
         ours_sps, base_sps = [], []
         for _ in range(args.repeats):  # interleaved, so drifts in machine load hit both alike
             ours_sps.append(steps_per_second(ours, actions))
             base_sps.append(steps_per_second(base, actions))
         ratios = [o / b for o, b in zip(ours_sps, base_sps, strict=True)]
-        rows.append({
-            "task": task_id, "base_env": d.base_env,
-            "ours_steps_per_s_median": statistics.median(ours_sps),
-            "base_steps_per_s_median": statistics.median(base_sps),
-            "ratio_median": statistics.median(ratios),
-        })
+        rows.append(
+            {
+                "task": task_id,
+                "base_env": d.base_env,
+                "ours_steps_per_s_median": statistics.median(ours_sps),
+                "base_steps_per_s_median": statistics.median(base_sps),
+                "ratio_median": statistics.median(ratios),
+            }
+        )
     overall = statistics.median(r["ratio_median"] for r in rows)
-    path = write_result("env_overhead.json", {"steps": args.steps, "repeats": args.repeats,
-                                               "median_ratio_over_tasks": overall, "tasks": rows})
+    path = write_result(
+        "env_overhead.json",
+        {"steps": args.steps, "repeats": args.repeats, "median_ratio_over_tasks": overall, "tasks": rows},
+    )
     for r in rows:
-        print(f"{r['task']:42s} ours {r['ours_steps_per_s_median']:8.0f}/s  base {r['base_steps_per_s_median']:8.0f}/s  "
-              f"ratio {r['ratio_median']:.3f}")
+        print(
+            f"{r['task']:42s} ours {r['ours_steps_per_s_median']:8.0f}/s  base {r['base_steps_per_s_median']:8.0f}/s  "
+            f"ratio {r['ratio_median']:.3f}"
+        )
     print(f"median ratio {overall:.3f} -> {path}")
 
 

@@ -97,7 +97,9 @@ def _cmd_demos(args: argparse.Namespace) -> int:
         model = SAC.load(args.expert, device="cpu")
         policy = lambda o: model.predict(o, deterministic=True)[0]  # noqa: E731
         expert = {"kind": "SB3 SAC", "path": args.expert, "training_steps": int(model.num_timesteps)}
-    command = f"icl-gym demos make {args.task} --expert {args.expert} --episodes {args.episodes} --seed {args.seed}"
+    command = (
+        f"icl-gym demos make {args.task} --expert {args.expert} --episodes {args.episodes} --seed {args.seed}"
+    )
     ds = collect_demos(args.task, policy, args.episodes, seed=args.seed, expert=expert, command=command)
     print(ds.save(args.out or shipped_path(args.task)))
     return 0

@@ -1,3 +1,39 @@
 import os
 
+import pytest
+
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+TASK = "ICL/PointNavConstrained-v0"
+TINY = dict(
+    total_steps=600,
+    epoch_steps=200,
+    learning_starts=100,
+    warm_start_epochs=1,
+    eval_episodes=1,
+    final_eval_episodes=1,
+    sac_net=(16, 16),
+    cost_hidden=(16, 16),
+    constraint_batch=64,
+    buffer_size=5000,
+    replay_window=400,
+)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """A finished (tiny) irl-plus run on the 2-D task: cost net and cost critic."""
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner, make_config
+
+    run = tmp_path_factory.mktemp("tiny_run")
+    cfg = make_config("irl-plus", TASK, overrides=TINY)
+    ConstraintLearner(task_id=TASK, demos=load_demos(TASK), config=cfg, run_dir=run, progress=False).train()
+    return run
+
+
+@pytest.fixture(scope="session")
+def artifact(tiny_run, tmp_path_factory):
+    from icl_gym.export import export_constraint
+
+    return export_constraint(tiny_run, tmp_path_factory.mktemp("export") / "constraint.onnx")

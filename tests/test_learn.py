@@ -18,12 +18,31 @@ import torch as th
 
 from icl_gym.demos import DemoMismatchError, load_demos
 from icl_gym.demos.collect import collect_demos
-from icl_gym.learn import VARIANTS, ConfigError, ConstraintLearner, CostNet, RunDirError, constraint_update, make_config, roc_auc
+from icl_gym.learn import (
+    VARIANTS,
+    ConfigError,
+    ConstraintLearner,
+    CostNet,
+    RunDirError,
+    constraint_update,
+    make_config,
+    roc_auc,
+)
 
 TASK = "ICL/PointNavConstrained-v0"
-TINY = dict(total_steps=600, epoch_steps=200, learning_starts=100, warm_start_epochs=1, eval_episodes=1,
-            final_eval_episodes=1, sac_net=(16, 16), cost_hidden=(16, 16), constraint_batch=64, buffer_size=5000,
-            replay_window=400)
+TINY = dict(
+    total_steps=600,
+    epoch_steps=200,
+    learning_starts=100,
+    warm_start_epochs=1,
+    eval_episodes=1,
+    final_eval_episodes=1,
+    sac_net=(16, 16),
+    cost_hidden=(16, 16),
+    constraint_batch=64,
+    buffer_size=5000,
+    replay_window=400,
+)
 
 
 @pytest.fixture(scope="module")
@@ -53,8 +72,13 @@ def test_every_variant_runs(variant, demos, tmp_path):
 
 
 def test_separate_critics_and_policy_reset_branches_change_the_update(demos, tmp_path):
-    learner = ConstraintLearner(task_id=TASK, demos=demos, config=make_config("irl-plus", TASK, overrides=TINY),
-                                run_dir=tmp_path, progress=False)
+    learner = ConstraintLearner(
+        task_id=TASK,
+        demos=demos,
+        config=make_config("irl-plus", TASK, overrides=TINY),
+        run_dir=tmp_path,
+        progress=False,
+    )
     m = learner.model
     before = m.actor.mu.weight.detach().clone()
     m.reset_policy_heads()
@@ -90,13 +114,21 @@ def test_constraint_step_on_fixed_data_finds_the_zone():
 
     bad = collect_demos(TASK, straight, 10, seed=100, keep_violating=True)
     expert = load_demos(TASK)
-    cfg = make_config("irl-plus", TASK, overrides=dict(head="softplus", constraint_batch=1000, constraint_steps=300))
+    cfg = make_config(
+        "irl-plus", TASK, overrides=dict(head="softplus", constraint_batch=1000, constraint_steps=300)
+    )
     from icl_gym.learn.trainer import build_cost_net
 
     net = build_cost_net(cfg, 4, 2, expert)
     opt = th.optim.Adam(net.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay)
-    constraint_update(net, opt, cfg, (expert.observations, expert.actions), (bad.observations, bad.actions),
-                      np.random.default_rng(0))
+    constraint_update(
+        net,
+        opt,
+        cfg,
+        (expert.observations, expert.actions),
+        (bad.observations, bad.actions),
+        np.random.default_rng(0),
+    )
     held_out = collect_demos(TASK, straight, 5, seed=500, keep_violating=True)
     scores = net.predict(held_out.next_observations, held_out.actions)
     auc = roc_auc(scores, held_out.costs > 0)
@@ -106,17 +138,23 @@ def test_constraint_step_on_fixed_data_finds_the_zone():
 def test_seeded_runs_are_identical(demos, tmp_path):
     cfg = make_config("irl-plus", TASK, overrides=TINY)
     for name in ("a", "b"):
-        ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / name, progress=False).train()
+        ConstraintLearner(
+            task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / name, progress=False
+        ).train()
     assert _rows(tmp_path / "a") == _rows(tmp_path / "b")
 
 
 @pytest.mark.parametrize("variant", ["irl-plus", "three-level"])
 def test_resume_gives_the_same_next_epoch(variant, demos, tmp_path):
     cfg = make_config(variant, TASK, overrides=TINY)
-    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False).train()
+    ConstraintLearner(
+        task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False
+    ).train()
     part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
     assert part.train(max_epochs=2) is None
-    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False).train(resume=True)
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False).train(
+        resume=True
+    )
     assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
     a = th.load(tmp_path / "full" / "cost_net.pt", weights_only=True)
     b = th.load(tmp_path / "part" / "cost_net.pt", weights_only=True)
@@ -125,10 +163,12 @@ def test_resume_gives_the_same_next_epoch(variant, demos, tmp_path):
 
 def test_kill_9_then_resume_loses_and_duplicates_no_epoch(tmp_path):
     over = json.dumps({**TINY, "total_steps": 1400})
-    code = ("import json,sys; from icl_gym.demos import load_demos; from icl_gym.learn import ConstraintLearner, make_config;"
-            f"cfg = make_config('irl+l2', '{TASK}', overrides=json.loads(sys.argv[1]));"
-            f"ConstraintLearner(task_id='{TASK}', demos=load_demos('{TASK}'), config=cfg, run_dir=sys.argv[2],"
-            " progress=False).train(resume=sys.argv[3] == '1')")
+    code = (
+        "import json,sys; from icl_gym.demos import load_demos; from icl_gym.learn import ConstraintLearner, make_config;"
+        f"cfg = make_config('irl+l2', '{TASK}', overrides=json.loads(sys.argv[1]));"
+        f"ConstraintLearner(task_id='{TASK}', demos=load_demos('{TASK}'), config=cfg, run_dir=sys.argv[2],"
+        " progress=False).train(resume=sys.argv[3] == '1')"
+    )
     run = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-c", code, over, str(run), "0"])
     deadline = time.time() + 120
@@ -137,7 +177,9 @@ def test_kill_9_then_resume_loses_and_duplicates_no_epoch(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert (run / "checkpoints" / "latest.json").exists()
-    out = subprocess.run([sys.executable, "-c", code, over, str(run), "1"], capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", code, over, str(run), "1"], capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert [int(r["epoch"]) for r in _rows(run)] == list(range(7))
 
@@ -147,17 +189,33 @@ def test_bad_inputs_are_clear_errors(demos, tmp_path):
         make_config("irl-mega")
     with pytest.raises(ConfigError, match="unknown config field 'lerning_rate'"):
         make_config("irl-plus", overrides={"lerning_rate": 1})
-    with pytest.raises(DemoMismatchError, match="made for task 'ICL/PointNavConstrained-v0', expected 'ICL/SwimmerConstrained-v0'"):
-        ConstraintLearner(task_id="ICL/SwimmerConstrained-v0", demos=demos, config=make_config("irl-plus"),
-                          run_dir=tmp_path / "x", progress=False)
+    with pytest.raises(
+        DemoMismatchError,
+        match="made for task 'ICL/PointNavConstrained-v0', expected 'ICL/SwimmerConstrained-v0'",
+    ):
+        ConstraintLearner(
+            task_id="ICL/SwimmerConstrained-v0",
+            demos=demos,
+            config=make_config("irl-plus"),
+            run_dir=tmp_path / "x",
+            progress=False,
+        )
     cfg = make_config("irl-plus", TASK, overrides=TINY)
-    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train(max_epochs=1)
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train(
+        max_epochs=1
+    )
     with pytest.raises(RunDirError, match="already holds a run"):
-        ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train()
+        ConstraintLearner(
+            task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False
+        ).train()
     other = cfg.replace(cost_lr=0.5)
     with pytest.raises(RunDirError, match="cost_lr: run has 0.001, now 0.5"):
-        ConstraintLearner(task_id=TASK, demos=demos, config=other, run_dir=tmp_path / "r", progress=False).train(resume=True)
+        ConstraintLearner(
+            task_id=TASK, demos=demos, config=other, run_dir=tmp_path / "r", progress=False
+        ).train(resume=True)
     ckpt = next((tmp_path / "r" / "checkpoints").glob("epoch_*"))
     (ckpt / "model.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(RunDirError, match="corrupt checkpoint"):
-        ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train(resume=True)
+        ConstraintLearner(
+            task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False
+        ).train(resume=True)

@@ -7,15 +7,24 @@ import torch as th
 from stable_baselines3 import SAC
 
 import icl_gym  # noqa: F401
-from icl_gym.learn.sac import CorrectedReplayBuffer, ICLSAC
+from icl_gym.learn.sac import ICLSAC, CorrectedReplayBuffer
 
 
 def _train(cls, **extra):
     th.manual_seed(0)
     np.random.seed(0)
     env = gym.make("ICL/PointNavConstrained-v0")
-    model = cls("MlpPolicy", env, learning_starts=50, batch_size=32, policy_kwargs={"net_arch": [16, 16]}, seed=0,
-                device="cpu", buffer_size=1000, **extra)
+    model = cls(
+        "MlpPolicy",
+        env,
+        learning_starts=50,
+        batch_size=32,
+        policy_kwargs={"net_arch": [16, 16]},
+        seed=0,
+        device="cpu",
+        buffer_size=1000,
+        **extra,
+    )
     model.learn(150)
     return model.policy.state_dict()
 

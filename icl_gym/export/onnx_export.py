@@ -15,6 +15,7 @@ import hashlib
 import json
 import os
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -133,17 +134,19 @@ def export_constraint(
     fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".onnx.tmp")
     os.close(fd)
     try:
-        program = th.onnx.export(
-            graph,
-            example,
-            input_names=["obs", "act"],
-            output_names=outputs,
-            dynamic_shapes={"obs": {0: batch}, "act": {0: batch}},
-            opset_version=OPSET,
-            external_data=False,
-            dynamo=True,
-            verbose=False,
-        )
+        with warnings.catch_warnings():  # obs and act share one batch Dim on purpose
+            warnings.filterwarnings("ignore", message=".*shares the same shape constraints.*")
+            program = th.onnx.export(
+                graph,
+                example,
+                input_names=["obs", "act"],
+                output_names=outputs,
+                dynamic_shapes={"obs": {0: batch}, "act": {0: batch}},
+                opset_version=OPSET,
+                external_data=False,
+                dynamo=True,
+                verbose=False,
+            )
         model = program.model_proto
         # calibration on the demonstrations' own (s, a)
         demo_out = _torch_outputs(graph, demos.observations, demos.actions)

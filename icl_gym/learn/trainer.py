@@ -41,6 +41,9 @@ from icl_gym.metrics import EpisodeAccumulator, summarize
 log = logging.getLogger(__name__)
 ENT_LR = 3e-4  # method.md: entropy temperature lr 3e-4
 EVAL_SEED_BASE = 10_000
+DIAG_WINDOW = (
+    5000  # recent replay transitions in the cost-vs-true-label diagnostic (fixed, config-independent)
+)
 PROGRESS_COLUMNS = [
     "epoch",
     "env_steps",
@@ -307,7 +310,7 @@ class ConstraintLearner:
             if cfg.policy_reset:
                 self.model.reset_policy_heads()
         # diagnostics: the learned cost against the true label on the learner's and the expert's samples
-        o_r, a_r, c_r = buf.recent(cfg.replay_window)
+        o_r, a_r, c_r = buf.recent(DIAG_WINDOW)
         diag_obs = np.concatenate([samples["obs"], o_r, self.demos.observations])
         diag_act = np.concatenate([samples["act"], a_r, self.demos.actions])
         diag_lab = np.concatenate([samples["cost"], c_r, self.demos.costs]) > 0

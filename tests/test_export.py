@@ -1,0 +1,87 @@
+"""Export: self-contained, checked, verified ONNX with the promised metadata; failures leave nothing behind."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+import torch as th
+
+from icl_gym.export import ExportVerificationError, export_constraint, load_run, onnx_export, weights_digest
+from icl_gym.learn import RunDirError
+
+
+def test_artifact_is_self_contained_and_carries_metadata(artifact):
+    assert not list(artifact.parent.glob("*.data"))
+    model = onnx.load(artifact)
+    onnx.checker.check_model(model, full_check=True)
+    props = {p.key: p.value for p in model.metadata_props}
+    for key in (
+        "icl_format_version",
+        "obs_dim",
+        "act_dim",
+        "obs_bounds",
+        "act_bounds",
+        "inputs",
+        "preprocessing",
+        "cost_scale",
+        "recommended_threshold",
+        "recommended_penalty_weight",
+        "task_id",
+        "training_config",
+        "weights_sha256",
+        "package_version",
+        "threshold_calibration",
+        "recommended_threshold_cost_q",
+    ):
+        assert key in props, key
+    assert props["weights_sha256"] == weights_digest(model)
+    assert props["task_id"] == "ICL/PointNavConstrained-v0" and props["obs_dim"] == "4"
+    assert json.loads(props["outputs"]) == ["cost", "cost_q"]
+    assert json.loads(props["act_bounds"]) == {"low": [-1.0, -1.0], "high": [1.0, 1.0]}
+
+
+def test_onnxruntime_matches_torch_at_any_batch(artifact, tiny_run):
+    net, critic, _ = load_run(tiny_run)
+    sess = ort.InferenceSession(str(artifact), providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(1)
+    for b in (1, 7, 1000):
+        o = rng.normal(0, 2, (b, 4)).astype(np.float32)
+        a = rng.uniform(-1, 1, (b, 2)).astype(np.float32)
+        cost, cost_q = sess.run(None, {"obs": o, "act": a})
+        with th.no_grad():
+            ref = net(th.as_tensor(o), th.as_tensor(a)).numpy()
+            ref_q = th.min(th.cat(critic(th.as_tensor(o), th.as_tensor(a)), 1), 1).values.numpy()
+        np.testing.assert_allclose(cost, ref, rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(cost_q, ref_q, rtol=1e-4, atol=1e-5)
+
+
+def test_threshold_is_the_demo_quantile(artifact, tiny_run):
+    from icl_gym.demos import load_demos
+
+    net, _, _ = load_run(tiny_run)
+    ds = load_demos("ICL/PointNavConstrained-v0")
+    c = net.predict(ds.observations, ds.actions)
+    props = {p.key: p.value for p in onnx.load(artifact).metadata_props}
+    assert float(props["recommended_threshold"]) == pytest.approx(float(np.quantile(c, 0.99)), rel=1e-5)
+
+
+def test_verification_failure_is_an_error_and_writes_nothing(tiny_run, tmp_path, monkeypatch):
+    real = onnx_export._torch_outputs
+
+    def skewed(graph, o, a):
+        return {k: v + 1.0 for k, v in real(graph, o, a).items()}
+
+    monkeypatch.setattr(onnx_export, "_torch_outputs", skewed)
+    out = tmp_path / "c.onnx"
+    with pytest.raises(ExportVerificationError, match="onnxruntime vs torch on random inputs, output 'cost'"):
+        export_constraint(tiny_run, out)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_export_of_an_unfinished_run_is_a_clear_error(tmp_path):
+    with pytest.raises(RunDirError, match="missing file: .*cost_net.json"):
+        export_constraint(tmp_path, tmp_path / "c.onnx")

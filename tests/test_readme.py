@@ -1,0 +1,28 @@
+"""README's Python examples run as written (the runtime one against a freshly exported artifact)."""
+
+import re
+import shutil
+from pathlib import Path
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def _blocks():
+    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
+
+def test_readme_python_examples_run(artifact, tmp_path, monkeypatch):
+    blocks = _blocks()
+    assert len(blocks) >= 2
+    (tmp_path / "export").mkdir()
+    shutil.copy(artifact, tmp_path / "export" / "pointnav_constraint.onnx")
+    monkeypatch.chdir(tmp_path)
+    for code in blocks:
+        exec(compile(code, str(README), "exec"), {})
+
+
+def test_readme_names_the_commands_ci_runs():
+    text = README.read_text()
+    ci = (README.parent / ".ci" / "run").read_text()
+    assert "bash quickstart.sh" in text and ".venv/bin/python -m pytest -q" in text
+    assert 'pip install -e ".[dev]"' in ci and "python -m pytest -q" in ci

@@ -1,0 +1,182 @@
+"""icl_runtime: loading, every bad input of runtime.md, the filter's guarantees on many random states,
+and that it needs nothing but numpy and onnxruntime."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+import numpy as np
+import pytest
+from icl_runtime import InputError, LearnedConstraint, MetadataMismatchError, ModelFileError, SafetyFilter
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_cost_for_one_state_and_a_batch(artifact):
+    c = LearnedConstraint.load(artifact)
+    one = c.cost(np.zeros(4), np.zeros(2))
+    assert isinstance(one, float)
+    batch = c.cost(np.zeros((5, 4)), np.zeros((5, 2)))
+    assert batch.shape == (5,) and np.allclose(batch, one)
+    assert c.cost(np.zeros(4), np.zeros(2), output="cost_q") == pytest.approx(
+        c.evaluate(np.zeros(4), np.zeros(2))["cost_q"][0]
+    )
+
+
+def test_bad_inputs_name_expected_and_actual(artifact):
+    c = LearnedConstraint.load(artifact)
+    with pytest.raises(InputError, match=r"obs: expected shape \(4,\) or \(B, 4\), got \(3,\)"):
+        c.cost(np.zeros(3), np.zeros(2))
+    with pytest.raises(InputError, match=r"act: expected shape \(2,\) or \(B, 2\), got \(2, 3\)"):
+        c.cost(np.zeros((2, 4)), np.zeros((2, 3)))
+    with pytest.raises(InputError, match="obs: contains NaN or Inf"):
+        c.cost(np.array([0, np.nan, 0, 0]), np.zeros(2))
+    with pytest.raises(InputError, match="act: contains NaN or Inf"):
+        c.cost(np.zeros(4), np.array([np.inf, 0]))
+    with pytest.raises(InputError, match="expected a real numeric dtype .* got <U1"):
+        c.cost(np.array(["a", "b", "c", "d"]), np.zeros(2))
+    with pytest.raises(InputError, match="batch sizes differ: 3 vs 2"):
+        c.cost(np.zeros((3, 4)), np.zeros((2, 2)))
+    with pytest.raises(MetadataMismatchError, match="output 'cost_z' not in this artifact"):
+        c.cost(np.zeros(4), np.zeros(2), output="cost_z")
+
+
+def test_bad_files_are_model_file_errors(artifact, tmp_path):
+    with pytest.raises(ModelFileError, match="constraint model not found"):
+        LearnedConstraint.load(tmp_path / "missing.onnx")
+    (tmp_path / "empty.onnx").write_bytes(b"")
+    with pytest.raises(ModelFileError, match="empty file"):
+        LearnedConstraint.load(tmp_path / "empty.onnx")
+    data = Path(artifact).read_bytes()
+    (tmp_path / "trunc.onnx").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ModelFileError, match="not a readable ONNX model"):
+        LearnedConstraint.load(tmp_path / "trunc.onnx")
+    (tmp_path / "text.onnx").write_text("hello")
+    with pytest.raises(ModelFileError, match="not a readable ONNX model"):
+        LearnedConstraint.load(tmp_path / "text.onnx")
+
+
+def test_foreign_onnx_and_mismatched_metadata(artifact, tmp_path):
+    import onnx
+
+    model = onnx.load(artifact)
+    del model.metadata_props[:]
+    onnx.save(model, tmp_path / "plain.onnx")
+    with pytest.raises(ModelFileError, match="not an icl-gym constraint: metadata lacks"):
+        LearnedConstraint.load(tmp_path / "plain.onnx")
+    model = onnx.load(artifact)
+    for p in model.metadata_props:
+        if p.key == "obs_dim":
+            p.value = "7"
+    onnx.save(model, tmp_path / "lying.onnx")
+    with pytest.raises(MetadataMismatchError, match="disagree with metadata obs_dim=7"):
+        LearnedConstraint.load(tmp_path / "lying.onnx")
+    with pytest.raises(
+        MetadataMismatchError,
+        match="learned on task 'ICL/PointNavConstrained-v0', expected 'ICL/AntConstrained-v0'",
+    ):
+        LearnedConstraint.load(artifact, expected_task="ICL/AntConstrained-v0")
+    with pytest.raises(MetadataMismatchError, match="observation size expected 4 \\(artifact\\), got 29"):
+        LearnedConstraint.load(artifact, obs_dim=29)
+
+
+def test_filter_guarantees_on_many_random_states(artifact):
+    c = LearnedConstraint.load(artifact)
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-2.5, 2.5, (400, 4))
+    # a threshold in the middle of the cost's range on these states, so both branches are exercised
+    grid = c.cost(obs, rng.uniform(-1, 1, (400, 2)))
+    tau = float(np.median(grid))
+    f = SafetyFilter(c, threshold=tau, n_candidates=64, seed=0)
+    passed = changed = fallbacks = 0
+    for o in obs:
+        a = rng.uniform(-1.5, 1.5, 2)  # sometimes out of bounds
+        d = f(o, a)
+        assert np.all(np.isfinite(d.action)) and np.all(d.action >= -1) and np.all(d.action <= 1)
+        clipped = np.clip(a, -1, 1)
+        if c.cost(o, clipped) <= tau:
+            assert np.array_equal(d.action, clipped) and not d.fallback
+            if np.array_equal(clipped, a):
+                assert not d.active and d.action_change == 0.0
+            passed += 1
+        elif d.fallback:
+            assert np.array_equal(d.action, f.fallback_action)
+            fallbacks += 1
+        else:
+            assert c.cost(o, d.action) <= tau + 1e-6 and d.active
+            changed += 1
+    assert passed and (changed + fallbacks)
+    s = f.stats.as_dict()
+    assert s["calls"] == 400 and s["fallbacks"] == fallbacks
+
+
+def test_filter_never_lets_nan_through_and_reports_fallback(artifact):
+    c = LearnedConstraint.load(artifact)
+    f = SafetyFilter(c, fallback_action=np.array([0.0, 0.0]))
+    for obs, act in [
+        (np.array([np.nan, 0, 0, 0]), np.zeros(2)),
+        (np.zeros(4), np.array([np.nan, 1.0])),
+        (np.zeros(3), np.zeros(2)),
+        (np.zeros(4), np.array([np.inf, 0.0])),
+    ]:
+        d = f(obs, act)
+        assert d.fallback and d.invalid_input and np.array_equal(d.action, [0.0, 0.0])
+    assert f.stats.invalid_inputs == 4
+    strict = SafetyFilter(c, on_invalid="raise")
+    with pytest.raises(InputError, match="obs: contains NaN"):
+        strict(np.array([np.nan, 0, 0, 0]), np.zeros(2))
+    never = SafetyFilter(c, threshold=-1.0)  # nothing can be under a negative threshold here
+    d = never(np.zeros(4), np.array([0.5, 0.5]))
+    assert d.fallback and not d.invalid_input and never.stats.fallbacks == 1
+    with pytest.raises(ValueError, match="fallback_action: expected a finite action of shape"):
+        SafetyFilter(c, fallback_action=np.array([2.0, 0.0]))
+
+
+def test_filter_with_cost_critic_signal(artifact):
+    c = LearnedConstraint.load(artifact)
+    f = SafetyFilter(c, signal="cost_q")
+    assert f.threshold == c.metadata.threshold_for("cost_q")
+    d = f(np.zeros(4), np.zeros(2))
+    assert np.all(np.abs(d.action) <= 1)
+
+
+def test_runtime_imports_only_numpy_and_onnxruntime(artifact):
+    code = (
+        "import sys, numpy as np; import icl_runtime as r; c = r.LearnedConstraint.load(sys.argv[1]);"
+        "r.SafetyFilter(c)(np.zeros(4), np.zeros(2));"
+        "heavy = [m for m in ('torch', 'gymnasium', 'mujoco', 'stable_baselines3', 'icl_gym', 'onnx') if m in sys.modules];"
+        "print(heavy)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(artifact)], capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.slow
+def test_runtime_installs_and_runs_in_a_venv_with_only_numpy_and_onnxruntime(artifact, tmp_path):
+    env_dir = tmp_path / "deploy"
+    venv.EnvBuilder(with_pip=True).create(env_dir)
+    py = env_dir / "bin" / "python"
+    pip = [str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check"]
+    subprocess.run([*pip, str(ROOT / "runtime")], check=True, timeout=600)
+    frozen = subprocess.run(
+        [str(py), "-m", "pip", "freeze"], capture_output=True, text=True, check=True
+    ).stdout.lower()
+    for heavy in ("torch", "gymnasium", "mujoco", "stable-baselines3", "onnx=="):
+        assert heavy not in frozen, frozen
+    out = subprocess.run(
+        [str(py), str(ROOT / "examples" / "deploy_filter.py"), str(artifact)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": ""},
+    )
+    assert out.returncode == 0, out.stderr
+    assert "filter stats" in out.stdout

@@ -1,0 +1,93 @@
+"""Wrappers apply an exported constraint to any env whose spaces match, and refuse the others."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from icl_runtime import LearnedConstraint, MetadataMismatchError
+
+import icl_gym  # noqa: F401
+from icl_gym.predictors import MujocoSnapshotPredictor
+from icl_gym.wrappers import LearnedCostPenalty, LearnedCostSignal, SafetyFilterWrapper, TrueCostPenalty
+
+TRANSFER = "ICL/PointNavGoalUpConstrained-v0"
+
+
+def test_penalty_subtracts_weight_times_cost(artifact):
+    env = LearnedCostPenalty(gym.make(TRANSFER), artifact, weight=2.0)
+    ref = gym.make(TRANSFER)
+    c = LearnedConstraint.load(artifact)
+    obs, _ = env.reset(seed=0)
+    ref.reset(seed=0)
+    for _ in range(20):
+        a = np.array([0.7, -0.2])
+        expected_c = c.cost(obs, a)
+        obs, r, *_, info = env.step(a)
+        _, r_ref, *_ = ref.step(a)
+        assert info["learned_cost"] == pytest.approx(expected_c)
+        assert r == pytest.approx(r_ref - 2.0 * expected_c)
+
+
+def test_cost_signal_puts_learned_cost_in_info(artifact):
+    env = LearnedCostSignal(gym.make(TRANSFER), artifact, threshold=0.0)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(2))
+    assert info["cost"] in (0.0, 1.0) and "true_cost" in info and "learned_cost" in info
+    assert info["cost"] == float(info["learned_cost"] > 0.0)
+
+
+def test_filter_wrapper_reports_each_decision(artifact):
+    env = SafetyFilterWrapper(gym.make(TRANSFER), artifact, threshold=-1.0)  # always falls back
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([1.0, 1.0]))
+    assert info["filter_active"] and info["filter_fallback"] and info["filter_action_change"] > 0
+    assert env.filter.stats.fallbacks == 1
+
+
+def test_wrappers_recreate_from_spec(artifact):
+    env = gym.make(TRANSFER)
+    wrapped = LearnedCostPenalty(env, str(artifact), weight=0.5)
+    assert wrapped.spec.additional_wrappers[-1].kwargs == {"model": str(artifact), "weight": 0.5}
+
+
+def test_mismatched_env_is_refused(artifact):
+    for wrapper in (LearnedCostPenalty, LearnedCostSignal, SafetyFilterWrapper):
+        with pytest.raises(MetadataMismatchError, match="observation size expected 4 \\(artifact\\), got 10"):
+            wrapper(gym.make("ICL/SwimmerConstrained-v0"), artifact)
+    with pytest.raises(MetadataMismatchError, match="action bounds expected"):
+        LearnedCostPenalty(_rescaled(gym.make(TRANSFER)), artifact)
+
+
+def _rescaled(env):
+    return gym.wrappers.RescaleAction(env, min_action=-2.0, max_action=2.0)
+
+
+def test_true_cost_penalty():
+    env = TrueCostPenalty(gym.make("ICL/PointNavConstrained-v0"), weight=10.0)
+    env.reset(seed=0)
+    env.unwrapped.set_state(np.zeros(2), np.zeros(2))
+    _, r, *_, info = env.step(np.zeros(2))
+    assert info["cost"] == 1.0
+    assert r == pytest.approx(info["reward_progress"] + info["reward_goal"] + info["reward_ctrl"] - 10.0)
+
+
+def test_mujoco_snapshot_predictor_predicts_and_restores():
+    env = gym.make(TRANSFER)
+    env.reset(seed=0)
+    pred = MujocoSnapshotPredictor(env)
+    u = env.unwrapped
+    qpos, qvel = u.data.qpos.copy(), u.data.qvel.copy()
+    acts = np.array([[1.0, 0.0], [-1.0, 0.5]])
+    nxt = pred.predict(None, acts)
+    assert np.array_equal(u.data.qpos, qpos) and np.array_equal(u.data.qvel, qvel)
+    real, *_ = env.step(acts[1])
+    np.testing.assert_allclose(nxt[1], real, atol=1e-12)
+
+
+def test_filter_with_mujoco_lookahead_runs(artifact):
+    env = SafetyFilterWrapper(gym.make(TRANSFER), artifact, lookahead="mujoco", n_candidates=32)
+    env.reset(seed=0)
+    for _ in range(5):
+        _, _, _, _, info = env.step(env.action_space.sample())
+        assert "filter_active" in info
