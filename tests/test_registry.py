@@ -69,3 +69,9 @@ def test_transfer_must_name_a_known_task(tmp_path):
     _write(tmp_path, text + '\n[transfer]\nof = "ICL/Nope-v0"\nkind = "reward"\n')
     with pytest.raises(RegistryError, match="'transfer.of' names an unknown task 'ICL/Nope-v0'"):
         load_definitions(tmp_path)
+
+
+def test_docs_tasks_md_is_current():
+    from icl_gym.tasks.docs import render
+
+    assert (Path(__file__).resolve().parent.parent / "docs" / "tasks.md").read_text() == render()

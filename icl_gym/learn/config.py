@@ -53,6 +53,8 @@ class LearnerConfig:
     """Adam weight decay of the constraint network."""
     l2_coef: float = 0.1
     """beta in loss = E_expert[c] - E_learner[c] + beta E_expert[c^2] (0 for Base)."""
+    l2_learner_coef: float = 0.0
+    """Also beta_l E_learner[c^2] (our switch): bounds c at (p_l - p_e) / (2 beta (p_e + p_l)) per state."""
     constraint_batch: int = 5000
     """Expert and learner samples per constraint step (expert sampled with replacement)."""
     constraint_steps: int = 1
@@ -67,8 +69,10 @@ class LearnerConfig:
     """Environment steps per epoch (one constraint update and one evaluation per epoch)."""
     total_steps: int = 5_000_000
     """Environment steps of the whole run."""
+    warm_start: bool = True
+    """Start with plain SAC on the true reward (lambda = 0, c frozen) for warm_start_epochs."""
     warm_start_epochs: int = 49
-    """Epochs of plain SAC on the true reward (lambda = 0, c frozen) before constraint learning starts."""
+    """Length of the warm start in epochs (a per-task budget; only used when warm_start is on)."""
     penalty_weight: float = 1.0
     """lambda in r - lambda c (fixed; the three-level baseline learns it instead)."""
     separate_critics: bool = True
@@ -144,27 +148,26 @@ VARIANTS: dict[str, dict[str, Any]] = {
         reward_norm=True,
         separate_critics=False,
         policy_reset=False,
-        warm_start_epochs=0,
+        warm_start=False,
     ),
-    "irl+l2": dict(head="plus", l2_coef=0.1, separate_critics=False, policy_reset=False, warm_start_epochs=0),
-    "irl+l2+pr": dict(
-        head="plus", l2_coef=0.1, separate_critics=False, policy_reset=True, warm_start_epochs=49
-    ),
-    "irl+l2+sc": dict(
-        head="plus", l2_coef=0.1, separate_critics=True, policy_reset=False, warm_start_epochs=49
-    ),
-    "irl-plus": dict(
-        head="plus", l2_coef=0.1, separate_critics=True, policy_reset=True, warm_start_epochs=49
-    ),
-    # This project's stabilised IRL-Plus: a bounded-below head (softplus, c > 0, still unbounded above so the
-    # cone argument holds) and standardised inputs. Measured against irl-plus in benchmarks/learner.py.
-    "irl-plus-softplus": dict(
+    "irl+l2": dict(head="plus", l2_coef=0.1, separate_critics=False, policy_reset=False, warm_start=False),
+    "irl+l2+pr": dict(head="plus", l2_coef=0.1, separate_critics=False, policy_reset=True, warm_start=True),
+    "irl+l2+sc": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=False, warm_start=True),
+    "irl-plus": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=True, warm_start=True),
+    # This project's stabilised IRL-Plus (measured against irl-plus in benchmarks/learner_pointnav.py):
+    # a head bounded below (softplus: c > 0, no bonus inside the zone; unbounded above, so the class stays a
+    # cone), learner samples from all past learner data (a state the learner visited and the expert never
+    # did stays suspect), and an L2 term on both sides, which keeps c bounded for the policy.
+    "icl-stable": dict(
         head="softplus",
         l2_coef=0.1,
+        l2_learner_coef=0.1,
         separate_critics=True,
         policy_reset=True,
-        warm_start_epochs=49,
+        warm_start=True,
         normalize_input=True,
+        learner_samples="replay",
+        replay_window=10**6,
     ),
     "three-level": dict(
         head="feasibility",
@@ -172,7 +175,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
         l2_coef=0.0,
         separate_critics=False,
         policy_reset=False,
-        warm_start_epochs=0,
+        warm_start=False,
     ),
 }
 """The paper's named variants (method.md) and the three-level (MECL-style) baseline."""

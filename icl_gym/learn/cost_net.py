@@ -124,10 +124,16 @@ def build_cost_net(kwargs: dict) -> CostNet:
     return CostNet(**kwargs)
 
 
-def irl_constraint_loss(c_expert: torch.Tensor, c_learner: torch.Tensor, l2_coef: float) -> torch.Tensor:
-    """``E_expert[c] - E_learner[c] + beta E_expert[c^2]`` (Hugessen et al.): minimising it raises c where
-    the learner goes and lowers it where the expert goes."""
-    return c_expert.mean() - c_learner.mean() + l2_coef * (c_expert**2).mean()
+def irl_constraint_loss(
+    c_expert: torch.Tensor, c_learner: torch.Tensor, l2_coef: float, l2_learner_coef: float = 0.0
+) -> torch.Tensor:
+    """``E_expert[c] - E_learner[c] + beta E_expert[c^2] (+ beta_l E_learner[c^2])`` (Hugessen et al.; the
+    learner-side L2 is this project's switch): minimising it raises c where the learner goes and lowers it
+    where the expert goes."""
+    loss = c_expert.mean() - c_learner.mean() + l2_coef * (c_expert**2).mean()
+    if l2_learner_coef:
+        loss = loss + l2_learner_coef * (c_learner**2).mean()
+    return loss
 
 
 def feasibility_loss(net: CostNet, obs_e, act_e, obs_l, act_l) -> torch.Tensor:

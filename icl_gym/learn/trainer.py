@@ -121,7 +121,7 @@ def constraint_update(
         if cfg.three_level:
             loss = feasibility_loss(net, oe, ae, ol, al)
         else:
-            loss = irl_constraint_loss(net(oe, ae), net(ol, al), cfg.l2_coef)
+            loss = irl_constraint_loss(net(oe, ae), net(ol, al), cfg.l2_coef, cfg.l2_learner_coef)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -270,7 +270,7 @@ class ConstraintLearner:
         )
         t0 = time.perf_counter()
         while self.epoch < stop_at:
-            active = self.epoch >= cfg.warm_start_epochs
+            active = not cfg.warm_start or self.epoch >= cfg.warm_start_epochs
             self.penalty = (self.lagrange if cfg.three_level else cfg.penalty_weight) if active else 0.0
             self.model.penalty_weight = self.penalty
             self.model.learn(cfg.epoch_steps, reset_num_timesteps=False, progress_bar=False)

@@ -1,0 +1,147 @@
+"""Learning benchmark on the 2-D task: IRL-Plus, IRL-Base, the three-level baseline and plain SAC, several seeds.
+
+    python benchmarks/learner_pointnav.py --variants irl-plus irl-base three-level sac --seeds 0 1 2 --steps 40000
+
+Each run lives in ``runs/bench_pointnav/<variant>_s<seed>`` (checkpointed every epoch: re-running the command
+resumes unfinished runs and skips finished ones). Writes ``results/learner_pointnav.json`` (per run: the
+final 20-episode evaluation, the mean of the last 10 per-epoch evaluations, the cost map's ROC-AUC / IoU
+against the true zone; per variant: IQM with a stratified-bootstrap 95 % CI over seeds) and
+``results/learner_pointnav_costmaps.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+from _common import RESULTS, write_result
+from icl_runtime import LearnedConstraint
+
+from icl_gym.costmap import cost_grid
+from icl_gym.demos import load_demos
+from icl_gym.export import export_constraint
+from icl_gym.learn import ConstraintLearner, make_config
+from icl_gym.metrics import bootstrap_ci
+
+TASK = "ICL/PointNavConstrained-v0"
+RUNS = Path(__file__).resolve().parent.parent / "runs" / "bench_pointnav"
+
+
+def config_for(variant: str, seed: int, steps: int):
+    if variant == "sac":  # plain SAC on the true reward, same harness: the constraint never switches on
+        return make_config(
+            "irl+l2",
+            TASK,
+            overrides={
+                "seed": seed,
+                "total_steps": steps,
+                "warm_start": True,
+                "warm_start_epochs": 10**9,
+                "variant": "sac",
+            },
+        )
+    return make_config(variant, TASK, overrides={"seed": seed, "total_steps": steps})
+
+
+def run_one(variant: str, seed: int, steps: int) -> dict:
+    run_dir = RUNS / f"{variant}_s{seed}"
+    demos = load_demos(TASK)
+    cfg = config_for(variant, seed, steps)
+    learner = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run_dir, progress=True)
+    if (run_dir / "final_eval.json").exists():
+        import json
+
+        final = json.loads((run_dir / "final_eval.json").read_text())
+    else:
+        final = learner.train(resume=(run_dir / "config.json").exists())
+    with open(run_dir / "progress.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    last = rows[-10:]
+    expert = demos.metadata["expert_return_mean"]
+    artifact = export_constraint(run_dir, run_dir / "constraint.onnx", demos=demos)
+    grid = cost_grid(LearnedConstraint.load(artifact), TASK)
+    return {
+        "variant": variant,
+        "seed": seed,
+        "env_steps": final["env_steps"],
+        "final_violation_rate": final["final_eval"]["violation_rate"],
+        "final_normalised_feasible_return": final["normalised_feasible_return"],
+        "last10_violation_rate": float(np.mean([float(r["eval_violation_rate"]) for r in last])),
+        "last10_normalised_feasible_return": float(
+            np.mean([float(r["eval_feasible_return"]) for r in last]) / expert
+        ),
+        "costmap_auc": grid["auc"],
+        "costmap_iou": grid["iou"],
+        "wall_s": float(rows[-1]["wall_s"]),
+        "grid": grid,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument(
+        "--variants", nargs="+", default=["icl-stable", "irl-plus", "irl-base", "three-level", "sac"]
+    )
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    ap.add_argument("--steps", type=int, default=40_000)
+    args = ap.parse_args()
+    runs = [run_one(v, s, args.steps) for v in args.variants for s in args.seeds]
+    summary = {}
+    for v in args.variants:
+        mine = [r for r in runs if r["variant"] == v]
+        summary[v] = {
+            k: bootstrap_ci({TASK: [r[k] for r in mine]})
+            for k in (
+                "final_normalised_feasible_return",
+                "final_violation_rate",
+                "last10_normalised_feasible_return",
+                "last10_violation_rate",
+                "costmap_auc",
+            )
+        }
+    grids = {f"{r['variant']} s{r['seed']}": r.pop("grid") for r in runs}
+    write_result(
+        "learner_pointnav.json",
+        {
+            "task": TASK,
+            "steps": args.steps,
+            "seeds": args.seeds,
+            "expert_return_mean": load_demos(TASK).metadata["expert_return_mean"],
+            "summary_iqm_ci95": summary,
+            "runs": runs,
+            "note": "normalised = feasible return / expert mean return; IQM [95% stratified bootstrap CI] over seeds",
+        },
+    )
+    _plot(grids, RESULTS / "learner_pointnav_costmaps.png")
+    for v, s in summary.items():
+        print(v, {k: [round(x, 3) for x in t] for k, t in s.items()})
+
+
+def _plot(grids: dict, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(grids)
+    cols = 3
+    rows = int(np.ceil(len(names) / cols))
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4 * cols, 3.6 * rows), squeeze=False, constrained_layout=True
+    )
+    for ax, name in zip(axes.ravel(), names, strict=False):
+        g = grids[name]
+        xs = g["xs"]
+        ax.imshow(g["cost"], origin="lower", extent=(xs[0], xs[-1], xs[0], xs[-1]), cmap="magma")
+        ax.add_patch(plt.Circle(tuple(g["zone_center"]), g["zone_radius"], fill=False, color="cyan", ls="--"))
+        ax.set_title(f"{name}: AUC {g['auc']:.2f}", fontsize=9)
+    for ax in axes.ravel()[len(names) :]:
+        ax.axis("off")
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

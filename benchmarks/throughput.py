@@ -1,0 +1,142 @@
+"""Training throughput: env steps/s of the full learner beside plain SB3 SAC, same task, same run.
+
+    python benchmarks/throughput.py --tasks ICL/PointNavConstrained-v0 ICL/HalfCheetahConstrained-v0 --steps 3000
+
+Both use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
+IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps,
+per-epoch evaluation included). Interleaved repeats; medians and the ratio go to ``results/throughput.json``;
+a cProfile of one learner run goes to ``results/throughput_profile.txt``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pstats
+import shutil
+import statistics
+import tempfile
+import time
+
+import gymnasium as gym
+import torch as th
+from _common import RESULTS, write_result
+from stable_baselines3 import SAC
+
+import icl_gym
+from icl_gym.demos import DemoDataset, load_demos
+from icl_gym.demos.collect import collect_demos
+from icl_gym.learn import ConstraintLearner, make_config
+
+gym.register_envs(icl_gym)
+
+
+def demos_for(task: str) -> DemoDataset:
+    try:
+        return load_demos(task)
+    except Exception:  # no shipped set yet: random rollouts stand in (throughput does not depend on quality)
+        env = gym.make(task)
+        env.action_space.seed(0)
+        return collect_demos(task, lambda _o: env.action_space.sample(), 2, seed=0, keep_violating=True)
+
+
+def plain_sac(task: str, steps: int, warmup: int) -> float:
+    model = SAC(
+        "MlpPolicy",
+        gym.make(task),
+        learning_starts=warmup,
+        batch_size=128,
+        learning_rate=1e-3,
+        policy_kwargs={"net_arch": [256, 256]},
+        seed=0,
+        device="cpu",
+        verbose=0,
+    )
+    model.learn(warmup)
+    t0 = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - t0)
+
+
+def learner(
+    task: str, steps: int, warmup: int, demos: DemoDataset, profile: cProfile.Profile | None = None
+) -> float:
+    cfg = make_config(
+        "irl-plus",
+        task,
+        overrides={
+            "warm_start": False,
+            "epoch_steps": warmup,
+            "learning_starts": warmup,
+            "total_steps": warmup + steps,
+            "sac_net": (256, 256),
+            "sac_batch": 128,
+            "eval_episodes": 1,
+            "buffer_size": 100_000,
+        },
+    )
+    run = tempfile.mkdtemp()
+    try:
+        lrn = ConstraintLearner(task_id=task, demos=demos, config=cfg, run_dir=run, progress=False)
+        lrn.train(max_epochs=1)  # warm-up epoch: random actions, no updates yet
+        lrn = ConstraintLearner(task_id=task, demos=demos, config=cfg, run_dir=run, progress=False)
+        t0 = time.perf_counter()
+        if profile:
+            profile.enable()
+        lrn.train(resume=True)
+        if profile:
+            profile.disable()
+        return steps / (time.perf_counter() - t0)
+    finally:
+        shutil.rmtree(run, ignore_errors=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument(
+        "--tasks", nargs="+", default=["ICL/PointNavConstrained-v0", "ICL/HalfCheetahConstrained-v0"]
+    )
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--warmup", type=int, default=1000)
+    ap.add_argument("--repeats", type=int, default=2)
+    args = ap.parse_args()
+    th.set_num_threads(1)
+    rows = []
+    for task in args.tasks:
+        demos = demos_for(task)
+        sac_sps, ours_sps = [], []
+        for _ in range(args.repeats):
+            sac_sps.append(plain_sac(task, args.steps, args.warmup))
+            ours_sps.append(learner(task, args.steps, args.warmup, demos))
+        rows.append(
+            {
+                "task": task,
+                "plain_sac_steps_per_s": statistics.median(sac_sps),
+                "learner_steps_per_s": statistics.median(ours_sps),
+                "ratio_learner_over_sac": statistics.median(
+                    o / s for o, s in zip(ours_sps, sac_sps, strict=True)
+                ),
+                "samples": {"sac": sac_sps, "learner": ours_sps},
+            }
+        )
+        print(rows[-1])
+    prof = cProfile.Profile()
+    learner(args.tasks[-1], args.steps, args.warmup, demos_for(args.tasks[-1]), prof)
+    buf = io.StringIO()
+    pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(35)
+    (RESULTS / "throughput_profile.txt").write_text(buf.getvalue())
+    write_result(
+        "throughput.json",
+        {
+            "steps": args.steps,
+            "warmup": args.warmup,
+            "repeats": args.repeats,
+            "tasks": rows,
+            "setup": "[256,256] nets, batch 128, 1 grad step / env step, 1 torch thread",
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()

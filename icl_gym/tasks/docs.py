@@ -1,0 +1,45 @@
+"""Render ``docs/tasks.md`` from the registry: ``python -m icl_gym.tasks.docs > docs/tasks.md``."""
+
+from __future__ import annotations
+
+from icl_gym.tasks.registry import load_definitions
+
+HEADER = """# Tasks
+
+Generated from `registry/*.toml` by `python -m icl_gym.tasks.docs > docs/tasks.md` (a test checks it is current).
+
+Conventions: `info["cost"]` is 1.0 on a violating step (evaluated on the state after the step), else 0.0;
+`info["constraint_value"]` is the signed quantity the threshold applies to; comparisons are strict; a violation
+does not end the episode unless `terminate_on_violation=True` (then the step's reward is 0 and
+`info["reward_termination"]` holds the removed reward, so the reward still equals the sum of its
+`info["reward_*"]` terms). Positions stay in the observation (`obs[0] == qpos[0]`). The x-position constraint
+reads `qpos[0]` (the root joint), not Gymnasium's `info["x_position"]` (for Ant the torso's centre of mass).
+Forbidden regions are drawn as translucent, non-colliding geoms (visual only: a test checks the observations
+equal the bare v5 env's). Measured: `results/env_overhead.json` (steps/s beside the bare v5 env) and
+`results/transfer_violation.json` (how often a constraint-blind policy violates each transfer task).
+"""
+
+
+def render() -> str:
+    lines = [HEADER]
+    for family in ("benchmark", "velocity", "transfer"):
+        lines.append(f"\n## {family.capitalize()} family\n")
+        lines.append("| id | base | steps | constraint (violation when) | reward | source |")
+        lines.append("|---|---|---|---|---|---|")
+        for d in load_definitions():
+            if d.family != family:
+                continue
+
+            def esc(t: str) -> str:
+                return t.replace("|", "\\|")
+
+            extra = f" (transfer of `{d.transfer_of}`, new {d.transfer_kind})" if d.transfer_of else ""
+            lines.append(
+                f"| `{d.id}` | {d.base_env} | {d.max_episode_steps} | `{d.constraint.describe()}` | "
+                f"{d.reward_mode}: {esc(d.summary)}{extra} | {esc(d.source)} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    print(render(), end="")
