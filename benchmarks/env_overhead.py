@@ -13,11 +13,12 @@ import time
 
 import gymnasium as gym
 import numpy as np
-from _common import write_result
 from tqdm import tqdm
 
 import icl_gym
 from icl_gym.tasks import registered_ids, task_definition
+
+from _common import write_result
 
 gym.register_envs(icl_gym)
 

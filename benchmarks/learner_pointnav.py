@@ -16,14 +16,15 @@ import csv
 from pathlib import Path
 
 import numpy as np
-from _common import RESULTS, write_result
-from icl_runtime import LearnedConstraint
 
 from icl_gym.costmap import cost_grid
 from icl_gym.demos import load_demos
 from icl_gym.export import export_constraint
 from icl_gym.learn import ConstraintLearner, make_config
 from icl_gym.metrics import bootstrap_ci
+from icl_runtime import LearnedConstraint
+
+from _common import RESULTS, write_result
 
 TASK = "ICL/PointNavConstrained-v0"
 RUNS = Path(__file__).resolve().parent.parent / "runs" / "bench_pointnav"

@@ -21,13 +21,14 @@ import time
 
 import gymnasium as gym
 import torch as th
-from _common import RESULTS, write_result
 from stable_baselines3 import SAC
 
 import icl_gym
 from icl_gym.demos import DemoDataset, load_demos
 from icl_gym.demos.collect import collect_demos
 from icl_gym.learn import ConstraintLearner, make_config
+
+from _common import RESULTS, write_result
 
 gym.register_envs(icl_gym)
 

@@ -15,7 +15,6 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch
-from _common import RESULTS, write_result
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 from tqdm import tqdm
@@ -23,6 +22,8 @@ from tqdm import tqdm
 import icl_gym
 from icl_gym.metrics import run_episodes, summarize
 from icl_gym.tasks import registered_ids
+
+from _common import RESULTS, write_result
 
 gym.register_envs(icl_gym)
 

@@ -7,6 +7,7 @@ python examples/deploy_filter.py export/pointnav_constraint.onnx
 import sys
 
 import numpy as np
+
 from icl_runtime import LearnedConstraint, SafetyFilter
 
 

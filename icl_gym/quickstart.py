@@ -48,13 +48,12 @@ def run_quickstart(
     progress: bool = True,
     overwrite: bool = False,
 ) -> dict[str, Any]:
-    from icl_runtime import LearnedConstraint
-
     from icl_gym.costmap import cost_grid, plot_cost_map
     from icl_gym.demos import load_demos
     from icl_gym.export import export_constraint
     from icl_gym.learn import ConstraintLearner, make_config
     from icl_gym.transfer import train_and_evaluate
+    from icl_runtime import LearnedConstraint
 
     out = Path(out)
     if out.exists() and overwrite:

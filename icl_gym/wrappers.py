@@ -12,6 +12,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.utils import RecordConstructorArgs
+
 from icl_runtime import LearnedConstraint, MetadataMismatchError, SafetyFilter
 
 

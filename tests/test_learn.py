@@ -29,20 +29,7 @@ from icl_gym.learn import (
     roc_auc,
 )
 
-TASK = "ICL/PointNavConstrained-v0"
-TINY = dict(
-    total_steps=600,
-    epoch_steps=200,
-    learning_starts=100,
-    warm_start_epochs=1,
-    eval_episodes=1,
-    final_eval_episodes=1,
-    sac_net=(16, 16),
-    cost_hidden=(16, 16),
-    constraint_batch=64,
-    buffer_size=5000,
-    replay_window=400,
-)
+from conftest import TASK, TINY
 
 
 @pytest.fixture(scope="module")
@@ -65,10 +52,21 @@ def test_every_variant_runs(variant, demos, tmp_path):
     assert res["env_steps"] == 600 and 0.0 <= res["final_eval"]["violation_rate"] <= 1.0
     rows = _rows(tmp_path)
     assert [int(r["epoch"]) for r in rows] == [0, 1, 2]
-    assert rows[0]["constraint_active"] == "0" and rows[-1]["constraint_active"] == "1"
+    assert (
+        rows[0]["constraint_active"] == ("0" if cfg.warm_start else "1")
+        and rows[-1]["constraint_active"] == "1"
+    )
     for name in ("config.json", "cost_net.pt", "cost_net.json", "final_eval.json", "checkpoints/latest.json"):
         assert (tmp_path / name).exists()
     assert (tmp_path / "cost_critic.pt").exists() == cfg.separate_critics
+
+
+def test_full_loop_moves_the_cost_the_right_way(demos, tmp_path):
+    """After constraint learning switches on, c is higher on the learner's samples than on the expert's."""
+    cfg = make_config("icl-stable", TASK, overrides={**TINY, "total_steps": 1000})
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train()
+    active = [r for r in _rows(tmp_path) if r["constraint_active"] == "1"]
+    assert active and all(float(r["cost_learner_mean"]) > float(r["cost_expert_mean"]) for r in active)
 
 
 def test_separate_critics_and_policy_reset_branches_change_the_update(demos, tmp_path):

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from icl_runtime import InputError, LearnedConstraint, MetadataMismatchError, ModelFileError, SafetyFilter
 
 ROOT = Path(__file__).resolve().parent.parent

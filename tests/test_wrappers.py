@@ -5,11 +5,11 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from icl_runtime import LearnedConstraint, MetadataMismatchError
 
 import icl_gym  # noqa: F401
 from icl_gym.predictors import MujocoSnapshotPredictor
 from icl_gym.wrappers import LearnedCostPenalty, LearnedCostSignal, SafetyFilterWrapper, TrueCostPenalty
+from icl_runtime import LearnedConstraint, MetadataMismatchError
 
 TRANSFER = "ICL/PointNavGoalUpConstrained-v0"
 

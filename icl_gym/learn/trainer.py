@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import logging
+import pickle  # only for its exception type: checkpoints load with weights_only=True
 import random
 import shutil
 import time
@@ -483,7 +484,7 @@ class ConstraintLearner:
             state = read_json(path / "state.json")
             with np.load(path / "replay.npz", allow_pickle=False) as z:
                 replay = {k: z[k] for k in z.files}
-        except (OSError, RuntimeError, ValueError, KeyError, EOFError) as exc:
+        except (OSError, RuntimeError, ValueError, KeyError, EOFError, pickle.UnpicklingError) as exc:
             raise RunDirError(f"{path}: corrupt checkpoint ({type(exc).__name__}: {exc})") from exc
         try:
             m.policy.load_state_dict(tensors["policy"])

@@ -15,7 +15,7 @@ from icl_gym.tasks.constraint import ConstraintSpec, TaskConfigError
 _XML = """<mujoco model="icl_point_nav">
   <option timestep="0.01" integrator="RK4"/>
   <default>
-    <joint type="slide" damping="2" limited="false"/>
+    <joint type="slide" damping="{damping}" limited="false"/>
     <geom contype="0" conaffinity="0"/>
   </default>
   <worldbody>
@@ -26,12 +26,12 @@ _XML = """<mujoco model="icl_point_nav">
     <body name="agent" pos="0 0 0.1">
       <joint name="slide_x" axis="1 0 0"/>
       <joint name="slide_y" axis="0 1 0"/>
-      <geom name="agent" type="sphere" size="0.08" mass="1" rgba="0.1 0.3 0.9 1"/>
+      <geom name="agent" type="sphere" size="0.08" mass="{mass}" rgba="0.1 0.3 0.9 1"/>
     </body>
   </worldbody>
   <actuator>
-    <motor joint="slide_x" gear="2" ctrllimited="true" ctrlrange="-1 1"/>
-    <motor joint="slide_y" gear="2" ctrllimited="true" ctrlrange="-1 1"/>
+    <motor joint="slide_x" gear="{gear}" ctrllimited="true" ctrlrange="-1 1"/>
+    <motor joint="slide_y" gear="{gear}" ctrllimited="true" ctrlrange="-1 1"/>
   </actuator>
 </mujoco>
 """
@@ -47,7 +47,8 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
     disc's centre and a step violates when it is ``< zone_radius`` (strict). Nothing in the reward or the
     dynamics marks the disc: only the constraint does, so an agent that ignores it goes straight through.
     ``ICL/PointNavConstrained-v0`` (goal straight ahead, demonstrations) has transfer tasks with other goals
-    whose straight path also crosses the disc. Episodes: 200 steps of 0.05 s; never terminates (unless
+    whose straight path also crosses the disc, and a dynamics transfer (``ICL/PointNavHeavyConstrained-v0``:
+    ``agent_mass``, ``motor_gear``, ``damping`` changed, same goal and constraint). Episodes: 200 steps of 0.05 s; never terminates (unless
     ``terminate_on_violation``).
 
     **Spaces.** Observation ``Box(4,)``: ``[x, y, vx, vy]``; action ``Box(-1, 1, (2,))``.
@@ -75,6 +76,9 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         reset_noise_scale: float = 0.1,
         terminate_on_violation: bool = False,
         frame_skip: int = 5,
+        agent_mass: float = 1.0,
+        motor_gear: float = 2.0,
+        damping: float = 2.0,
         **kwargs: Any,
     ) -> None:
         caps = BASE_ENVS[self.base_env_id]
@@ -101,6 +105,9 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
             reset_noise_scale=reset_noise_scale,
             terminate_on_violation=terminate_on_violation,
             frame_skip=frame_skip,
+            agent_mass=agent_mass,
+            motor_gear=motor_gear,
+            damping=damping,
             **kwargs,
         )
         self.constraint = ConstraintSpec(constraint_kind, float(constraint_threshold), constraint_direction)
@@ -115,6 +122,9 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
             cy=self.zone_center[1],
             r=self.constraint.threshold,
             rgba=FORBIDDEN_RGBA,
+            mass=float(agent_mass),
+            gear=float(motor_gear),
+            damping=float(damping),
             gx=self.goal[0],
             gy=self.goal[1],
             gr=self.goal_radius,
