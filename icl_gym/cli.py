@@ -77,6 +77,12 @@ def _cmd_demos(args: argparse.Namespace) -> int:
         meta = {k: v for k, v in ds.metadata.items() if k != "episode_seeds"}
         print(json.dumps({**meta, "recomputed": ds.statistics()}, indent=2))
         return 0
+    if args.demos_command == "train-expert":
+        from icl_gym.demos.expert import evaluate_expert, train_expert
+
+        train_expert(args.task, args.out, seed=args.seed, total_steps=args.steps, resume=args.resume)
+        print(json.dumps(evaluate_expert(args.out), indent=2))
+        return 0
     if args.demos_command == "import":
         from icl_gym.demos.dataset import check_fits_task
         from icl_gym.demos.importers import import_benchmark_zip, import_malik_pickle
@@ -92,11 +98,18 @@ def _cmd_demos(args: argparse.Namespace) -> int:
         policy = PointNavDetourExpert.for_task(args.task)
         expert = {"kind": "scripted PointNavDetourExpert", "margin": 0.2, "training_steps": 0}
     else:
-        from stable_baselines3 import SAC
+        from icl_gym.demos.expert import evaluate_expert, load_expert
 
-        model = SAC.load(args.expert, device="cpu")
-        policy = lambda o: model.predict(o, deterministic=True)[0]  # noqa: E731
-        expert = {"kind": "SB3 SAC", "path": args.expert, "training_steps": int(model.num_timesteps)}
+        policy, record = load_expert(args.expert)
+        expert = {
+            "kind": "PPO on the terminate_on_violation env",
+            "path": args.expert,
+            "seed": record["seed"],
+            "training_steps": record["num_timesteps"],
+            "training_wall_s": record.get("wall_s"),
+            "config": record["config"],
+            "eval_10_episodes": evaluate_expert(args.expert),
+        }
     command = (
         f"icl-gym demos make {args.task} --expert {args.expert} --episodes {args.episodes} --seed {args.seed}"
     )
@@ -181,10 +194,18 @@ def build_parser() -> argparse.ArgumentParser:
     dsub = p.add_subparsers(dest="demos_command", required=True)
     q = dsub.add_parser("make", help="roll out an expert and keep violation-free episodes")
     q.add_argument("task")
-    q.add_argument("--expert", default="scripted", help="'scripted' (2-D task) or a path to an SB3 SAC .zip")
+    q.add_argument(
+        "--expert", default="scripted", help="'scripted' (2-D task) or an expert directory from train-expert"
+    )
     q.add_argument("--episodes", type=int, default=50)
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", default=None, help="default: the shipped dataset's path")
+    q = dsub.add_parser("train-expert", help="train a PPO expert on the task's terminate_on_violation env")
+    q.add_argument("task")
+    q.add_argument("--out", required=True, help="expert directory (state dicts + normaliser, no pickle)")
+    q.add_argument("--steps", type=int, default=None, help="default: icl_gym/demos/expert_configs.toml")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--resume", action="store_true")
     q = dsub.add_parser(
         "import", help="import the benchmark's or Malik et al.'s pickles (restricted unpickler)"
     )

@@ -29,7 +29,7 @@ class QuickstartConfig:
     """Where the constraint is learned (shipped demonstrations)."""
     transfer_task: str = "ICL/PointNavGoalUpConstrained-v0"
     """Where it is applied: same constraint, new goal."""
-    variant: str = "irl-plus"
+    variant: str = "icl-stable"
     """Learner preset."""
     learn_steps: int = 30_000
     """Env steps of constraint learning."""

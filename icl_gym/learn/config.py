@@ -154,16 +154,18 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "irl+l2+pr": dict(head="plus", l2_coef=0.1, separate_critics=False, policy_reset=True, warm_start=True),
     "irl+l2+sc": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=False, warm_start=True),
     "irl-plus": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=True, warm_start=True),
-    # This project's stabilised IRL-Plus (measured against irl-plus in benchmarks/learner_pointnav.py):
+    # This project's stabilised variant (measured against irl-plus in benchmarks/learner_pointnav.py):
     # a head bounded below (softplus: c > 0, no bonus inside the zone; unbounded above, so the class stays a
     # cone), learner samples from all past learner data (a state the learner visited and the expert never
-    # did stays suspect), and an L2 term on both sides, which keeps c bounded for the policy.
+    # did stays suspect), a small L2 term on the learner side too (c stays bounded, ~(p_l - p_e) / (2 beta_l
+    # (p_e + p_l)) per state), separate critics, warm start, and no policy reset (with short epochs a reset
+    # left too few updates before each evaluation: returns swung by up to 40 % in trials).
     "icl-stable": dict(
         head="softplus",
         l2_coef=0.1,
-        l2_learner_coef=0.1,
+        l2_learner_coef=0.02,
         separate_critics=True,
-        policy_reset=True,
+        policy_reset=False,
         warm_start=True,
         normalize_input=True,
         learner_samples="replay",
