@@ -77,6 +77,14 @@ def _cmd_demos(args: argparse.Namespace) -> int:
         meta = {k: v for k, v in ds.metadata.items() if k != "episode_seeds"}
         print(json.dumps({**meta, "recomputed": ds.statistics()}, indent=2))
         return 0
+    if args.demos_command == "mix":
+        from icl_gym.demos.dataset import mix_suboptimal
+
+        mixed = mix_suboptimal(
+            load_demos(args.expert_set), load_demos(args.other), args.fraction, seed=args.seed
+        )
+        print(mixed.save(args.out))
+        return 0
     if args.demos_command == "train-expert":
         from icl_gym.demos.expert import evaluate_expert, train_expert
 
@@ -200,6 +208,14 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--episodes", type=int, default=50)
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", default=None, help="default: the shipped dataset's path")
+    q = dsub.add_parser(
+        "mix", help="replace a fraction of expert episodes with sub-optimal ones (robustness study)"
+    )
+    q.add_argument("expert_set", help="expert dataset (task id or path)")
+    q.add_argument("other", help="sub-optimal / violating dataset of the same task (path)")
+    q.add_argument("--fraction", type=float, required=True)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", required=True)
     q = dsub.add_parser("train-expert", help="train a PPO expert on the task's terminate_on_violation env")
     q.add_argument("task")
     q.add_argument("--out", required=True, help="expert directory (state dicts + normaliser, no pickle)")

@@ -200,3 +200,20 @@ def test_import_malik_pickle_round_trip(tmp_path):
     # no final observation stored: each episode loses its last step
     assert len(ds) == sum(len(e["rewards"]) - 1 for e in eps)
     assert ds.statistics()["violation_rate"] == 0.0
+
+
+def test_suboptimal_mix():
+    import gymnasium as gym
+
+    from icl_gym.demos.dataset import mix_suboptimal
+
+    expert = load_demos(TASK)
+    goal = np.array(gym.make(TASK).unwrapped.goal)
+    straight = collect_demos(
+        TASK, lambda o: np.clip(3 * (goal - o[:2]) - o[2:], -1, 1), 30, seed=1000, keep_violating=True
+    )
+    mix = mix_suboptimal(expert, straight, 0.2, seed=0)
+    assert mix.n_episodes == 50 and mix.metadata["suboptimal_fraction"] == 0.2
+    assert mix.statistics()["violation_rate"] == pytest.approx(0.2)
+    with pytest.raises(DemoError, match="need 40 sub-optimal episodes, the other dataset has 30"):
+        mix_suboptimal(expert, straight, 0.8)

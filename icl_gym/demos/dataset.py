@@ -234,3 +234,31 @@ def check_fits_task(ds: DemoDataset, task_id: str, *, where: str = "demonstratio
             f"{where}: observation/action sizes ({ds.observations.shape[1]}, {ds.actions.shape[1]}) do not match "
             f"{want!r} ({obs_dim}, {act_dim})"
         )
+
+
+def mix_suboptimal(expert: DemoDataset, other: DemoDataset, fraction: float, *, seed: int = 0) -> DemoDataset:
+    """A dataset of ``expert.n_episodes`` episodes of which ``round(fraction * n)`` come from ``other`` (a
+    sub-optimal or constraint-violating policy on the same task), for the robustness study (Liu et al.)."""
+    if not 0.0 <= fraction <= 1.0:
+        raise DemoError(f"fraction: expected a value in [0, 1], got {fraction}")
+    if expert.task_id != other.task_id:
+        raise DemoMismatchError(f"cannot mix datasets of {expert.task_id!r} and {other.task_id!r}")
+    n = expert.n_episodes
+    k = int(round(fraction * n))
+    if k > other.n_episodes:
+        raise DemoError(f"need {k} sub-optimal episodes, the other dataset has {other.n_episodes}")
+    rng = np.random.default_rng(seed)
+    bad = [other.episodes()[i] for i in rng.choice(other.n_episodes, size=k, replace=False)]
+    good = [expert.episodes()[i] for i in rng.choice(n, size=n - k, replace=False)]
+    episodes = good + bad
+    order = rng.permutation(len(episodes))
+    meta = {
+        "task_id": expert.task_id,
+        "suboptimal_fraction": fraction,
+        "mix_seed": seed,
+        "expert_checksum": expert.metadata.get("checksum"),
+        "other_checksum": other.metadata.get("checksum"),
+        "expert": expert.metadata.get("expert", {}),
+        "other": other.metadata.get("expert", {}),
+    }
+    return DemoDataset.from_episodes([episodes[i] for i in order], meta)

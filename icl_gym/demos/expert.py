@@ -10,6 +10,7 @@ continues from it.
 
 from __future__ import annotations
 
+import pickle  # only for its exception type: weights load with weights_only=True
 import sys
 import time
 from pathlib import Path
@@ -91,7 +92,7 @@ def load_expert(path: str | Path) -> tuple[Any, dict[str, Any]]:
         model.policy.load_state_dict(state["policy"])
         with np.load(path / "obs_rms.npz", allow_pickle=False) as z:
             mean, var = z["mean"], z["var"]
-    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+    except (OSError, RuntimeError, KeyError, ValueError, EOFError, pickle.UnpicklingError) as exc:
         raise RunDirError(f"{path}: corrupt expert ({type(exc).__name__}: {exc})") from exc
     venv.close()
     use_norm = record["config"]["normalize_obs"]
