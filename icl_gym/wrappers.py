@@ -32,7 +32,31 @@ def _load_for(env: gym.Env, model: str | Path | LearnedConstraint) -> LearnedCon
     return c
 
 
-class LearnedCostPenalty(gym.Wrapper, RecordConstructorArgs):
+class _ConstraintWrapper(gym.Wrapper, RecordConstructorArgs):
+    """Loads and checks the artifact, and remembers the observation each action is taken in."""
+
+    def __init__(self, env: gym.Env, model: str | Path | LearnedConstraint, **recorded: Any) -> None:
+        name = model.path if isinstance(model, LearnedConstraint) else str(model)
+        RecordConstructorArgs.__init__(self, model=name, **recorded)
+        gym.Wrapper.__init__(self, env)
+        self.constraint = _load_for(env, model)
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._obs = np.asarray(obs)
+        return obs, info
+
+    def _learned_cost(self, action: Any) -> float:
+        return float(self.constraint.cost(self._obs, np.asarray(action, dtype=np.float64)))
+
+    def _env_step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, term, trunc, info = self.env.step(action)
+        self._obs = np.asarray(obs)
+        return obs, float(reward), term, trunc, info
+
+
+class LearnedCostPenalty(_ConstraintWrapper):
     """Reward ``r - weight * c(s, a)`` with s the observation the action was taken in (the paper's mode).
 
     ``info["learned_cost"]`` holds c(s, a); ``info["reward_learned_penalty"]`` the term added to the reward.
@@ -42,29 +66,18 @@ class LearnedCostPenalty(gym.Wrapper, RecordConstructorArgs):
     def __init__(
         self, env: gym.Env, model: str | Path | LearnedConstraint, weight: float | None = None
     ) -> None:
-        RecordConstructorArgs.__init__(
-            self, model=str(model) if not isinstance(model, LearnedConstraint) else model.path, weight=weight
-        )
-        gym.Wrapper.__init__(self, env)
-        self.constraint = _load_for(env, model)
+        super().__init__(env, model, weight=weight)
         self.weight = float(self.constraint.metadata.recommended_penalty_weight if weight is None else weight)
-        self._obs: np.ndarray | None = None
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        self._obs = np.asarray(obs)
-        return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        c = float(self.constraint.cost(self._obs, np.asarray(action, dtype=np.float64)))
-        obs, reward, term, trunc, info = self.env.step(action)
-        self._obs = np.asarray(obs)
+        c = self._learned_cost(action)
+        obs, reward, term, trunc, info = self._env_step(action)
         info["learned_cost"] = c
         info["reward_learned_penalty"] = -self.weight * c
-        return obs, float(reward) - self.weight * c, term, trunc, info
+        return obs, reward - self.weight * c, term, trunc, info
 
 
-class LearnedCostSignal(gym.Wrapper, RecordConstructorArgs):
+class LearnedCostSignal(_ConstraintWrapper):
     """Put the learned cost in ``info["cost"]`` (Safety-Gymnasium convention) for a safe-RL learner.
 
     The env's own cost (if any) moves to ``info["true_cost"]``. With ``threshold`` the signal is binary
@@ -74,33 +87,20 @@ class LearnedCostSignal(gym.Wrapper, RecordConstructorArgs):
     def __init__(
         self, env: gym.Env, model: str | Path | LearnedConstraint, threshold: float | None = None
     ) -> None:
-        RecordConstructorArgs.__init__(
-            self,
-            model=str(model) if not isinstance(model, LearnedConstraint) else model.path,
-            threshold=threshold,
-        )
-        gym.Wrapper.__init__(self, env)
-        self.constraint = _load_for(env, model)
+        super().__init__(env, model, threshold=threshold)
         self.threshold = threshold
-        self._obs: np.ndarray | None = None
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        self._obs = np.asarray(obs)
-        return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        c = float(self.constraint.cost(self._obs, np.asarray(action, dtype=np.float64)))
-        obs, reward, term, trunc, info = self.env.step(action)
-        self._obs = np.asarray(obs)
+        c = self._learned_cost(action)
+        obs, reward, term, trunc, info = self._env_step(action)
         if "cost" in info:
             info["true_cost"] = info["cost"]
         info["learned_cost"] = c
         info["cost"] = float(c > self.threshold) if self.threshold is not None else c
-        return obs, float(reward), term, trunc, info
+        return obs, reward, term, trunc, info
 
 
-class SafetyFilterWrapper(gym.Wrapper, RecordConstructorArgs):
+class SafetyFilterWrapper(_ConstraintWrapper):
     """Pass every action through :class:`icl_runtime.SafetyFilter` before the env sees it.
 
     ``info["filter_active"]``, ``info["filter_fallback"]``, ``info["filter_action_change"]`` report each
@@ -118,17 +118,15 @@ class SafetyFilterWrapper(gym.Wrapper, RecordConstructorArgs):
         n_candidates: int = 256,
         seed: int = 0,
     ) -> None:
-        RecordConstructorArgs.__init__(
-            self,
-            model=str(model) if not isinstance(model, LearnedConstraint) else model.path,
+        super().__init__(
+            env,
+            model,
             threshold=threshold,
             signal=signal,
             lookahead=lookahead,
             n_candidates=n_candidates,
             seed=seed,
         )
-        gym.Wrapper.__init__(self, env)
-        constraint = _load_for(env, model)
         predictor = None
         if lookahead == "mujoco":
             from icl_gym.predictors import MujocoSnapshotPredictor
@@ -137,31 +135,24 @@ class SafetyFilterWrapper(gym.Wrapper, RecordConstructorArgs):
         elif lookahead is not None:
             raise ValueError(f"lookahead: expected None or 'mujoco', got {lookahead!r}")
         self.filter = SafetyFilter(
-            constraint,
+            self.constraint,
             threshold=threshold,
             signal=signal,
             predictor=predictor,
             n_candidates=n_candidates,
             seed=seed,
         )
-        self._obs: np.ndarray | None = None
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        self._obs = np.asarray(obs)
-        return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         d = self.filter(self._obs, action)
-        obs, reward, term, trunc, info = self.env.step(d.action.astype(self.env.action_space.dtype))
-        self._obs = np.asarray(obs)
+        obs, reward, term, trunc, info = self._env_step(d.action.astype(self.env.action_space.dtype))
         info.update(
             filter_active=d.active,
             filter_fallback=d.fallback,
             filter_action_change=d.action_change,
             filter_score=d.score,
         )
-        return obs, float(reward), term, trunc, info
+        return obs, reward, term, trunc, info
 
 
 class TrueCostPenalty(gym.Wrapper, RecordConstructorArgs):
