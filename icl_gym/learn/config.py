@@ -77,6 +77,9 @@ class LearnerConfig:
     """lambda in r - lambda c (fixed; the three-level baseline learns it instead)."""
     separate_critics: bool = True
     """A second twin critic learns Q_c from c; the actor minimises alpha log pi - Q_r + lambda Q_c."""
+    cost_critic_entropy: bool = True
+    """With separate critics: the entropy bootstrap enters Q_c's target too (the paper's code). Off, Q_c is the
+    plain discounted learned cost, the cleaner long-horizon signal for the exported filter output cost_q."""
     policy_reset: bool = True
     """After each constraint step re-initialise the actor's mean/log-std heads (and Q_c's last layers)."""
     reward_norm: bool = False

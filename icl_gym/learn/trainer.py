@@ -174,6 +174,7 @@ class ConstraintLearner:
             device="cpu",
             verbose=0,
             separate_critics=cfg.separate_critics,
+            cost_critic_entropy=cfg.cost_critic_entropy,
             ent_lr=ENT_LR,
         )
         obs_dim = self.venv.observation_space.shape[0]
