@@ -69,6 +69,18 @@ def test_full_loop_moves_the_cost_the_right_way(demos, tmp_path):
     assert active and all(float(r["cost_learner_mean"]) > float(r["cost_expert_mean"]) for r in active)
 
 
+def test_cost_lr_anneal_schedule(demos, tmp_path):
+    cfg = make_config("icl-stable", TASK, overrides={**TINY, "total_steps": 2200, "cost_lr_anneal": 0.5})
+    learner = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False)
+    lrs = []
+    for epoch in range(cfg.n_epochs):
+        learner.epoch = epoch
+        lrs.append(learner._cost_lr())
+    # 11 epochs, warm start 1: full rate at epoch 1, zero from epoch 1 + 0.5 * 10 = 6 on
+    assert lrs[1] == cfg.cost_lr and lrs[6:] == [0.0] * 5
+    assert all(a >= b for a, b in zip(lrs[1:], lrs[2:], strict=False))
+
+
 def test_separate_critics_and_policy_reset_branches_change_the_update(demos, tmp_path):
     learner = ConstraintLearner(
         task_id=TASK,

@@ -49,6 +49,9 @@ class LearnerConfig:
     """Standardise c's inputs with the demonstrations' mean/std (baked into the network and its export)."""
     cost_lr: float = 1e-4
     """Adam learning rate of the constraint network."""
+    cost_lr_anneal: float = 0.0
+    """If > 0: the constraint learning rate decays linearly from cost_lr to 0 over this fraction of the
+    constraint-active epochs, so c is frozen for the rest and the policy converges under a fixed c (our switch)."""
     cost_weight_decay: float = 1e-3
     """Adam weight decay of the constraint network."""
     l2_coef: float = 0.1
@@ -161,12 +164,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # a head bounded below (softplus: c > 0, no bonus inside the zone; unbounded above, so the class stays a
     # cone), learner samples from all past learner data (a state the learner visited and the expert never
     # did stays suspect), a small L2 term on the learner side too (c stays bounded, ~(p_l - p_e) / (2 beta_l
-    # (p_e + p_l)) per state), separate critics, warm start, and no policy reset (with short epochs a reset
-    # left too few updates before each evaluation: returns swung by up to 40 % in trials).
+    # (p_e + p_l)) per state), separate critics, warm start, no policy reset (with short epochs a reset
+    # left too few updates before each evaluation: returns swung by up to 40 % in trials), and the constraint
+    # learning rate annealed to 0 over 70 % of the constraint epochs (without it, c kept drifting once the
+    # learner was safe and the policy fled to unvisited, still-cheap regions: return 150 -> -115 in a trial).
     "icl-stable": dict(
         head="softplus",
         l2_coef=0.1,
         l2_learner_coef=0.02,
+        cost_lr_anneal=0.7,
         separate_critics=True,
         policy_reset=False,
         warm_start=True,

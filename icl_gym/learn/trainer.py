@@ -304,7 +304,10 @@ class ConstraintLearner:
             learner = (o.astype(np.float64), a.astype(np.float64))
         expert = (self.demos.observations, self.demos.actions)
         loss = float("nan")
-        if active:
+        lr = self._cost_lr()
+        for group in self.cost_opt.param_groups:
+            group["lr"] = lr
+        if active and lr > 0:
             loss = constraint_update(self.cost_net, self.cost_opt, cfg, expert, learner, self.rng)
             if cfg.three_level:  # dual ascent on the expected learned cost against the budget
                 c_l = float(self.cost_net.predict(samples["obs"], samples["act"]).mean())
@@ -332,6 +335,15 @@ class ConstraintLearner:
             "cost_auc_vs_true": roc_auc(scores, diag_lab),
             "train_true_violation_rate": float(c_r.mean()) if len(c_r) else float("nan"),
         }
+
+    def _cost_lr(self) -> float:
+        """cost_lr, or its linear anneal to 0 over cost_lr_anneal of the constraint-active epochs."""
+        cfg = self.cfg
+        if cfg.cost_lr_anneal <= 0:
+            return cfg.cost_lr
+        first = cfg.warm_start_epochs if cfg.warm_start else 0
+        span = max(1.0, cfg.cost_lr_anneal * (cfg.n_epochs - first))
+        return cfg.cost_lr * max(0.0, 1.0 - (self.epoch - first) / span)
 
     # -- files -----------------------------------------------------------------------------------------------
     def _run_record(self) -> dict[str, Any]:
