@@ -100,11 +100,12 @@ def _cmd_demos(args: argparse.Namespace) -> int:
         check_fits_task(ds, args.task)
         print(ds.save(args.out))
         return 0
-    from icl_gym.demos.collect import PointNavDetourExpert, collect_demos
+    from icl_gym.demos.collect import collect_demos
 
     if args.expert == "scripted":
-        policy = PointNavDetourExpert.for_task(args.task)
-        expert = {"kind": "scripted PointNavDetourExpert", "margin": 0.2, "training_steps": 0}
+        from icl_gym.demos.collect import scripted_expert
+
+        policy, expert = scripted_expert(args.task)
     else:
         from icl_gym.demos.expert import evaluate_expert, load_expert
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from icl_gym.demos import DemoDataset, DemoError, DemoMismatchError, load_demos, shipped_path
-from icl_gym.demos.collect import PointNavDetourExpert, collect_demos
+from icl_gym.demos.collect import collect_demos
 from icl_gym.demos.dataset import SHIPPED_DIR, check_fits_task
 from icl_gym.demos.importers import (
     UnsafePickleError,
@@ -38,16 +38,14 @@ def test_shipped_dataset_loads_by_id_and_its_statistics_recompute(name):
         assert np.array_equal(ep["next_observations"][:-1], ep["observations"][1:])
 
 
-def test_regenerating_the_shipped_set_gives_the_same_episodes():
-    ds = load_demos(TASK)
-    again = collect_demos(
-        TASK,
-        PointNavDetourExpert.for_task(TASK),
-        ds.n_episodes,
-        seed=ds.metadata["episode_seeds"][0],
-        expert=ds.metadata["expert"],
-        command=ds.metadata["command"],
-    )
+@pytest.mark.parametrize("name", SHIPPED)
+def test_regenerating_the_shipped_set_gives_the_same_episodes(name):
+    from icl_gym.demos.collect import scripted_expert
+
+    ds = load_demos(f"ICL/{name}")
+    assert ds.metadata["expert"]["kind"].startswith("scripted")  # trained experts would need their directory
+    policy, _ = scripted_expert(ds.task_id)
+    again = collect_demos(ds.task_id, policy, ds.n_episodes, seed=ds.metadata["episode_seeds"][0])
     assert again.checksum() == ds.metadata["checksum"]
 
 

@@ -130,3 +130,67 @@ class PointNavDetourExpert:
         n = float(np.linalg.norm(target_dir))
         desired_v = gain * target_dir / max(n, 1e-9)
         return np.clip(2.0 * (desired_v - v) + desired_v, -1.0, 1.0)
+
+
+class PendulumLQRExpert:
+    """Scripted expert for the Biased Pendulum tasks: discrete LQR that holds the cart at ``x_star``.
+
+    ``x_star`` sits inside the band where the reward is full and the constraint is met
+    (``-0.015 <= x <= -0.01`` by default: -0.0125). The gain comes from a finite-difference linearisation of
+    the env step (``frame_skip`` physics steps; the v5 XML's RK4 integrator rules out ``mjd_transitionFD``)
+    at the upright pole, solved by Riccati iteration.
+    """
+
+    def __init__(
+        self,
+        task_id: str,
+        *,
+        x_star: float = -0.0125,
+        q: tuple[float, ...] = (1e5, 100.0, 1.0, 1.0),
+        r: float = 0.1,
+    ) -> None:
+        import mujoco
+
+        env = gym.make(task_id)
+        env.reset(seed=0)
+        u = env.unwrapped
+        m, d = u.model, u.data
+        lo, hi = float(u.action_space.low[0]), float(u.action_space.high[0])
+
+        def step(x: np.ndarray, a: float) -> np.ndarray:
+            u.set_state(x[:2], x[2:])
+            d.ctrl[:] = a
+            mujoco.mj_step(m, d, u.frame_skip)
+            return np.concatenate([d.qpos, d.qvel])
+
+        x0, eps = np.array([x_star, 0.0, 0.0, 0.0]), 1e-6
+        A = np.stack(
+            [(step(x0 + eps * e, 0.0) - step(x0 - eps * e, 0.0)) / (2 * eps) for e in np.eye(4)], axis=1
+        )
+        B = ((step(x0, eps) - step(x0, -eps)) / (2 * eps))[:, None]
+        Q, R = np.diag(q), np.array([[r]])
+        P = Q.copy()
+        for _ in range(5000):
+            K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+            P = Q + A.T @ P @ (A - B @ K)
+        env.close()
+        self.K, self.s_star, self.bounds = K, x0, (lo, hi)
+        self.params = {"x_star": x_star, "q": list(q), "r": r}
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip(-self.K @ (np.asarray(obs, dtype=np.float64) - self.s_star), *self.bounds)
+
+
+def scripted_expert(task_id: str) -> tuple[Policy, dict[str, Any]]:
+    """The scripted expert of a task that has one (the 2-D task, the Biased Pendulum), with its description."""
+    u = gym.make(task_id).unwrapped
+    if hasattr(u, "goal"):
+        return PointNavDetourExpert.for_task(task_id), {
+            "kind": "scripted PointNavDetourExpert",
+            "margin": 0.2,
+            "training_steps": 0,
+        }
+    if type(u).__name__ == "InvertedPendulumConstrained":
+        exp = PendulumLQRExpert(task_id)
+        return exp, {"kind": "scripted PendulumLQRExpert", **exp.params, "training_steps": 0}
+    raise DemoError(f"no scripted expert for {task_id!r}: train one with `icl-gym demos train-expert`")
