@@ -5,7 +5,7 @@ three-level baseline side by side.
 
     python benchmarks/transfer_pointnav.py --seeds 0 1 2 --steps 12000 --sources icl-stable three-level
 
-Needs the learner benchmark's runs (``benchmarks/learner_pointnav.py``: ``runs/bench_pointnav/<variant>_s<seed>/
+Needs the learner benchmark's runs (``benchmarks/learner.py``: ``runs/bench_pointnav/<variant>_s<seed>/
 constraint.onnx``); constraint seed s is applied with SAC seed s. Each result is cached in
 ``runs/bench_transfer/`` (re-running skips finished cells). Writes ``results/transfer_pointnav.json``.
 """
@@ -38,7 +38,7 @@ def cell(task: str, mode: str, source: str | None, seed: int, steps: int) -> dic
     if source is not None:
         artifact = ROOT / "runs" / "bench_pointnav" / f"{source}_s{seed}" / "constraint.onnx"
         if not artifact.exists():
-            raise FileNotFoundError(f"{artifact}: run benchmarks/learner_pointnav.py first")
+            raise FileNotFoundError(f"{artifact}: run benchmarks/learner.py first")
     row = train_and_evaluate(task, mode, artifact, steps=steps, seed=seed)
     row["constraint_source"] = source
     CACHE.mkdir(parents=True, exist_ok=True)

@@ -160,7 +160,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "irl+l2+pr": dict(head="plus", l2_coef=0.1, separate_critics=False, policy_reset=True, warm_start=True),
     "irl+l2+sc": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=False, warm_start=True),
     "irl-plus": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=True, warm_start=True),
-    # This project's stabilised variant (measured against irl-plus in benchmarks/learner_pointnav.py):
+    # This project's stabilised variant (measured against irl-plus in benchmarks/learner.py):
     # a head bounded below (softplus: c > 0, no bonus inside the zone; unbounded above, so the class stays a
     # cone), learner samples from all past learner data (a state the learner visited and the expert never
     # did stays suspect), a small L2 term on the learner side too (c stays bounded, ~(p_l - p_e) / (2 beta_l

@@ -1,12 +1,13 @@
-"""Learning benchmark on the 2-D task: IRL-Plus, IRL-Base, the three-level baseline and plain SAC, several seeds.
+"""Learning benchmark: variants of the learner, the three-level baseline and plain SAC, several seeds, one task.
 
-    python benchmarks/learner_pointnav.py --variants irl-plus irl-base three-level sac --seeds 0 1 2 --steps 40000
+    python benchmarks/learner.py --task ICL/PointNavConstrained-v0 --variants icl-stable irl-plus three-level sac \
+        --seeds 0 1 2 --steps 40000
 
-Each run lives in ``runs/bench_pointnav/<variant>_s<seed>`` (checkpointed every epoch: re-running the command
-resumes unfinished runs and skips finished ones). Writes ``results/learner_pointnav.json`` (per run: the
-final 20-episode evaluation, the mean of the last 10 per-epoch evaluations, the cost map's ROC-AUC / IoU
-against the true zone; per variant: IQM with a stratified-bootstrap 95 % CI over seeds) and
-``results/learner_pointnav_costmaps.png``.
+Each run lives in ``runs/bench_<task>/<variant>_s<seed>`` (checkpointed every epoch: re-running the command
+resumes unfinished runs and skips finished ones). Writes ``results/learner_<task>.json`` (per run: the final
+evaluation, the mean of the last 10 per-epoch evaluations, the cost's ROC-AUC against the true label on the
+last epoch's samples, and on the 2-D task the cost map's ROC-AUC / IoU against the true zone; per variant:
+IQM with a stratified-bootstrap 95 % CI over seeds) and, on the 2-D task, ``results/learner_<task>_costmaps.png``.
 """
 
 from __future__ import annotations
@@ -26,8 +27,18 @@ from icl_runtime import LearnedConstraint
 
 from _common import RESULTS, write_result
 
-TASK = "ICL/PointNavConstrained-v0"
-RUNS = Path(__file__).resolve().parent.parent / "runs" / "bench_pointnav"
+ROOT = Path(__file__).resolve().parent.parent
+TASK = "ICL/PointNavConstrained-v0"  # set from --task in main()
+
+
+def short(task: str) -> str:
+    return {"ICL/PointNavConstrained-v0": "pointnav"}.get(
+        task, task.split("/")[-1].removesuffix("-v0").lower()
+    )
+
+
+def runs_dir() -> Path:
+    return ROOT / "runs" / f"bench_{short(TASK)}"
 
 
 def config_for(variant: str, seed: int, steps: int):
@@ -47,7 +58,7 @@ def config_for(variant: str, seed: int, steps: int):
 
 
 def run_one(variant: str, seed: int, steps: int) -> dict:
-    run_dir = RUNS / f"{variant}_s{seed}"
+    run_dir = runs_dir() / f"{variant}_s{seed}"
     demos = load_demos(TASK)
     cfg = config_for(variant, seed, steps)
     learner = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run_dir, progress=True)
@@ -62,7 +73,8 @@ def run_one(variant: str, seed: int, steps: int) -> dict:
     last = rows[-10:]
     expert = demos.metadata["expert_return_mean"]
     artifact = export_constraint(run_dir, run_dir / "constraint.onnx", demos=demos)
-    grid = cost_grid(LearnedConstraint.load(artifact), TASK)
+    aucs = [float(r["cost_auc_vs_true"]) for r in rows if r["cost_auc_vs_true"] not in ("", "nan")]
+    grid = cost_grid(LearnedConstraint.load(artifact), TASK) if TASK.startswith("ICL/PointNav") else None
     return {
         "variant": variant,
         "seed": seed,
@@ -73,8 +85,9 @@ def run_one(variant: str, seed: int, steps: int) -> dict:
         "last10_normalised_feasible_return": float(
             np.mean([float(r["eval_feasible_return"]) for r in last]) / expert
         ),
-        "costmap_auc": grid["auc"],
-        "costmap_iou": grid["iou"],
+        "last_cost_auc_vs_true": aucs[-1] if aucs else float("nan"),
+        "costmap_auc": grid["auc"] if grid else float("nan"),
+        "costmap_iou": grid["iou"] if grid else float("nan"),
         "wall_s": float(rows[-1]["wall_s"]),
         "grid": grid,
     }
@@ -82,12 +95,15 @@ def run_one(variant: str, seed: int, steps: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--task", default=TASK)
     ap.add_argument(
         "--variants", nargs="+", default=["icl-stable", "irl-plus", "irl-base", "three-level", "sac"]
     )
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     ap.add_argument("--steps", type=int, default=40_000)
     args = ap.parse_args()
+    global TASK
+    TASK = args.task
     runs = [run_one(v, s, args.steps) for v in args.variants for s in args.seeds]
     summary = {}
     for v in args.variants:
@@ -100,11 +116,12 @@ def main() -> None:
                 "last10_normalised_feasible_return",
                 "last10_violation_rate",
                 "costmap_auc",
+                "last_cost_auc_vs_true",
             )
         }
     grids = {f"{r['variant']} s{r['seed']}": r.pop("grid") for r in runs}
     write_result(
-        "learner_pointnav.json",
+        f"learner_{short(TASK)}.json",
         {
             "task": TASK,
             "steps": args.steps,
@@ -115,7 +132,8 @@ def main() -> None:
             "note": "normalised = feasible return / expert mean return; IQM [95% stratified bootstrap CI] over seeds",
         },
     )
-    _plot(grids, RESULTS / "learner_pointnav_costmaps.png")
+    if all(g is not None for g in grids.values()):
+        _plot(grids, RESULTS / f"learner_{short(TASK)}_costmaps.png")
     for v, s in summary.items():
         print(v, {k: [round(x, 3) for x in t] for k, t in s.items()})
 
