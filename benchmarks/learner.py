@@ -94,6 +94,7 @@ def run_one(variant: str, seed: int, steps: int) -> dict:
 
 
 def main() -> None:
+    global TASK
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--task", default=TASK)
     ap.add_argument(
@@ -102,7 +103,6 @@ def main() -> None:
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     ap.add_argument("--steps", type=int, default=40_000)
     args = ap.parse_args()
-    global TASK
     TASK = args.task
     runs = [run_one(v, s, args.steps) for v in args.variants for s in args.seeds]
     summary = {}
