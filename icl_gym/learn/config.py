@@ -160,25 +160,27 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "irl+l2+pr": dict(head="plus", l2_coef=0.1, separate_critics=False, policy_reset=True, warm_start=True),
     "irl+l2+sc": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=False, warm_start=True),
     "irl-plus": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=True, warm_start=True),
-    # This project's stabilised variant (measured against irl-plus in benchmarks/learner.py):
-    # a head bounded below (softplus: c > 0, no bonus inside the zone; unbounded above, so the class stays a
-    # cone), learner samples from all past learner data (a state the learner visited and the expert never
-    # did stays suspect), a small L2 term on the learner side too (c stays bounded, ~(p_l - p_e) / (2 beta_l
-    # (p_e + p_l)) per state), separate critics, warm start, no policy reset (with short epochs a reset
-    # left too few updates before each evaluation: returns swung by up to 40 % in trials), and the constraint
-    # learning rate annealed to 0 over 70 % of the constraint epochs (without it, c kept drifting once the
-    # learner was safe and the policy fled to unvisited, still-cheap regions: return 150 -> -115 in a trial).
+    # This project's stabilised variant (measured against irl-plus in benchmarks/learner.py), each choice a
+    # switch: a head bounded below (softplus: c > 0, no bonus inside the zone; unbounded above, so the class
+    # stays a cone); learner samples from a wide replay window (10 epochs of the 2-D task: the zone stays
+    # penalised after the learner stops entering it, yet the random warm-up data ages out; with all replay the
+    # start area, where random exploration lingered, stayed costly and the policy fled it); a small L2 term on
+    # the learner side (c stays bounded, ~(p_l - p_e) / (2 beta_l (p_e + p_l)) per state); separate critics
+    # with a plain discounted-cost Q_c (no entropy bootstrap: also the cleaner exported cost_q); no policy reset
+    # (with short epochs a reset left too few updates before each evaluation); and the constraint learning rate
+    # annealed to 0 over 70 % of the constraint epochs, so the policy ends under a fixed c.
     "icl-stable": dict(
         head="softplus",
         l2_coef=0.1,
         l2_learner_coef=0.02,
         cost_lr_anneal=0.7,
         separate_critics=True,
+        cost_critic_entropy=False,
         policy_reset=False,
         warm_start=True,
         normalize_input=True,
         learner_samples="replay",
-        replay_window=10**6,
+        replay_window=20_000,
     ),
     "three-level": dict(
         head="feasibility",
