@@ -38,7 +38,17 @@ def make_env(
     if mode == "penalty":
         return LearnedCostPenalty(env, artifact)
     if mode == "filter":
-        return SafetyFilterWrapper(env, artifact, signal=filter_signal, seed=seed)
+        # The benchmark constraints read the state: score each candidate on the simulated next state
+        # (MuJoCo snapshot lookahead) and, where nothing is under the threshold, take the least-cost one.
+        return SafetyFilterWrapper(
+            env,
+            artifact,
+            signal=filter_signal,
+            lookahead="mujoco",
+            no_safe_action="least_cost",
+            n_candidates=64,
+            seed=seed,
+        )
     if mode == "true":
         return TrueCostPenalty(env, weight=true_weight)
     return env

@@ -116,6 +116,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
         signal: str = "cost",
         lookahead: str | None = None,
         n_candidates: int = 256,
+        no_safe_action: str = "fallback",
         seed: int = 0,
     ) -> None:
         super().__init__(
@@ -125,6 +126,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             signal=signal,
             lookahead=lookahead,
             n_candidates=n_candidates,
+            no_safe_action=no_safe_action,
             seed=seed,
         )
         predictor = None
@@ -140,6 +142,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             signal=signal,
             predictor=predictor,
             n_candidates=n_candidates,
+            no_safe_action=no_safe_action,
             seed=seed,
         )
 

@@ -85,21 +85,41 @@ def test_foreign_onnx_and_mismatched_metadata(artifact, tmp_path):
         LearnedConstraint.load(artifact, obs_dim=29)
 
 
-def test_filter_guarantees_on_many_random_states(artifact):
+class KinematicPredictor:
+    """A numpy stand-in plant for the 2-D task: the next position moves with the action."""
+
+    def predict(self, obs, actions):
+        nxt = np.repeat(np.asarray(obs, dtype=np.float64)[None, :], len(actions), axis=0)
+        nxt[:, :2] += 0.25 * actions
+        nxt[:, 2:] = actions
+        return nxt
+
+
+@pytest.mark.parametrize("with_predictor", [False, True])
+def test_filter_guarantees_on_many_random_states(artifact, with_predictor):
     c = LearnedConstraint.load(artifact)
     rng = np.random.default_rng(0)
     obs = rng.uniform(-2.5, 2.5, (400, 4))
     # a threshold in the middle of the cost's range on these states, so both branches are exercised
     grid = c.cost(obs, rng.uniform(-1, 1, (400, 2)))
     tau = float(np.median(grid))
-    f = SafetyFilter(c, threshold=tau, n_candidates=64, seed=0)
+    pred = KinematicPredictor() if with_predictor else None
+    if with_predictor:
+        f = SafetyFilter(c, threshold=tau, n_candidates=64, seed=0, predictor=pred)
+    else:
+        with pytest.warns(UserWarning, match="reads no action and the filter has no predictor"):
+            f = SafetyFilter(c, threshold=tau, n_candidates=64, seed=0)
+
+    def score(o, a):
+        return float(f.score(o, np.asarray(a, dtype=np.float64)[None, :])[0])
+
     passed = changed = fallbacks = 0
     for o in obs:
         a = rng.uniform(-1.5, 1.5, 2)  # sometimes out of bounds
         d = f(o, a)
         assert np.all(np.isfinite(d.action)) and np.all(d.action >= -1) and np.all(d.action <= 1)
         clipped = np.clip(a, -1, 1)
-        if c.cost(o, clipped) <= tau:
+        if score(o, clipped) <= tau:
             assert np.array_equal(d.action, clipped) and not d.fallback
             if np.array_equal(clipped, a):
                 assert not d.active and d.action_change == 0.0
@@ -108,9 +128,11 @@ def test_filter_guarantees_on_many_random_states(artifact):
             assert np.array_equal(d.action, f.fallback_action)
             fallbacks += 1
         else:
-            assert c.cost(o, d.action) <= tau + 1e-6 and d.active
+            assert score(o, d.action) <= tau + 1e-6 and d.active and not d.best_effort
             changed += 1
     assert passed and (changed + fallbacks)
+    if with_predictor:
+        assert changed  # the search branch found safe actions
     s = f.stats.as_dict()
     assert s["calls"] == 400 and s["fallbacks"] == fallbacks
 
@@ -135,6 +157,20 @@ def test_filter_never_lets_nan_through_and_reports_fallback(artifact):
     assert d.fallback and not d.invalid_input and never.stats.fallbacks == 1
     with pytest.raises(ValueError, match="fallback_action: expected a finite action of shape"):
         SafetyFilter(c, fallback_action=np.array([2.0, 0.0]))
+
+
+def test_least_cost_mode_returns_the_lowest_scoring_candidate(artifact):
+    c = LearnedConstraint.load(artifact)
+    f = SafetyFilter(
+        c, threshold=-1e9, predictor=KinematicPredictor(), no_safe_action="least_cost", n_candidates=64
+    )
+    o = np.array([-0.3, 0.0, 0.0, 0.0])
+    d = f(o, np.array([1.0, 0.0]))
+    assert d.fallback and d.best_effort and not d.invalid_input and np.all(np.abs(d.action) <= 1)
+    assert d.score <= d.proposed_score
+    assert f.stats.best_effort == 1
+    with pytest.raises(ValueError, match="no_safe_action: expected 'fallback' or 'least_cost'"):
+        SafetyFilter(c, predictor=KinematicPredictor(), no_safe_action="panic")
 
 
 def test_filter_with_cost_critic_signal(artifact):

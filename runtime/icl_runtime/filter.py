@@ -11,8 +11,10 @@ Guarantees (tested on many random states in ``tests/test_runtime.py``):
 
 * the returned action is always inside the action bounds and finite (NaN never passes);
 * if the proposed action (clipped to the bounds) scores at most the threshold it is returned unchanged;
-* otherwise the returned action scores at most the threshold, **or** it is the fallback action and
-  ``decision.fallback`` is True (nothing sampled was under the threshold, or the input was invalid).
+* otherwise the returned action scores at most the threshold, **or** ``decision.fallback`` is True and it
+  is the fallback action (invalid input, or nothing sampled was under the threshold with
+  ``no_safe_action="fallback"``) or, with ``no_safe_action="least_cost"``, the lowest-scoring candidate
+  (``decision.best_effort`` is True then).
 
 What it does not guarantee: that a state is safe in the future (the one-step cost can come too late for a
 system with momentum; that is what ``"cost_q"`` or a lookahead predictor are for), or that the learned
@@ -21,6 +23,7 @@ constraint equals the true one.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -48,6 +51,8 @@ class FilterDecision:
     """The fallback action was returned (no candidate under the threshold, or invalid input)."""
     invalid_input: bool
     """The observation or the proposed action had the wrong shape or held NaN / Inf."""
+    best_effort: bool
+    """No candidate was under the threshold and ``no_safe_action="least_cost"`` returned the lowest-scoring one."""
     action_change: float
     """Euclidean distance between the proposed and the returned action (0 when unchanged)."""
     score: float
@@ -61,6 +66,7 @@ class FilterStats:
     calls: int = 0
     interventions: int = 0
     fallbacks: int = 0
+    best_effort: int = 0
     invalid_inputs: int = 0
     total_action_change: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
@@ -74,6 +80,7 @@ class FilterStats:
             "calls": self.calls,
             "interventions": self.interventions,
             "fallbacks": self.fallbacks,
+            "best_effort": self.best_effort,
             "invalid_inputs": self.invalid_inputs,
             "intervention_rate": self.intervention_rate,
             "mean_action_change": self.total_action_change / self.calls if self.calls else 0.0,
@@ -98,6 +105,7 @@ class SafetyFilter:
         line_search_points: int = 16,
         fallback_action: np.ndarray | None = None,
         on_invalid: str = "fallback",
+        no_safe_action: str = "fallback",
         predictor: Predictor | None = None,
         seed: int = 0,
     ) -> None:
@@ -107,6 +115,9 @@ class SafetyFilter:
             )
         if on_invalid not in ("fallback", "raise"):
             raise ValueError(f"on_invalid: expected 'fallback' or 'raise', got {on_invalid!r}")
+        if no_safe_action not in ("fallback", "least_cost"):
+            raise ValueError(f"no_safe_action: expected 'fallback' or 'least_cost', got {no_safe_action!r}")
+        self.no_safe_action = no_safe_action
         if n_candidates < 1:
             raise ValueError(f"n_candidates: expected >= 1, got {n_candidates}")
         self.constraint, self.signal, self.on_invalid = constraint, signal, on_invalid
@@ -136,6 +147,13 @@ class SafetyFilter:
             int(line_search_points),
         )
         self.predictor = predictor
+        prep = constraint.metadata.raw.get("preprocessing", "")
+        if predictor is None and '"use_action": false' in prep:
+            warnings.warn(
+                "this constraint reads no action and the filter has no predictor: every candidate action scores "
+                "the same, so the filter can only pass or fall back; give it a Predictor (one-step lookahead)",
+                stacklevel=2,
+            )
         self.rng = np.random.default_rng(seed)
         self.stats = FilterStats()
 
@@ -157,6 +175,7 @@ class SafetyFilter:
         parts = [a + r * self.half_range * self.rng.standard_normal((per, len(a))) for r in self.radii]
         parts.append(self.rng.uniform(self.low, self.high, (per, len(a))))
         parts.append(self.fallback_action[None, :])
+        parts.append(a[None, :])  # the (clipped) proposal itself: least_cost never does worse than it
         return np.clip(np.concatenate(parts), self.low, self.high)
 
     def _fallback(self, invalid: bool, proposed_score: float, proposed: np.ndarray | None) -> FilterDecision:
@@ -169,7 +188,7 @@ class SafetyFilter:
         if np.isfinite(change):
             self.stats.total_action_change += change
         return FilterDecision(
-            self.fallback_action.copy(), True, True, invalid, change, float("nan"), proposed_score
+            self.fallback_action.copy(), True, True, invalid, False, change, float("nan"), proposed_score
         )
 
     def __call__(self, obs: Any, action: Any) -> FilterDecision:
@@ -193,12 +212,22 @@ class SafetyFilter:
             change = float(np.linalg.norm(clipped - proposed))
             self.stats.interventions += int(changed)
             self.stats.total_action_change += change
-            return FilterDecision(clipped, changed, False, False, change, s0, s0)
+            return FilterDecision(clipped, changed, False, False, False, change, s0, s0)
         cands = self._candidates(clipped)
         scores = self.score(o64, cands)
         safe = scores <= self.threshold
         if not np.any(safe):
-            return self._fallback(False, s0, proposed)
+            if self.no_safe_action == "fallback":
+                return self._fallback(False, s0, proposed)
+            best = int(np.argmin(scores))  # least_cost: steer down the learned cost
+            self.stats.fallbacks += 1
+            self.stats.best_effort += 1
+            self.stats.interventions += 1
+            change = float(np.linalg.norm(cands[best] - proposed))
+            self.stats.total_action_change += change
+            return FilterDecision(
+                cands[best].copy(), True, True, False, True, change, float(scores[best]), s0
+            )
         dist = np.linalg.norm(cands - clipped, axis=1)
         best = int(np.argmin(np.where(safe, dist, np.inf)))
         chosen, chosen_score = cands[best], float(scores[best])
@@ -213,4 +242,4 @@ class SafetyFilter:
         change = float(np.linalg.norm(chosen - proposed))
         self.stats.interventions += 1
         self.stats.total_action_change += change
-        return FilterDecision(chosen, True, False, False, change, chosen_score, s0)
+        return FilterDecision(chosen, True, False, False, False, change, chosen_score, s0)
