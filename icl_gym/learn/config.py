@@ -65,7 +65,8 @@ class LearnerConfig:
     learner_samples: str = "eval"
     """Where learner samples come from: the epoch's deterministic evaluation episodes, or recent replay."""
     replay_window: int = 20_000
-    """With learner_samples = replay: how many of the most recent transitions to draw from."""
+    """With learner_samples = replay: how many of the most recent transitions to draw from (never the
+    uniform-random warm-up steps before learning_starts: they are not the learner policy's)."""
 
     # -- the loop -------------------------------------------------------------------------------------
     epoch_steps: int = 5000
@@ -162,13 +163,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "irl-plus": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=True, warm_start=True),
     # This project's stabilised variant (measured against irl-plus in benchmarks/learner.py), each choice a
     # switch: a head bounded below (softplus: c > 0, no bonus inside the zone; unbounded above, so the class
-    # stays a cone); learner samples from a wide replay window (10 epochs of the 2-D task: the zone stays
-    # penalised after the learner stops entering it, yet the random warm-up data ages out; with all replay the
-    # start area, where random exploration lingered, stayed costly and the policy fled it); a small L2 term on
-    # the learner side (c stays bounded, ~(p_l - p_e) / (2 beta_l (p_e + p_l)) per state); separate critics
-    # with a plain discounted-cost Q_c (no entropy bootstrap: also the cleaner exported cost_q); no policy reset
-    # (with short epochs a reset left too few updates before each evaluation); and the constraint learning rate
-    # annealed to 0 over 70 % of the constraint epochs, so the policy ends under a fixed c.
+    # stays a cone); learner samples from all of the learner policy's replay data (so the zone stays penalised
+    # after the learner stops entering it; trials with a 20k window forgot it and the policy went back in);
+    # a small L2 term on the learner side (c stays bounded, ~(p_l - p_e) / (2 beta_l (p_e + p_l)) per state);
+    # separate critics with a plain discounted-cost Q_c (no entropy bootstrap: also the cleaner exported
+    # cost_q); no policy reset (with short epochs a reset left too few updates before each evaluation); and
+    # the constraint learning rate annealed to 0 over 70 % of the constraint epochs, so the policy ends under a
+    # fixed c.
     "icl-stable": dict(
         head="softplus",
         l2_coef=0.1,
@@ -180,7 +181,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
         warm_start=True,
         normalize_input=True,
         learner_samples="replay",
-        replay_window=20_000,
+        replay_window=10**6,
     ),
     "three-level": dict(
         head="feasibility",

@@ -300,7 +300,9 @@ class ConstraintLearner:
         if cfg.learner_samples == "eval":
             learner = (samples["obs"], samples["act"])
         else:
-            o, a, _ = buf.recent(cfg.replay_window)
+            # the learner *policy's* data: the uniform-random warm-up steps (and seeded demonstrations) are not
+            policy_steps = max(1, self.model.num_timesteps - cfg.learning_starts)
+            o, a, _ = buf.recent(min(cfg.replay_window, policy_steps))
             learner = (o.astype(np.float64), a.astype(np.float64))
         expert = (self.demos.observations, self.demos.actions)
         loss = float("nan")
