@@ -59,6 +59,12 @@ def main() -> None:
         metavar=("I", "N"),
         help="run only cells i, i+N, ... (two processes on two cores); the last shard to finish writes",
     )
+    ap.add_argument(
+        "--modes",
+        nargs="+",
+        default=["none", "true", "penalty", "filter"],
+        help="run only these modes now (the table is written once every cell exists)",
+    )
     args = ap.parse_args()
     cells = []
     for task in TASKS:
@@ -67,7 +73,7 @@ def main() -> None:
             cells += [(task, m, src, seed) for src in args.sources for m in ("penalty", "filter")]
     i, n = args.shard
     for k, c in enumerate(cells):
-        if k % n == i:
+        if k % n == i and c[1] in args.modes:
             cell(*c, args.steps)
     if not all(
         (CACHE / f"{t.split('/')[-1]}__{m}__{s or 'none'}__s{sd}__{args.steps}.json").exists()
