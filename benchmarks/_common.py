@@ -51,5 +51,6 @@ def write_result(name: str, payload: dict[str, Any]) -> Path:
     fd, tmp = tempfile.mkstemp(dir=RESULTS, suffix=".tmp")
     with os.fdopen(fd, "w") as fh:
         json.dump({"provenance": provenance(), **payload}, fh, indent=2)
+    os.chmod(tmp, 0o644)
     os.replace(tmp, target)
     return target

@@ -112,7 +112,7 @@ def main() -> None:
             f"- batch {d['large_batch']['batch']}: {d['large_batch']['samples_per_s']:.0f} samples/s "
             f"({d['large_batch']['us_per_sample']:.3f} µs/sample, {d['large_batch']['ratio_to_floor']:.1f}x the FLOP floor "
             f"of {d['floor_us_per_sample']:.4f} µs/sample = {d['flops_per_sample']} FLOPs at "
-            f"{d['gemm_flops_per_s_1core'] / 1e9:.1f} GFLOP/s single-core GEMM)",
+            f"{d['gemm_flops_per_s_numpy'] / 1e9:.1f} GFLOP/s numpy GEMM)",
             f"- safety filter decision ({d['filter_decision_us']['candidates']} candidates, threshold at the median "
             f"cost so about half the proposals need a search): p50 {d['filter_decision_us']['p50']:.0f} µs, p99 "
             f"{d['filter_decision_us']['p99']:.0f} µs",

@@ -4,7 +4,8 @@ beside the model's FLOP floor.
     python benchmarks/runtime_latency.py --model export/pointnav_constraint.onnx
 
 Writes ``results/runtime_latency.json``. The floor: the MLP's multiply-adds (2 FLOPs each) divided by a
-measured single-core matmul rate (numpy float32 GEMM on this machine, same run).
+measured matmul rate (numpy float32 512x512 GEMM on this machine, same run, numpy's BLAS threads). The filter
+is timed with a one-step numpy kinematic predictor (the 2-D artifact reads no action).
 """
 
 from __future__ import annotations
@@ -20,6 +21,12 @@ from onnx import numpy_helper
 from icl_runtime import LearnedConstraint, SafetyFilter
 
 from _common import write_result
+
+
+class KinematicModel:
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        vel = 0.5 * obs[2:4] + 0.5 * actions
+        return np.concatenate([obs[:2] + 0.05 * vel, vel], axis=1)
 
 
 def percentile_us(samples: list[float], q: float) -> float:
@@ -75,7 +82,8 @@ def main() -> None:
         c.session.run(None, {"obs": ob, "act": ab})
         bt.append(time.perf_counter() - t0)
     throughput = args.batch / statistics.median(bt)
-    f = SafetyFilter(c, threshold=float(np.median(c.cost(ob[:512], ab[:512]))))
+    # the 2-D artifact reads no action: the filter looks one step ahead through a numpy kinematic model
+    f = SafetyFilter(c, threshold=float(np.median(c.cost(ob[:512], ab[:512]))), predictor=KinematicModel())
     dec_t, active = [], 0
     for i in range(1000):
         t0 = time.perf_counter()
@@ -88,7 +96,7 @@ def main() -> None:
     res = {
         "model": args.model,
         "flops_per_sample": flops,
-        "gemm_flops_per_s_1core": rate,
+        "gemm_flops_per_s_numpy": rate,
         "floor_us_per_sample": floor_s * 1e6,
         "batch1_session_run_us": {"p50": percentile_us(ort_t, 50), "p99": percentile_us(ort_t, 99)},
         "batch1_cost_api_us": {"p50": percentile_us(api_t, 50), "p99": percentile_us(api_t, 99)},
