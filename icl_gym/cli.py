@@ -172,7 +172,8 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
 
     from icl_gym.quickstart import QuickstartConfig, format_table, run_quickstart
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s: %(message)s")
+    logging.getLogger("icl_gym").setLevel(logging.INFO)  # our progress lines, not every library's
     cfg = QuickstartConfig(learn_steps=args.learn_steps, transfer_steps=args.transfer_steps, seed=args.seed)
     result = run_quickstart(args.out, cfg, overwrite=args.overwrite)
     print(format_table(result))
