@@ -72,7 +72,9 @@ def train_and_evaluate(
     The filter is part of the deployed system, so mode ``filter`` is evaluated behind the filter; the
     others are evaluated on the bare task.
     """
-    th.set_num_threads(1)  # small nets: one thread is fastest, and parallel runs do not oversubscribe the cores
+    th.set_num_threads(
+        1
+    )  # small nets: one thread is fastest, and parallel runs do not oversubscribe the cores
     th.manual_seed(seed)
     np.random.seed(seed)
     env = make_env(task_id, mode, artifact, filter_signal=filter_signal, seed=seed)

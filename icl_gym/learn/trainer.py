@@ -232,11 +232,21 @@ class ConstraintLearner:
         env = gym.make(self.task_id)
         acc = EpisodeAccumulator()
         eps, obs_l, act_l, cost_l = [], [], [], []
+        policy = self.model.policy
+        # SB3's predict() toggles train/eval mode over every module on each call (~half its cost, profiled);
+        # switch once, then run the deterministic actor directly (the same computation as predict()).
+        policy.set_training_mode(False)
+
+        def act_of(o: np.ndarray) -> np.ndarray:
+            with th.no_grad():
+                a = policy._predict(th.as_tensor(o[None, :], dtype=th.float32), deterministic=True).numpy()
+            return policy.unscale_action(a)[0]
+
         for i in range(n_episodes):
             obs, _ = env.reset(seed=seed + i)
             done = False
             while not done:
-                act, _ = self.model.predict(obs, deterministic=True)
+                act = act_of(obs)
                 obs_l.append(obs)
                 act_l.append(act)
                 obs, r, term, trunc, info = env.step(act)
