@@ -3,8 +3,8 @@
     python benchmarks/throughput.py --tasks ICL/PointNavConstrained-v0 ICL/HalfCheetahConstrained-v0 --steps 3000
 
 Both use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
-IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps,
-per-epoch evaluation included). Interleaved repeats; medians and the ratio go to ``results/throughput.json``;
+IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps and
+one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode). Interleaved repeats; medians and the ratio go to ``results/throughput.json``;
 a cProfile of one learner run goes to ``results/throughput_profile.txt``.
 """
 
@@ -74,6 +74,7 @@ def learner(
             "sac_net": (256, 256),
             "sac_batch": 128,
             "eval_episodes": 1,
+            "final_eval_episodes": 1,  # the timed slice should not include a long final evaluation
             "buffer_size": 100_000,
         },
     )
