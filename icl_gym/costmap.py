@@ -8,7 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from icl_gym.learn.trainer import roc_auc
+from icl_gym.metrics import roc_auc
 
 
 def cost_grid(constraint: Any, task_id: str, *, extent: float = 2.5, n: int = 101) -> dict[str, Any]:

@@ -127,7 +127,9 @@ def train_expert(
     progress: bool = True,
 ) -> dict[str, Any]:
     out = Path(out)
-    th.set_num_threads(1)  # small MLPs: one thread is fastest and leaves the other core to the envs / a second run
+    th.set_num_threads(
+        1
+    )  # small MLPs: one thread is fastest and leaves the other core to the envs / a second run
     cfg = expert_config(task_id)
     if total_steps is not None:
         cfg["total_steps"] = total_steps

@@ -3,7 +3,8 @@
 from icl_gym.learn.config import VARIANTS, ConfigError, LearnerConfig, make_config
 from icl_gym.learn.cost_net import CostNet, irl_constraint_loss
 from icl_gym.learn.rundir import RunDir, RunDirError
-from icl_gym.learn.trainer import ConstraintLearner, constraint_update, roc_auc
+from icl_gym.learn.trainer import ConstraintLearner, constraint_update
+from icl_gym.metrics import roc_auc
 
 __all__ = [
     "VARIANTS",

@@ -108,7 +108,7 @@ class CostNet(nn.Module):
         return out
 
     def constructor_kwargs(self) -> dict:
-        """What :func:`build_cost_net` needs to rebuild this network (stored beside the weights)."""
+        """The keyword arguments that rebuild this network: ``CostNet(**kwargs)`` (stored beside the weights)."""
         return {
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
@@ -118,10 +118,6 @@ class CostNet(nn.Module):
             "hidden": [m.out_features for m in self.body if isinstance(m, nn.Linear)],
             "batch_norm": any(isinstance(m, nn.BatchNorm1d) for m in self.body),
         }
-
-
-def build_cost_net(kwargs: dict) -> CostNet:
-    return CostNet(**kwargs)
 
 
 def irl_constraint_loss(

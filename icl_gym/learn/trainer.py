@@ -37,7 +37,7 @@ from icl_gym.learn.config import LearnerConfig
 from icl_gym.learn.cost_net import CostNet, feasibility_loss, irl_constraint_loss
 from icl_gym.learn.rundir import RunDir, RunDirError, read_json, write_json_atomic
 from icl_gym.learn.sac import ICLSAC, CorrectedReplayBuffer
-from icl_gym.metrics import EpisodeAccumulator, summarize
+from icl_gym.metrics import EpisodeAccumulator, roc_auc, summarize
 
 log = logging.getLogger(__name__)
 ENT_LR = 3e-4  # method.md: entropy temperature lr 3e-4
@@ -61,25 +61,6 @@ PROGRESS_COLUMNS = [
     "train_true_violation_rate",
     "wall_s",
 ]
-
-
-def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
-    """Rank-based ROC-AUC (ties averaged); NaN when only one class is present."""
-    labels = np.asarray(labels, dtype=bool)
-    n_pos, n_neg = int(labels.sum()), int((~labels).sum())
-    if n_pos == 0 or n_neg == 0:
-        return float("nan")
-    order = np.argsort(scores, kind="mergesort")
-    ranks = np.empty(len(scores))
-    sorted_scores = np.asarray(scores)[order]
-    i = 0
-    while i < len(scores):
-        j = i
-        while j + 1 < len(scores) and sorted_scores[j + 1] == sorted_scores[i]:
-            j += 1
-        ranks[order[i : j + 1]] = (i + j) / 2.0 + 1.0
-        i = j + 1
-    return float((ranks[labels].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
 
 
 def build_cost_net(cfg: LearnerConfig, obs_dim: int, act_dim: int, demos: DemoDataset | None) -> CostNet:
