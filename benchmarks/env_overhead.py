@@ -23,16 +23,6 @@ from _common import write_result
 gym.register_envs(icl_gym)
 
 
-def base_kwargs(task_id: str) -> dict:
-    d = task_definition(task_id)
-    kw: dict = {k: v for k, v in d.kwargs.items() if k in ("terminate_when_unhealthy", "healthy_z_range")}
-    if d.base_env != "InvertedPendulum-v5":
-        kw["exclude_current_positions_from_observation"] = False
-    if d.base_env == "Ant-v5":
-        kw["include_cfrc_ext_in_observation"] = False
-    return kw
-
-
 def steps_per_second(env: gym.Env, actions: np.ndarray) -> float:
     env.reset(seed=0)
     t0 = time.perf_counter()
@@ -53,7 +43,7 @@ def main() -> None:
         d = task_definition(task_id)
         if d.base_env not in gym.registry:
             continue  # our own 2-D task has no upstream base env
-        ours, base = gym.make(task_id), gym.make(d.base_env, **base_kwargs(task_id))
+        ours, base = gym.make(task_id), gym.make(d.base_env, **d.bare_base_kwargs())
         actions = (
             np.random.default_rng(0).uniform(-1, 1, (args.steps, *ours.action_space.shape))
             * ours.action_space.high

@@ -47,7 +47,9 @@ def test_regenerating_the_shipped_set_gives_the_same_episodes(name):
         # a trained expert: regenerating needs `icl-gym demos train-expert` first (its directory is not shipped);
         # the record must say exactly how it was trained
         exp = ds.metadata["expert"]
-        assert {"training_steps", "seed", "config", "eval_10_episodes"} <= set(exp) and exp["training_steps"] > 0
+        assert {"training_steps", "seed", "config", "eval_10_episodes"} <= set(exp) and exp[
+            "training_steps"
+        ] > 0
         assert ds.metadata["command"].startswith(f"icl-gym demos make {ds.task_id} --expert ")
         pytest.skip("trained expert: regenerate with train-expert, then the recorded command")
     policy, _ = scripted_expert(ds.task_id)

@@ -125,18 +125,12 @@ def test_reward_is_sum_of_reward_terms(task_id):
                 break
 
 
-BASE_KWARGS = {"Ant-v5": {"include_cfrc_ext_in_observation": False}}
-
-
 @pytest.mark.parametrize("task_id", [i for i in POSITION_IDS + VELOCITY_IDS])
 def test_drawn_constraint_changes_no_physics(task_id):
     """Same seed, same actions: the observations equal the bare v5 env's (the wall geom is visual only)."""
     d = task_definition(task_id)
     env = gym.make(task_id)
-    kwargs = dict(BASE_KWARGS.get(d.base_env, {}))
-    kwargs.update({k: v for k, v in d.kwargs.items() if k in ("terminate_when_unhealthy", "healthy_z_range")})
-    if d.base_env != "InvertedPendulum-v5":
-        kwargs["exclude_current_positions_from_observation"] = False
+    kwargs = d.bare_base_kwargs()
     base = gym.make(d.base_env, **kwargs)
     o1, _ = env.reset(seed=5)
     o2, _ = base.reset(seed=5)

@@ -63,6 +63,18 @@ class TaskDefinition:
     def entry_point(self) -> str:
         return BASE_ENVS[self.base_env].entry_point
 
+    def bare_base_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the bare upstream env with this task's observation layout and health settings
+        (for side-by-side comparisons with the plain v5 env: same physics, no constraint, no reward change)."""
+        kw: dict[str, Any] = {
+            k: v for k, v in self.kwargs.items() if k in ("terminate_when_unhealthy", "healthy_z_range")
+        }
+        if self.base_env != "InvertedPendulum-v5":
+            kw["exclude_current_positions_from_observation"] = False
+        if self.base_env == "Ant-v5":
+            kw["include_cfrc_ext_in_observation"] = False
+        return kw
+
     def make_kwargs(self) -> dict[str, Any]:
         """The constructor keyword arguments the registration passes to the env class."""
         return {
