@@ -90,14 +90,18 @@ def main() -> None:
             "",
             f"{prov(d)}. {d['setup']}.",
             "",
-            "| task | plain SB3 SAC steps/s | learner steps/s | ratio learner / SAC |",
-            "|---|---|---|---|",
+        ]
+        names = list(d["tasks"][0]["ratio_over_plain_sac"])
+        out += [
+            "| task | plain SB3 SAC steps/s | "
+            + " | ".join(f"learner `{n}` steps/s (ratio)" for n in names)
+            + " |",
+            "|---|---|" + "---|" * len(names),
         ]
         for r in d["tasks"]:
-            out.append(
-                f"| `{r['task']}` | {r['plain_sac_steps_per_s']:.0f} | {r['learner_steps_per_s']:.0f} | "
-                f"{r['ratio_learner_over_sac']:.2f} |"
-            )
+            sps, ratio = r["steps_per_s"], r["ratio_over_plain_sac"]
+            cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f})" for n in names)
+            out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {cells} |")
         out += ["", "Where the time goes: `results/throughput_profile.txt` (cProfile, cumulative).", ""]
     d = load("runtime_latency.json")
     if d:

@@ -2,10 +2,13 @@
 
     python benchmarks/throughput.py --tasks ICL/PointNavConstrained-v0 ICL/HalfCheetahConstrained-v0 --steps 3000
 
-Both use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
+All use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
 IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps and
-one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode). Interleaved repeats; medians and the ratio go to ``results/throughput.json``;
-a cProfile of one learner run goes to ``results/throughput_profile.txt``.
+one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in three
+settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop, Q_c as wide as Q_r), ``fast``
+(``fast_update``: the same update with less work, see ``icl_gym/learn/sac.py``) and ``fast+qc64`` (also a
+[64, 64] cost critic, ``cost_critic_net``). Interleaved repeats; medians and the ratios to plain SAC go to
+``results/throughput.json``; a cProfile of one ``fast`` learner run goes to ``results/throughput_profile.txt``.
 """
 
 from __future__ import annotations
@@ -60,13 +63,26 @@ def plain_sac(task: str, steps: int, warmup: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+SETTINGS: dict[str, dict] = {
+    "paper": {"fast_update": False},
+    "fast": {"fast_update": True},
+    "fast+qc64": {"fast_update": True, "cost_critic_net": (64, 64)},
+}
+
+
 def learner(
-    task: str, steps: int, warmup: int, demos: DemoDataset, profile: cProfile.Profile | None = None
+    task: str,
+    steps: int,
+    warmup: int,
+    demos: DemoDataset,
+    setting: dict,
+    profile: cProfile.Profile | None = None,
 ) -> float:
     cfg = make_config(
         "irl-plus",
         task,
         overrides={
+            **setting,
             "warm_start": False,
             "epoch_steps": warmup,
             "learning_starts": warmup,
@@ -107,24 +123,25 @@ def main() -> None:
     rows = []
     for task in args.tasks:
         demos = demos_for(task)
-        sac_sps, ours_sps = [], []
-        for _ in range(args.repeats):
-            sac_sps.append(plain_sac(task, args.steps, args.warmup))
-            ours_sps.append(learner(task, args.steps, args.warmup, demos))
+        sps: dict[str, list[float]] = {"sac": [], **{k: [] for k in SETTINGS}}
+        for _ in range(args.repeats):  # interleaved, so drifts in machine load hit every setting alike
+            sps["sac"].append(plain_sac(task, args.steps, args.warmup))
+            for name, setting in SETTINGS.items():
+                sps[name].append(learner(task, args.steps, args.warmup, demos, setting))
         rows.append(
             {
                 "task": task,
-                "plain_sac_steps_per_s": statistics.median(sac_sps),
-                "learner_steps_per_s": statistics.median(ours_sps),
-                "ratio_learner_over_sac": statistics.median(
-                    o / s for o, s in zip(ours_sps, sac_sps, strict=True)
-                ),
-                "samples": {"sac": sac_sps, "learner": ours_sps},
+                "steps_per_s": {k: statistics.median(v) for k, v in sps.items()},
+                "ratio_over_plain_sac": {
+                    k: statistics.median(o / s for o, s in zip(sps[k], sps["sac"], strict=True))
+                    for k in SETTINGS
+                },
+                "samples": sps,
             }
         )
         print(rows[-1])
     prof = cProfile.Profile()
-    learner(args.tasks[-1], args.steps, args.warmup, demos_for(args.tasks[-1]), prof)
+    learner(args.tasks[-1], args.steps, args.warmup, demos_for(args.tasks[-1]), SETTINGS["fast"], prof)
     buf = io.StringIO()
     pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(35)
     (RESULTS / "throughput_profile.txt").write_text(buf.getvalue())

@@ -85,3 +85,35 @@ def test_verification_failure_is_an_error_and_writes_nothing(tiny_run, tmp_path,
 def test_export_of_an_unfinished_run_is_a_clear_error(tmp_path):
     with pytest.raises(RunDirError, match="missing file: .*cost_net.json"):
         export_constraint(tmp_path, tmp_path / "c.onnx")
+
+
+@pytest.mark.parametrize("fast_update", [True, False])
+def test_narrow_cost_critic_trains_and_exports(fast_update, tmp_path):
+    """cost_critic_net gives Q_c its own width; the export rebuilds it from the run's config."""
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner, make_config
+
+    from conftest import TASK, TINY
+
+    cfg = make_config(
+        "irl-plus", TASK, overrides={**TINY, "cost_critic_net": (8,), "fast_update": fast_update}
+    )
+    learner = ConstraintLearner(
+        task_id=TASK, demos=load_demos(TASK), config=cfg, run_dir=tmp_path / "run", progress=False
+    )
+    assert [
+        m.out_features for m in learner.model.cost_critic.q_networks[0] if hasattr(m, "out_features")
+    ] == [
+        8,
+        1,
+    ]
+    learner.train()
+    net, critic, _ = load_run(tmp_path / "run")
+    out = export_constraint(tmp_path / "run", tmp_path / "c.onnx")
+    sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    o = np.random.default_rng(0).normal(0, 2, (5, 4)).astype(np.float32)
+    a = np.zeros((5, 2), np.float32)
+    _, cost_q = sess.run(None, {"obs": o, "act": a})
+    with th.no_grad():
+        ref_q = th.min(th.cat(critic(th.as_tensor(o), th.as_tensor(a)), 1), 1).values.numpy()
+    np.testing.assert_allclose(cost_q, ref_q, rtol=1e-4, atol=1e-5)

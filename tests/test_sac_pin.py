@@ -35,3 +35,39 @@ def test_iclsac_matches_sb3_sac_without_a_cost():
     assert ours.keys() == ref.keys()
     for k in ref:
         assert th.equal(ours[k], ref[k]), f"{k} differs from SB3 {stable_baselines3.__version__}'s SAC"
+
+
+def test_fast_update_equals_sb3_up_to_rounding():
+    """The fast path (foreach Adam / Polyak, no discarded critic weight gradients) is the same update."""
+    ours = _train(ICLSAC, replay_buffer_class=CorrectedReplayBuffer, fast_update=True)
+    ref = _train(SAC)
+    for k in ref:
+        assert th.allclose(ours[k], ref[k], rtol=1e-4, atol=1e-5), f"{k}: fast update drifts from SB3's SAC"
+
+
+def test_fast_update_with_separate_critics_equals_the_slow_path():
+    def run(fast: bool):
+        th.manual_seed(0)
+        np.random.seed(0)
+        model = ICLSAC(
+            "MlpPolicy",
+            gym.make("ICL/PointNavConstrained-v0"),
+            learning_starts=50,
+            batch_size=32,
+            policy_kwargs={"net_arch": [16, 16]},
+            seed=0,
+            device="cpu",
+            buffer_size=1000,
+            replay_buffer_class=CorrectedReplayBuffer,
+            separate_critics=True,
+            fast_update=fast,
+        )
+        model.cost_fn = lambda obs, act: obs[:, :1].abs()
+        model.penalty_weight = 1.0
+        model.learn(150)
+        return model.policy.state_dict(), model.cost_critic.state_dict()
+
+    (p_fast, q_fast), (p_slow, q_slow) = run(True), run(False)
+    for ours, ref in ((p_fast, p_slow), (q_fast, q_slow)):
+        for k in ref:
+            assert th.allclose(ours[k], ref[k], rtol=1e-4, atol=1e-5), k

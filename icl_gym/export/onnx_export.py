@@ -71,7 +71,7 @@ def load_run(run_dir: str | Path) -> tuple[CostNet, ContinuousCritic | None, dic
         critic = ContinuousCritic(
             env.observation_space,
             env.action_space,
-            net_arch=list(meta["config"]["sac_net"]),
+            net_arch=list(meta["config"].get("cost_critic_net") or meta["config"]["sac_net"]),
             features_extractor=nn.Flatten(),
             features_dim=env.observation_space.shape[0],
             n_critics=2,

@@ -102,6 +102,12 @@ class LearnerConfig:
     """SAC minibatch size."""
     sac_net: tuple[int, ...] = (256, 256)
     """Hidden sizes of SAC's actor and critics."""
+    cost_critic_net: tuple[int, ...] | None = None
+    """Hidden sizes of the separate cost critic Q_c; None means sac_net (the paper). Q_c sums a small
+    network's output over time, so a narrower one is a fair speed switch (measured in benchmarks/throughput.py)."""
+    fast_update: bool = True
+    """SAC's update with fused Adam, multi-tensor Polyak, no discarded critic weight gradients in the actor loss and
+    one backward pass for both critics: the same update up to float rounding, less work per env step."""
     buffer_size: int = 1_000_000
     """Replay buffer capacity."""
     gamma: float = 0.99
@@ -199,7 +205,7 @@ def _coerce(name: str, value: Any) -> Any:
     fields = {f.name: f for f in dataclasses.fields(LearnerConfig)}
     if name not in fields:
         raise ConfigError(f"unknown config field {name!r}; known: {sorted(fields)}")
-    if name in ("cost_hidden", "sac_net", "obs_features") and value is not None:
+    if name in ("cost_hidden", "sac_net", "cost_critic_net", "obs_features") and value is not None:
         return tuple(int(v) for v in value)
     return value
 

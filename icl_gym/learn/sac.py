@@ -7,6 +7,14 @@ Two small pieces against SB3 (tested against its behaviour in ``tests/test_sac_p
 * :class:`ICLSAC` is SB3's ``SAC.train`` with the separate-critics option (Q_r from the true reward, Q_c from
   the learned cost, actor loss ``alpha log pi - min Q_r + lambda min Q_c``) and a separate entropy learning rate.
   With ``cost_fn=None`` it performs exactly SB3's update (the pin test checks parameters bit for bit).
+
+``fast_update=True`` computes the same update with less work (``benchmarks/throughput.py`` measures it):
+fused Adam and multi-tensor Polyak averaging instead of per-parameter loops, the critics' weights held
+out of the actor loss's backward pass (SB3 computes those gradients and then discards them: only the
+gradient w.r.t. the actions is needed), one backward pass for Q_r's and Q_c's losses, one actor pass over s and
+s' together, and no module walk on every ``predict`` (:class:`ModeCachedSACPolicy`). The result equals
+SB3's update up to float rounding (tested). ``cost_critic_arch`` lets Q_c be narrower than Q_r: it
+approximates the discounted sum of a small network's output, so it need not be as wide as the reward critic.
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.sac.policies import ContinuousCritic, SACPolicy
 from torch.nn import functional as F
 
 CostFn = Callable[[th.Tensor, th.Tensor], th.Tensor]  # (obs, act) -> (B, 1) learned cost, no grad
@@ -54,6 +63,21 @@ class CorrectedReplayBuffer(ReplayBuffer):
         return self.observations[idx, 0], self.actions[idx, 0], self.true_costs[idx, 0]
 
 
+class ModeCachedSACPolicy(SACPolicy):
+    """SB3's SAC policy whose ``set_training_mode`` is a no-op when the mode is unchanged.
+
+    SB3 calls it on every ``predict`` (every env step while collecting), and each call walks every module of
+    actor and critics; all mode changes of the learner go through this method, so caching the last mode is exact.
+    """
+
+    _mode: bool | None = None
+
+    def set_training_mode(self, mode: bool) -> None:
+        if mode is not self._mode:
+            super().set_training_mode(mode)
+            self._mode = mode
+
+
 class ICLSAC(SAC):
     """SAC with an optional separate cost critic. Set ``cost_fn`` / ``penalty_weight`` from the outside."""
 
@@ -63,8 +87,12 @@ class ICLSAC(SAC):
         separate_critics: bool = False,
         ent_lr: float | None = None,
         cost_critic_entropy: bool = True,
+        fast_update: bool = False,
+        cost_critic_arch: list[int] | None = None,
         **kwargs: Any,
     ) -> None:
+        self.fast_update = fast_update
+        self.cost_critic_arch = cost_critic_arch
         self.separate_critics = separate_critics
         self.ent_lr = ent_lr
         self.cost_critic_entropy = cost_critic_entropy
@@ -73,17 +101,46 @@ class ICLSAC(SAC):
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
+        if self.fast_update:
+            if self.policy_class is SACPolicy:
+                self.policy_class = ModeCachedSACPolicy
+            opt_kwargs = {**self.policy_kwargs.get("optimizer_kwargs", {}), "fused": True}
+            self.policy_kwargs = {**self.policy_kwargs, "optimizer_kwargs": opt_kwargs}
         super()._setup_model()
         if self.ent_lr is not None and self.ent_coef_optimizer is not None:
             self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.ent_lr)
         if self.separate_critics:
-            self.cost_critic = self.policy.make_critic(features_extractor=None)
-            self.cost_critic_target = self.policy.make_critic(features_extractor=None)
+            self.cost_critic = self._make_cost_critic()
+            self.cost_critic_target = self._make_cost_critic()
             self.cost_critic_target.load_state_dict(self.cost_critic.state_dict())
             self.cost_critic_target.set_training_mode(False)
             self.cost_critic.optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
                 self.cost_critic.parameters(), lr=self.lr_schedule(1), **self.policy.optimizer_kwargs
             )
+        self._critic_params = list(self.critic.parameters())
+        self._critic_target_params = list(self.critic_target.parameters())
+        self._cost_params = list(self.cost_critic.parameters()) if self.separate_critics else []
+        self._cost_target_params = list(self.cost_critic_target.parameters()) if self.separate_critics else []
+
+    def _make_cost_critic(self) -> ContinuousCritic:
+        kwargs = dict(self.policy.critic_kwargs)
+        if self.cost_critic_arch is not None:
+            kwargs["net_arch"] = list(self.cost_critic_arch)
+        kwargs = self.policy._update_features_extractor(kwargs, None)
+        return ContinuousCritic(**kwargs).to(self.device)
+
+    def _polyak(self, params: list[th.Tensor], targets: list[th.Tensor]) -> None:
+        if self.fast_update:
+            with th.no_grad():
+                th._foreach_lerp_(targets, params, self.tau)
+        else:
+            polyak_update(params, targets, self.tau)
+
+    def _hold_critic_weights(self, hold: bool) -> None:
+        """Fast path: no weight gradients for the critics in the actor loss (SB3 computes and discards them)."""
+        if self.fast_update:
+            for p in self._critic_params + self._cost_params:
+                p.requires_grad_(not hold)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self.policy.set_training_mode(True)
@@ -101,7 +158,15 @@ class ICLSAC(SAC):
             discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
             if self.use_sde:
                 self.actor.reset_noise()
-            actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
+            if self.fast_update:  # one actor pass over s and s' (the same noise draws, in the same order)
+                n = replay_data.observations.shape[0]
+                both_a, both_lp = self.actor.action_log_prob(
+                    th.cat([replay_data.observations, replay_data.next_observations])
+                )
+                actions_pi, log_prob = both_a[:n], both_lp[:n]
+                fast_next = both_a[n:].detach(), both_lp[n:].detach()
+            else:
+                actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
             log_prob = log_prob.reshape(-1, 1)
 
             ent_coef_loss = None
@@ -119,7 +184,10 @@ class ICLSAC(SAC):
                 self.ent_coef_optimizer.step()
 
             with th.no_grad():
-                next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
+                if self.fast_update:
+                    next_actions, next_log_prob = fast_next
+                else:
+                    next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
                 next_log_prob = next_log_prob.reshape(-1, 1)
                 next_q_values = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
                 next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
@@ -141,8 +209,10 @@ class ICLSAC(SAC):
             assert isinstance(critic_loss, th.Tensor)
             critic_losses.append(critic_loss.item())
             self.critic.optimizer.zero_grad()
-            critic_loss.backward()
-            self.critic.optimizer.step()
+            joint = use_qc and self.fast_update  # one backward pass for both critics' (disjoint) losses
+            if not joint:
+                critic_loss.backward()
+                self.critic.optimizer.step()
 
             if use_qc:
                 current_qc = self.cost_critic(replay_data.observations, replay_data.actions)
@@ -150,9 +220,12 @@ class ICLSAC(SAC):
                 assert isinstance(qc_loss, th.Tensor)
                 cost_critic_losses.append(qc_loss.item())
                 self.cost_critic.optimizer.zero_grad()
-                qc_loss.backward()
+                (critic_loss + qc_loss if joint else qc_loss).backward()
+                if joint:
+                    self.critic.optimizer.step()
                 self.cost_critic.optimizer.step()
 
+            self._hold_critic_weights(True)
             q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
             min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
             actor_loss = ent_coef * log_prob - min_qf_pi
@@ -166,14 +239,13 @@ class ICLSAC(SAC):
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
             self.actor.optimizer.step()
+            self._hold_critic_weights(False)
 
             if gradient_step % self.target_update_interval == 0:
-                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                self._polyak(self._critic_params, self._critic_target_params)
                 polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
                 if use_qc:
-                    polyak_update(
-                        self.cost_critic.parameters(), self.cost_critic_target.parameters(), self.tau
-                    )
+                    self._polyak(self._cost_params, self._cost_target_params)
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")

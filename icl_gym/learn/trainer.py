@@ -156,6 +156,8 @@ class ConstraintLearner:
             verbose=0,
             separate_critics=cfg.separate_critics,
             cost_critic_entropy=cfg.cost_critic_entropy,
+            fast_update=cfg.fast_update,
+            cost_critic_arch=None if cfg.cost_critic_net is None else list(cfg.cost_critic_net),
             ent_lr=ENT_LR,
         )
         obs_dim = self.venv.observation_space.shape[0]
