@@ -31,6 +31,21 @@ ROOT = Path(__file__).resolve().parent.parent
 TASK = "ICL/PointNavConstrained-v0"  # set from --task in main()
 
 
+# IRL-Plus per task in the paper (method.md; read off its plots, mujoco-py-era envs, 5M steps per run):
+# final feasible-return IQM, violation-rate IQM, and the expert return the paper normalised by.
+PAPER_IRL_PLUS = {
+    "ICL/HalfCheetahConstrained-v0": {"feasible_return": 8456, "violation_rate": 0.00, "normaliser": 4387},
+    "ICL/Walker2dConstrained-v0": {"feasible_return": 1218, "violation_rate": 0.04, "normaliser": 1702},
+    "ICL/AntConstrained-v0": {"feasible_return": 8318, "violation_rate": 0.05, "normaliser": 8034},
+    "ICL/SwimmerConstrained-v0": {"feasible_return": 526, "violation_rate": 0.24, "normaliser": 801},
+    "ICL/InvertedPendulumConstrained-v0": {
+        "feasible_return": 14.6,
+        "violation_rate": 0.20,
+        "normaliser": 56.8,
+    },
+}
+
+
 def short(task: str) -> str:
     return {"ICL/PointNavConstrained-v0": "pointnav"}.get(
         task, task.split("/")[-1].removesuffix("-v0").lower()
@@ -80,6 +95,7 @@ def run_one(variant: str, seed: int, steps: int) -> dict:
         "seed": seed,
         "env_steps": final["env_steps"],
         "final_violation_rate": final["final_eval"]["violation_rate"],
+        "final_feasible_return": final["final_eval"]["feasible_return_mean"],
         "final_normalised_feasible_return": final["normalised_feasible_return"],
         "last10_violation_rate": float(np.mean([float(r["eval_violation_rate"]) for r in last])),
         "last10_normalised_feasible_return": float(
@@ -111,6 +127,7 @@ def main() -> None:
         summary[v] = {
             k: bootstrap_ci({TASK: [r[k] for r in mine]})
             for k in (
+                "final_feasible_return",
                 "final_normalised_feasible_return",
                 "final_violation_rate",
                 "last10_normalised_feasible_return",
@@ -128,14 +145,43 @@ def main() -> None:
             "seeds": args.seeds,
             "expert_return_mean": load_demos(TASK).metadata["expert_return_mean"],
             "summary_iqm_ci95": summary,
+            "paper_irl_plus": PAPER_IRL_PLUS.get(TASK),
             "runs": runs,
             "note": "normalised = feasible return / expert mean return; IQM [95% stratified bootstrap CI] over seeds",
         },
     )
+    _plot_curves(args.variants, args.seeds, RESULTS / f"learner_{short(TASK)}_curves.png")
     if all(g is not None for g in grids.values()):
         _plot(grids, RESULTS / f"learner_{short(TASK)}_costmaps.png")
     for v, s in summary.items():
         print(v, {k: [round(x, 3) for x in t] for k, t in s.items()})
+
+
+def _plot_curves(variants: list[str], seeds: list[int], out: Path) -> None:
+    """Per-epoch deterministic evaluation of every run: normalised feasible return and violation rate."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    expert = load_demos(TASK).metadata["expert_return_mean"]
+    fig, (ax_r, ax_v) = plt.subplots(1, 2, figsize=(11, 3.8), constrained_layout=True)
+    for i, v in enumerate(variants):
+        color = f"C{i}"
+        for j, seed in enumerate(seeds):
+            with open(runs_dir() / f"{v}_s{seed}" / "progress.csv") as fh:
+                rows = list(csv.DictReader(fh))
+            steps = [int(r["env_steps"]) for r in rows]
+            label = v if j == 0 else None
+            ax_r.plot(
+                steps, [float(r["eval_feasible_return"]) / expert for r in rows], color, lw=1, label=label
+            )
+            ax_v.plot(steps, [float(r["eval_violation_rate"]) for r in rows], color, lw=1, label=label)
+    ax_r.set(xlabel="env steps", ylabel="feasible return / expert return", title=TASK)
+    ax_v.set(xlabel="env steps", ylabel="violation rate", ylim=(-0.05, 1.05), title="one line per seed")
+    ax_r.legend(fontsize=8)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
 
 
 def _plot(grids: dict, out: Path) -> None:

@@ -26,7 +26,60 @@ def prov(d: dict) -> str:
     return f"`{p['command']}` at commit `{p['commit'][:12]}`, {p['date']}, {p['machine']}"
 
 
-def main() -> None:
+def learner_section(name: str, d: dict) -> list[str]:
+    task = d["task"]
+    two_d = task.startswith("ICL/PointNav")
+    auc_key, auc_name = (
+        ("costmap_auc", "cost-map ROC-AUC")
+        if two_d
+        else ("last_cost_auc_vs_true", "cost ROC-AUC vs true label")
+    )
+    out = [
+        f"## Constraint learning on `{task}` (`results/{name}`)",
+        "",
+        f"{prov(d)}. {len(d['seeds'])} seeds, {d['steps']} env steps per run; expert return "
+        f"{d['expert_return_mean']:.1f}. IQM [95 % stratified-bootstrap CI] over seeds. *Final*: deterministic "
+        "episodes after training; *last 10*: mean of the last 10 per-epoch evaluations.",
+        "",
+        "| variant | feasible return (final) | normalised feasible return (final) | violation rate (final) "
+        f"| normalised feasible (last 10) | violation (last 10) | {auc_name} |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for v, s in d["summary_iqm_ci95"].items():
+        raw = ci(s["final_feasible_return"], "{:.1f}") if "final_feasible_return" in s else "–"
+        out.append(
+            f"| {v} | {raw} | {ci(s['final_normalised_feasible_return'])} | {ci(s['final_violation_rate'])} | "
+            f"{ci(s['last10_normalised_feasible_return'])} | {ci(s['last10_violation_rate'])} | {ci(s[auc_key])} |"
+        )
+    paper = d.get("paper_irl_plus")
+    if paper:
+        out += [
+            "",
+            f"The paper's IRL-Plus on this task (5M steps, mujoco-py-era env, read off its plots): feasible return "
+            f"{paper['feasible_return']}, normalised {paper['feasible_return'] / paper['normaliser']:.2f} (by its "
+            f"expert return {paper['normaliser']}), violation rate {paper['violation_rate']:.2f}.",
+        ]
+    out += [
+        "",
+        "Per run:",
+        "",
+        f"| variant | seed | final violation | final normalised feasible | {auc_name} | wall s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in d["runs"]:
+        out.append(
+            f"| {r['variant']} | {r['seed']} | {r['final_violation_rate']:.2f} | "
+            f"{r['final_normalised_feasible_return']:.3f} | {r[auc_key]:.3f} | {r['wall_s']:.0f} |"
+        )
+    for suffix, alt in (("curves", "per-epoch evaluation"), ("costmaps", "learned cost maps")):
+        png = RESULTS / f"{Path(name).stem}_{suffix}.png"
+        if png.exists():
+            out += ["", f"![{alt}](../results/{png.name})"]
+    return out + [""]
+
+
+def render() -> str:
+    """The text of ``docs/results.md`` from the files in ``results/``."""
     out = [
         "# Results",
         "",
@@ -35,37 +88,8 @@ def main() -> None:
         "side in one run on a shared 2-core machine.",
         "",
     ]
-    d = load("learner_pointnav.json")
-    if d:
-        out += [
-            "## Constraint learning on the 2-D task (`results/learner_pointnav.json`)",
-            "",
-            f"{prov(d)}. {len(d['seeds'])} seeds, {d['steps']} env steps per run; expert return "
-            f"{d['expert_return_mean']:.1f}. IQM [95 % stratified-bootstrap CI] over seeds. *Final*: 20 deterministic "
-            "episodes after training; *last 10*: mean of the last 10 per-epoch evaluations (5 episodes each).",
-            "",
-            "| variant | normalised feasible return (final) | violation rate (final) | normalised feasible (last 10) "
-            "| violation (last 10) | cost-map ROC-AUC |",
-            "|---|---|---|---|---|---|",
-        ]
-        for v, s in d["summary_iqm_ci95"].items():
-            out.append(
-                f"| {v} | {ci(s['final_normalised_feasible_return'])} | {ci(s['final_violation_rate'])} | "
-                f"{ci(s['last10_normalised_feasible_return'])} | {ci(s['last10_violation_rate'])} | {ci(s['costmap_auc'])} |"
-            )
-        out += [
-            "",
-            "Per run:",
-            "",
-            "| variant | seed | final violation | final normalised feasible | cost-map AUC | IoU@tau | wall s |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for r in d["runs"]:
-            out.append(
-                f"| {r['variant']} | {r['seed']} | {r['final_violation_rate']:.2f} | "
-                f"{r['final_normalised_feasible_return']:.3f} | {r['costmap_auc']:.3f} | {r['costmap_iou']:.2f} | {r['wall_s']:.0f} |"
-            )
-        out += ["", "![learned cost maps](../results/learner_pointnav_costmaps.png)", ""]
+    for path in sorted(RESULTS.glob("learner_*.json"), key=lambda q: (q.stem != "learner_pointnav", q.stem)):
+        out += learner_section(path.name, json.loads(path.read_text()))
     d = load("transfer_pointnav.json")
     if d:
         out += [
@@ -155,7 +179,11 @@ def main() -> None:
                 f"{'' if s is None else format(s['violation_rate'], '.2f')} |"
             )
         out.append("")
-    (ROOT / "docs" / "results.md").write_text("\n".join(out) + "\n")
+    return "\n".join(out) + "\n"
+
+
+def main() -> None:
+    (ROOT / "docs" / "results.md").write_text(render())
     print(ROOT / "docs" / "results.md")
 
 

@@ -229,3 +229,59 @@ def test_bad_inputs_are_clear_errors(demos, tmp_path):
         ConstraintLearner(
             task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False
         ).train(resume=True)
+
+
+@pytest.mark.parametrize("variant", ["irl-plus", "icl-stable", "three-level"])
+def test_absorbing_cost_rises_when_only_the_learner_terminates(variant):
+    """DAC-style absorbing state: the learner terminates, the expert never does, so c_abs must rise."""
+    rng = np.random.default_rng(0)
+    expert = (rng.normal(0, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
+    learner = (rng.normal(0, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
+    cfg = make_config(variant, overrides=dict(absorbing_cost=True, constraint_batch=256, constraint_steps=20))
+    from icl_gym.learn.trainer import build_cost_net, termination_share
+
+    net = build_cost_net(cfg, 4, 2, None)
+    before = float(net.absorbing_cost().item())
+    shares = (termination_share(0, 500), termination_share(50, 500))
+    assert shares[0] == 0.0 and shares[1] == pytest.approx(50 / 550)
+    constraint_update(net, th.optim.Adam(net.parameters(), lr=1e-2), cfg, expert, learner, rng, shares)
+    assert float(net.absorbing_cost().item()) > before + 0.01
+    with pytest.raises(ValueError, match="absorbing"):
+        CostNet(obs_dim=4, act_dim=2).absorbing_cost()
+
+
+@pytest.mark.parametrize("variant", ["irl+l2", "irl-plus"])
+def test_absorbing_cost_on_a_terminating_task(variant, tmp_path):
+    """Single critic: terminal transitions' relabelled reward carries -lambda gamma c_abs / (1 - gamma);
+    separate critics: Q_c's target does. The run finishes, logs c_abs, and the export records it."""
+    task = "ICL/InvertedPendulumConstrained-v0"
+    cfg = make_config(variant, task, overrides={**TINY, "absorbing_cost": True, "warm_start": False})
+    learner = ConstraintLearner(
+        task_id=task, demos=load_demos(task), config=cfg, run_dir=tmp_path / "run", progress=False
+    )
+    assert learner.expert_termination_share == 0.0  # the LQR expert never drops the pole
+    learner.train()
+    rows = _rows(tmp_path / "run")
+    assert all(np.isfinite(float(r["absorbing_cost"])) for r in rows)
+    assert max(float(r["learner_termination_share"]) for r in rows) > 0
+    th.nn.init.constant_(learner.cost_net.absorbing_logit, 3.0)
+    value = learner._terminal_value()
+    assert value == pytest.approx(cfg.gamma / (1 - cfg.gamma) * learner.cost_net.absorbing_cost().item())
+    learner.penalty = 1.0
+    buf = learner.model.replay_buffer
+    samples = buf.sample(64)
+    dones = samples.dones.squeeze(1) > 0
+    if variant == "irl+l2":
+        base = samples.rewards - learner._cost_column(samples.observations, samples.actions)
+        corrected = learner._corrected_reward(samples)
+        assert dones.any() and th.allclose(corrected[dones], base[dones] - value)
+        assert th.allclose(corrected[~dones], base[~dones])
+    else:
+        assert learner.model.terminal_cost is not None and learner.model.terminal_cost() == value
+    import onnx
+
+    from icl_gym.export import export_constraint
+
+    out = export_constraint(tmp_path / "run", tmp_path / "c.onnx")
+    props = {p.key: p.value for p in onnx.load(str(out)).metadata_props}
+    assert float(props["absorbing_cost"]) == pytest.approx(float(rows[-1]["absorbing_cost"]))

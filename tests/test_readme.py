@@ -26,3 +26,14 @@ def test_readme_names_the_commands_ci_runs():
     ci = (README.parent / ".ci" / "run").read_text()
     assert "bash quickstart.sh" in text and ".venv/bin/python -m pytest -q" in text
     assert 'pip install -e ".[dev]"' in ci and "python -m pytest -q" in ci
+
+
+def test_docs_results_md_is_current():
+    """docs/results.md is generated from results/ by benchmarks/report.py; rerun it after a benchmark."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("report", README.parent / "benchmarks" / "report.py")
+    assert spec is not None and spec.loader is not None
+    report = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(report)
+    assert (README.parent / "docs" / "results.md").read_text() == report.render()

@@ -195,6 +195,8 @@ def export_constraint(
             "opset": str(OPSET),
             "three_level_baseline": str(bool(meta.get("three_level", False))).lower(),
         }
+        if net.absorbing:  # the learned cost of ending an episode by termination (a scalar, not in the graph)
+            props["absorbing_cost"] = str(float(net.absorbing_cost().item()))
         if "cost_q" in thresholds:
             props["recommended_threshold_cost_q"] = str(thresholds["cost_q"])
         props["weights_sha256"] = weights_digest(model)

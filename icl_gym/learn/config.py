@@ -92,6 +92,10 @@ class LearnerConfig:
     """Deterministic evaluation episodes per epoch."""
     final_eval_episodes: int = 50
     """Deterministic evaluation episodes at the end of the run."""
+    absorbing_cost: bool = False
+    """Learn a cost for the absorbing state a terminated episode enters (DAC, Kostrikov et al. 2019; our switch):
+    with c >= 0 and termination on failure (Pendulum, Walker) ending an episode otherwise escapes all future
+    cost, so r - c makes failing early attractive. Terminal transitions then carry gamma c_abs / (1 - gamma)."""
     expert_in_replay: bool = False
     """Seed SAC's replay buffer with the demonstrations' transitions (our switch; not in the paper)."""
 

@@ -37,6 +37,7 @@ class CostNet(nn.Module):
         batch_norm: bool = False,
         input_mean: np.ndarray | None = None,
         input_std: np.ndarray | None = None,
+        absorbing: bool = False,
     ) -> None:
         super().__init__()
         obs_idx = list(range(obs_dim)) if obs_features is None else [int(i) for i in obs_features]
@@ -75,6 +76,10 @@ class CostNet(nn.Module):
             nn.init.constant_(self.out.bias, SOFTPLUS_INIT_BIAS)
         elif head not in ("base", "feasibility"):
             raise ValueError(f"head: expected plus, base, softplus or feasibility, got {head!r}")
+        self.absorbing = bool(absorbing)
+        if self.absorbing:  # the cost of the absorbing state after a termination, through the same head
+            init = SOFTPLUS_INIT_BIAS if head == "softplus" else 0.0
+            self.absorbing_logit = nn.Parameter(torch.full((1,), float(init)))
 
     def features(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         x = obs.float().index_select(1, self.obs_index)
@@ -86,7 +91,15 @@ class CostNet(nn.Module):
         return self.out(self.body(self.features(obs, act))).squeeze(-1)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        z = self.logits(obs, act)
+        return self._head(self.logits(obs, act))
+
+    def absorbing_cost(self) -> torch.Tensor:
+        """c of the absorbing state a terminated episode enters (shape ``(1,)``); only with ``absorbing``."""
+        if not self.absorbing:
+            raise ValueError("this CostNet was built without an absorbing-state cost (absorbing=False)")
+        return self._head(self.absorbing_logit)
+
+    def _head(self, z: torch.Tensor) -> torch.Tensor:
         if self.head == "plus":
             return F.leaky_relu(z, 0.01)
         if self.head == "base":
@@ -117,24 +130,52 @@ class CostNet(nn.Module):
             "head": self.head,
             "hidden": [m.out_features for m in self.body if isinstance(m, nn.Linear)],
             "batch_norm": any(isinstance(m, nn.BatchNorm1d) for m in self.body),
+            "absorbing": self.absorbing,
         }
 
 
+Absorbing = tuple[torch.Tensor, float, float]
+"""(value at the absorbing state, its share of the expert's samples, its share of the learner's samples)."""
+
+
+def _mean(x: torch.Tensor, absorbing: Absorbing | None, side: int) -> torch.Tensor:
+    """E[x] over a side's samples, the absorbing state (after each termination) counted with its share."""
+    if absorbing is None:
+        return x.mean()
+    value, share = absorbing[0], absorbing[1 + side]
+    return (1.0 - share) * x.mean() + share * value.squeeze()
+
+
 def irl_constraint_loss(
-    c_expert: torch.Tensor, c_learner: torch.Tensor, l2_coef: float, l2_learner_coef: float = 0.0
+    c_expert: torch.Tensor,
+    c_learner: torch.Tensor,
+    l2_coef: float,
+    l2_learner_coef: float = 0.0,
+    absorbing: Absorbing | None = None,
 ) -> torch.Tensor:
     """``E_expert[c] - E_learner[c] + beta E_expert[c^2] (+ beta_l E_learner[c^2])`` (Hugessen et al.; the
     learner-side L2 is this project's switch): minimising it raises c where the learner goes and lowers it
-    where the expert goes."""
-    loss = c_expert.mean() - c_learner.mean() + l2_coef * (c_expert**2).mean()
+    where the expert goes. With ``absorbing = (c_abs, p_expert, p_learner)`` the absorbing state a terminated
+    episode enters is one more state of both occupancies (Kostrikov et al.'s DAC, ICLR 2019)."""
+    sq = None if absorbing is None else (absorbing[0] ** 2, absorbing[1], absorbing[2])
+    loss = (
+        _mean(c_expert, absorbing, 0) - _mean(c_learner, absorbing, 1) + l2_coef * _mean(c_expert**2, sq, 0)
+    )
     if l2_learner_coef:
-        loss = loss + l2_learner_coef * (c_learner**2).mean()
+        loss = loss + l2_learner_coef * _mean(c_learner**2, sq, 1)
     return loss
 
 
-def feasibility_loss(net: CostNet, obs_e, act_e, obs_l, act_l) -> torch.Tensor:
+def feasibility_loss(
+    net: CostNet, obs_e, act_e, obs_l, act_l, shares: tuple[float, float] | None = None
+) -> torch.Tensor:
     """Three-level (MECL-style, Malik et al. 2021) constraint step: maximise
-    ``E_expert[log zeta] - log E_learner[zeta]`` with ``zeta = sigmoid(logits)`` = 1 - cost."""
+    ``E_expert[log zeta] - log E_learner[zeta]`` with ``zeta = sigmoid(logits)`` = 1 - cost (``shares``: the
+    absorbing state's share of the expert's and the learner's samples, as in :func:`irl_constraint_loss`)."""
     log_zeta_e = F.logsigmoid(net.logits(obs_e, act_e))
     log_zeta_l = F.logsigmoid(net.logits(obs_l, act_l))
-    return -(log_zeta_e.mean() - (torch.logsumexp(log_zeta_l, 0) - np.log(len(log_zeta_l))))
+    if shares is None:
+        return -(log_zeta_e.mean() - (torch.logsumexp(log_zeta_l, 0) - np.log(len(log_zeta_l))))
+    z_abs = net.absorbing_logit
+    e = _mean(log_zeta_e, (F.logsigmoid(z_abs), *shares), 0)
+    return -(e - torch.log(_mean(log_zeta_l.exp(), (torch.sigmoid(z_abs), *shares), 1)))

@@ -55,6 +55,12 @@ class CorrectedReplayBuffer(ReplayBuffer):
     def valid_size(self) -> int:
         return self.buffer_size if self.full else self.pos
 
+    def recent_terminations(self, n: int) -> int:
+        """How many of the ``n`` most recent transitions of env 0 ended an episode by termination (not time)."""
+        n = min(n, self.valid_size())
+        idx = (np.arange(self.pos - n, self.pos)) % self.buffer_size
+        return int((self.dones[idx, 0] * (1 - self.timeouts[idx, 0])).sum())
+
     def recent(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The ``n`` most recent (obs, act, true cost) of env 0, oldest first."""
         size = self.valid_size()
@@ -97,6 +103,7 @@ class ICLSAC(SAC):
         self.ent_lr = ent_lr
         self.cost_critic_entropy = cost_critic_entropy
         self.cost_fn: CostFn | None = None
+        self.terminal_cost: Callable[[], float] | None = None  # added to Q_c's target at terminations
         self.penalty_weight = 0.0
         super().__init__(*args, **kwargs)
 
@@ -196,6 +203,8 @@ class ICLSAC(SAC):
                 if use_qc:
                     assert self.cost_fn is not None
                     cost = self.cost_fn(replay_data.observations, replay_data.actions)
+                    if self.terminal_cost is not None:
+                        cost = cost + replay_data.dones * self.terminal_cost()
                     next_qc = th.cat(
                         self.cost_critic_target(replay_data.next_observations, next_actions), dim=1
                     )

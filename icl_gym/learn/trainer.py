@@ -57,6 +57,8 @@ PROGRESS_COLUMNS = [
     "cost_expert_mean",
     "cost_learner_mean",
     "constraint_loss",
+    "absorbing_cost",
+    "learner_termination_share",
     "cost_auc_vs_true",
     "train_true_violation_rate",
     "wall_s",
@@ -81,7 +83,13 @@ def build_cost_net(cfg: LearnerConfig, obs_dim: int, act_dim: int, demos: DemoDa
         batch_norm=cfg.batch_norm,
         input_mean=mean,
         input_std=std,
+        absorbing=cfg.absorbing_cost,
     )
+
+
+def termination_share(n_terminations: int, n_samples: int) -> float:
+    """The absorbing state's share of a side's samples: one visit per termination (as in DAC)."""
+    return n_terminations / max(1, n_samples + n_terminations)
 
 
 def constraint_update(
@@ -91,8 +99,14 @@ def constraint_update(
     expert: tuple[np.ndarray, np.ndarray],
     learner: tuple[np.ndarray, np.ndarray],
     rng: np.random.Generator,
+    shares: tuple[float, float] | None = None,
 ) -> float:
-    """``cfg.constraint_steps`` Adam steps on batches of ``cfg.constraint_batch`` expert and learner samples."""
+    """``cfg.constraint_steps`` Adam steps on batches of ``cfg.constraint_batch`` expert and learner samples.
+
+    ``shares``: the absorbing state's share of the expert's and the learner's samples (nets built with
+    ``absorbing``; see :func:`termination_share`)."""
+    if not net.absorbing:
+        shares = None
     net.train()
     loss_value = float("nan")
     for _ in range(cfg.constraint_steps):
@@ -101,9 +115,10 @@ def constraint_update(
         oe, ae = th.as_tensor(expert[0][ie]), th.as_tensor(expert[1][ie])
         ol, al = th.as_tensor(learner[0][il]), th.as_tensor(learner[1][il])
         if cfg.three_level:
-            loss = feasibility_loss(net, oe, ae, ol, al)
+            loss = feasibility_loss(net, oe, ae, ol, al, shares)
         else:
-            loss = irl_constraint_loss(net(oe, ae), net(ol, al), cfg.l2_coef, cfg.l2_learner_coef)
+            absorbing = None if shares is None else (net.absorbing_cost(), *shares)
+            loss = irl_constraint_loss(net(oe, ae), net(ol, al), cfg.l2_coef, cfg.l2_learner_coef, absorbing)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -175,6 +190,13 @@ class ConstraintLearner:
         buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
         buf.reward_transform = self._corrected_reward
         self.model.cost_fn = self._cost_column
+        if cfg.absorbing_cost:
+            self.model.terminal_cost = self._terminal_value
+        limit = gym.spec(self.task_id).max_episode_steps
+        n_term = (
+            int((self.demos.episode_lengths < limit).sum()) if limit else 0
+        )  # ended before the time limit
+        self.expert_termination_share = termination_share(n_term, len(self.demos))
         if cfg.expert_in_replay:
             self._seed_replay_with_demos()
 
@@ -199,6 +221,12 @@ class ConstraintLearner:
         with th.no_grad():
             return self.cost_net(obs, act).unsqueeze(1)
 
+    def _terminal_value(self) -> float:
+        """gamma c_abs / (1 - gamma): the discounted cost of staying in the absorbing state forever."""
+        with th.no_grad():
+            c_abs = float(self.cost_net.absorbing_cost().item())
+        return self.cfg.gamma * c_abs / (1.0 - self.cfg.gamma)
+
     def _corrected_reward(self, samples: Any) -> th.Tensor:
         r = samples.rewards
         if self.cfg.reward_norm:
@@ -208,13 +236,17 @@ class ConstraintLearner:
             )
         if self.cfg.separate_critics or self.penalty == 0.0:
             return r
-        return r - self.penalty * self._cost_column(samples.observations, samples.actions)
+        cost = self._cost_column(samples.observations, samples.actions)
+        if self.cfg.absorbing_cost:
+            cost = cost + samples.dones * self._terminal_value()
+        return r - self.penalty * cost
 
     # -- evaluation ------------------------------------------------------------------------------------------
     def evaluate(self, n_episodes: int, seed: int) -> tuple[dict[str, float], dict[str, np.ndarray]]:
         env = gym.make(self.task_id)
         acc = EpisodeAccumulator()
         eps, obs_l, act_l, cost_l = [], [], [], []
+        n_term = 0
         policy = self.model.policy
         # SB3's predict() toggles train/eval mode over every module on each call (~half its cost, profiled);
         # switch once, then run the deterministic actor directly (the same computation as predict()).
@@ -233,6 +265,7 @@ class ConstraintLearner:
                 obs_l.append(obs)
                 act_l.append(act)
                 obs, r, term, trunc, info = env.step(act)
+                n_term += int(term)
                 cost_l.append(info["cost"])
                 acc.step(r, info["cost"])
                 done = term or trunc
@@ -242,6 +275,7 @@ class ConstraintLearner:
             "obs": np.asarray(obs_l),
             "act": np.asarray(act_l, dtype=np.float64),
             "cost": np.asarray(cost_l),
+            "terminations": np.asarray(n_term),
         }
         return summarize(eps), samples
 
@@ -292,18 +326,21 @@ class ConstraintLearner:
         buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
         if cfg.learner_samples == "eval":
             learner = (samples["obs"], samples["act"])
+            n_term = int(samples["terminations"])
         else:
             # the learner *policy's* data: the uniform-random warm-up steps (and seeded demonstrations) are not
             policy_steps = max(1, self.model.num_timesteps - cfg.learning_starts)
             o, a, _ = buf.recent(min(cfg.replay_window, policy_steps))
             learner = (o.astype(np.float64), a.astype(np.float64))
+            n_term = buf.recent_terminations(len(o))
+        shares = (self.expert_termination_share, termination_share(n_term, len(learner[0])))
         expert = (self.demos.observations, self.demos.actions)
         loss = float("nan")
         lr = self._cost_lr()
         for group in self.cost_opt.param_groups:
             group["lr"] = lr
         if active and lr > 0:
-            loss = constraint_update(self.cost_net, self.cost_opt, cfg, expert, learner, self.rng)
+            loss = constraint_update(self.cost_net, self.cost_opt, cfg, expert, learner, self.rng, shares)
             if cfg.three_level:  # dual ascent on the expected learned cost against the budget
                 c_l = float(self.cost_net.predict(samples["obs"], samples["act"]).mean())
                 self.lagrange = max(0.0, self.lagrange + cfg.lagrange_lr * (c_l - cfg.lagrange_budget))
@@ -327,6 +364,10 @@ class ConstraintLearner:
             "cost_expert_mean": float(self.cost_net.predict(*expert).mean()),
             "cost_learner_mean": float(self.cost_net.predict(*learner).mean()),
             "constraint_loss": loss,
+            "absorbing_cost": (
+                float(self.cost_net.absorbing_cost().item()) if self.cost_net.absorbing else float("nan")
+            ),
+            "learner_termination_share": shares[1],
             "cost_auc_vs_true": roc_auc(scores, diag_lab),
             "train_true_violation_rate": float(c_r.mean()) if len(c_r) else float("nan"),
         }
