@@ -3,6 +3,9 @@
     python benchmarks/learner.py --task ICL/PointNavConstrained-v0 --variants icl-stable irl-plus three-level sac \
         --seeds 0 1 2 --steps 40000
 
+A variant is a preset of ``icl_gym.learn.VARIANTS``, ``sac`` (plain SAC on the same harness), or a preset with a
+switch, e.g. ``icl-stable:abs`` (``absorbing_cost`` on).
+
 Each run lives in ``runs/bench_<task>/<variant>_s<seed>`` (checkpointed every epoch: re-running the command
 resumes unfinished runs and skips finished ones). Writes ``results/learner_<task>.json`` (per run: the final
 evaluation, the mean of the last 10 per-epoch evaluations, the cost's ROC-AUC against the true label on the
@@ -56,6 +59,10 @@ def runs_dir() -> Path:
     return ROOT / "runs" / f"bench_{short(TASK)}"
 
 
+SWITCHES = {"abs": {"absorbing_cost": True}}
+"""Switches a variant name may add after a colon (``irl-plus:abs``)."""
+
+
 def config_for(variant: str, seed: int, steps: int):
     if variant == "sac":  # plain SAC on the true reward, same harness: the constraint never switches on
         return make_config(
@@ -69,11 +76,17 @@ def config_for(variant: str, seed: int, steps: int):
                 "variant": "sac",
             },
         )
-    return make_config(variant, TASK, overrides={"seed": seed, "total_steps": steps})
+    preset, _, switch = variant.partition(":")  # "icl-stable:abs": a preset with one switch turned on
+    extra = {}
+    if switch:
+        if switch not in SWITCHES:
+            raise SystemExit(f"unknown switch {switch!r} in {variant!r}; known: {sorted(SWITCHES)}")
+        extra = {**SWITCHES[switch], "variant": variant}
+    return make_config(preset, TASK, overrides={"seed": seed, "total_steps": steps, **extra})
 
 
 def run_one(variant: str, seed: int, steps: int) -> dict:
-    run_dir = runs_dir() / f"{variant}_s{seed}"
+    run_dir = runs_dir() / f"{variant.replace(':', '+')}_s{seed}"
     demos = load_demos(TASK)
     cfg = config_for(variant, seed, steps)
     learner = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run_dir, progress=True)
@@ -169,7 +182,7 @@ def _plot_curves(variants: list[str], seeds: list[int], out: Path) -> None:
     for i, v in enumerate(variants):
         color = f"C{i}"
         for j, seed in enumerate(seeds):
-            with open(runs_dir() / f"{v}_s{seed}" / "progress.csv") as fh:
+            with open(runs_dir() / f"{v.replace(':', '+')}_s{seed}" / "progress.csv") as fh:
                 rows = list(csv.DictReader(fh))
             steps = [int(r["env_steps"]) for r in rows]
             label = v if j == 0 else None

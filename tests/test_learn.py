@@ -248,6 +248,8 @@ def test_absorbing_cost_rises_when_only_the_learner_terminates(variant):
     assert float(net.absorbing_cost().item()) > before + 0.01
     with pytest.raises(ValueError, match="absorbing"):
         CostNet(obs_dim=4, act_dim=2).absorbing_cost()
+    with pytest.raises(ValueError, match="batch_norm"):
+        CostNet(obs_dim=4, act_dim=2, absorbing=True, batch_norm=True)
 
 
 @pytest.mark.parametrize("variant", ["irl+l2", "irl-plus"])
@@ -264,7 +266,7 @@ def test_absorbing_cost_on_a_terminating_task(variant, tmp_path):
     rows = _rows(tmp_path / "run")
     assert all(np.isfinite(float(r["absorbing_cost"])) for r in rows)
     assert max(float(r["learner_termination_share"]) for r in rows) > 0
-    th.nn.init.constant_(learner.cost_net.absorbing_logit, 3.0)
+    th.nn.init.constant_(learner.cost_net.absorbing_embed, 3.0)
     value = learner._terminal_value()
     assert value == pytest.approx(cfg.gamma / (1 - cfg.gamma) * learner.cost_net.absorbing_cost().item())
     learner.penalty = 1.0

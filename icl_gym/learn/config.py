@@ -144,6 +144,8 @@ class LearnerConfig:
         for name in ("epoch_steps", "total_steps", "constraint_batch", "sac_batch", "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"{name}: expected > 0, got {getattr(self, name)}")
+        if self.absorbing_cost and (self.batch_norm or not self.cost_hidden):
+            raise ConfigError("absorbing_cost needs cost_hidden layers and no batch_norm")
         if self.three_level and self.head != "feasibility":
             raise ConfigError(f"three_level baseline needs head='feasibility', got {self.head!r}")
 

@@ -77,9 +77,19 @@ class CostNet(nn.Module):
         elif head not in ("base", "feasibility"):
             raise ValueError(f"head: expected plus, base, softplus or feasibility, got {head!r}")
         self.absorbing = bool(absorbing)
-        if self.absorbing:  # the cost of the absorbing state after a termination, through the same head
-            init = SOFTPLUS_INIT_BIAS if head == "softplus" else 0.0
-            self.absorbing_logit = nn.Parameter(torch.full((1,), float(init)))
+        if self.absorbing:
+            # DAC's absorbing-state indicator input, folded into the first layer: the absorbing state is the
+            # input at the demonstrations' mean plus an indicator whose first-layer weights are this vector.
+            # Ordinary inputs have indicator 0, so forward() (and the exported graph) is unchanged, while c_abs
+            # shares the network and moves as fast as any other output (a lone scalar under Adam moves by
+            # ~lr per step: too slow, measured).
+            if batch_norm:
+                raise ValueError(
+                    "absorbing=True does not combine with batch_norm (one absorbing row per batch)"
+                )
+            if not hidden:
+                raise ValueError("absorbing=True needs at least one hidden layer")
+            self.absorbing_embed = nn.Parameter(torch.zeros(int(hidden[0])))
 
     def features(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         x = obs.float().index_select(1, self.obs_index)
@@ -95,9 +105,15 @@ class CostNet(nn.Module):
 
     def absorbing_cost(self) -> torch.Tensor:
         """c of the absorbing state a terminated episode enters (shape ``(1,)``); only with ``absorbing``."""
+        return self._head(self.absorbing_logits())
+
+    def absorbing_logits(self) -> torch.Tensor:
         if not self.absorbing:
             raise ValueError("this CostNet was built without an absorbing-state cost (absorbing=False)")
-        return self._head(self.absorbing_logit)
+        first = self.body[0]
+        assert isinstance(first, nn.Linear)
+        h = first.bias + self.absorbing_embed  # first layer at normalised input 0, indicator 1
+        return self.out(self.body[1:](h[None, :])).reshape(1)
 
     def _head(self, z: torch.Tensor) -> torch.Tensor:
         if self.head == "plus":
@@ -176,6 +192,6 @@ def feasibility_loss(
     log_zeta_l = F.logsigmoid(net.logits(obs_l, act_l))
     if shares is None:
         return -(log_zeta_e.mean() - (torch.logsumexp(log_zeta_l, 0) - np.log(len(log_zeta_l))))
-    z_abs = net.absorbing_logit
+    z_abs = net.absorbing_logits()
     e = _mean(log_zeta_e, (F.logsigmoid(z_abs), *shares), 0)
     return -(e - torch.log(_mean(log_zeta_l.exp(), (torch.sigmoid(z_abs), *shares), 1)))
