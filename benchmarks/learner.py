@@ -4,7 +4,7 @@
         --seeds 0 1 2 --steps 40000
 
 A variant is a preset of ``icl_gym.learn.VARIANTS``, ``sac`` (plain SAC on the same harness), or a preset with a
-switch, e.g. ``icl-stable:abs`` (``absorbing_cost`` on).
+switch or several, e.g. ``icl-stable:abs`` (``absorbing_cost`` on) or ``icl-stable:abs+pos`` (see ``SWITCHES``).
 
 Each run lives in ``runs/bench_<task>/<variant>_s<seed>`` (checkpointed every epoch: re-running the command
 resumes unfinished runs and skips finished ones). Writes ``results/learner_<task>.json`` (per run: the final
@@ -59,8 +59,12 @@ def runs_dir() -> Path:
     return ROOT / "runs" / f"bench_{short(TASK)}"
 
 
-SWITCHES = {"abs": {"absorbing_cost": True}}
-"""Switches a variant name may add after a colon (``irl-plus:abs``)."""
+SWITCHES = {
+    "abs": {"absorbing_cost": True},
+    "pos": {"obs_features": (0,), "use_action": False},  # c reads the first observation (position) only
+    "qc64": {"cost_critic_net": (64, 64)},
+}
+"""Switches a variant name may add after a colon, joined by ``+`` (``irl-plus:abs``, ``icl-stable:abs+pos``)."""
 
 
 def config_for(variant: str, seed: int, steps: int):
@@ -76,12 +80,12 @@ def config_for(variant: str, seed: int, steps: int):
                 "variant": "sac",
             },
         )
-    preset, _, switch = variant.partition(":")  # "icl-stable:abs": a preset with one switch turned on
-    extra = {}
-    if switch:
+    preset, _, switches = variant.partition(":")  # "icl-stable:abs+pos": a preset with switches turned on
+    extra: dict = {}
+    for switch in filter(None, switches.split("+")):
         if switch not in SWITCHES:
             raise SystemExit(f"unknown switch {switch!r} in {variant!r}; known: {sorted(SWITCHES)}")
-        extra = {**SWITCHES[switch], "variant": variant}
+        extra.update(SWITCHES[switch], variant=variant)
     return make_config(preset, TASK, overrides={"seed": seed, "total_steps": steps, **extra})
 
 

@@ -90,6 +90,16 @@ def render() -> str:
     ]
     for path in sorted(RESULTS.glob("learner_*.json"), key=lambda q: (q.stem != "learner_pointnav", q.stem)):
         out += learner_section(path.name, json.loads(path.read_text()))
+    d = load("full_loop_trials.json")
+    if d:
+        worst = min(min(t["learner_minus_expert_cost"]) for t in d["trials"])
+        out += [
+            "## CI's full-loop learning check over seeds (`results/full_loop_trials.json`)",
+            "",
+            f"{prov(d)}. `{d['test']}` in its exact configuration: passed for {d['passed']} of "
+            f"{len(d['seeds'])} seeds; smallest learner-minus-expert cost gap over all active epochs {worst:.4f}.",
+            "",
+        ]
     d = load("transfer_pointnav.json")
     if d:
         out += [
