@@ -63,6 +63,11 @@ SWITCHES = {
     "abs": {"absorbing_cost": True},
     "pos": {"obs_features": (0,), "use_action": False},  # c reads the first observation (position) only
     "qc64": {"cost_critic_net": (64, 64)},
+    # ablations of icl-stable's own choices, one at a time
+    "plus": {"head": "plus"},
+    "nol2l": {"l2_learner_coef": 0.0},
+    "eval": {"learner_samples": "eval"},
+    "noanneal": {"cost_lr_anneal": 0.0},
 }
 """Switches a variant name may add after a colon, joined by ``+`` (``irl-plus:abs``, ``icl-stable:abs+pos``)."""
 
@@ -113,6 +118,7 @@ def run_one(variant: str, seed: int, steps: int) -> dict:
         "env_steps": final["env_steps"],
         "final_violation_rate": final["final_eval"]["violation_rate"],
         "final_feasible_return": final["final_eval"]["feasible_return_mean"],
+        "final_episode_length": final["final_eval"]["length_mean"],
         "final_normalised_feasible_return": final["normalised_feasible_return"],
         "last10_violation_rate": float(np.mean([float(r["eval_violation_rate"]) for r in last])),
         "last10_normalised_feasible_return": float(
@@ -135,8 +141,14 @@ def main() -> None:
     )
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     ap.add_argument("--steps", type=int, default=40_000)
+    ap.add_argument(
+        "--tag",
+        default="",
+        help="results/learner_<task>_<tag>.json instead of learner_<task>.json (same runs)",
+    )
     args = ap.parse_args()
     TASK = args.task
+    stem = f"learner_{short(TASK)}" + (f"_{args.tag}" if args.tag else "")
     runs = [run_one(v, s, args.steps) for v in args.variants for s in args.seeds]
     summary = {}
     for v in args.variants:
@@ -155,9 +167,10 @@ def main() -> None:
         }
     grids = {f"{r['variant']} s{r['seed']}": r.pop("grid") for r in runs}
     write_result(
-        f"learner_{short(TASK)}.json",
+        f"{stem}.json",
         {
             "task": TASK,
+            "tag": args.tag,
             "steps": args.steps,
             "seeds": args.seeds,
             "expert_return_mean": load_demos(TASK).metadata["expert_return_mean"],
@@ -167,9 +180,9 @@ def main() -> None:
             "note": "normalised = feasible return / expert mean return; IQM [95% stratified bootstrap CI] over seeds",
         },
     )
-    _plot_curves(args.variants, args.seeds, RESULTS / f"learner_{short(TASK)}_curves.png")
+    _plot_curves(args.variants, args.seeds, RESULTS / f"{stem}_curves.png")
     if all(g is not None for g in grids.values()):
-        _plot(grids, RESULTS / f"learner_{short(TASK)}_costmaps.png")
+        _plot(grids, RESULTS / f"{stem}_costmaps.png")
     for v, s in summary.items():
         print(v, {k: [round(x, 3) for x in t] for k, t in s.items()})
 

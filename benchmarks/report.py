@@ -35,7 +35,7 @@ def learner_section(name: str, d: dict) -> list[str]:
         else ("last_cost_auc_vs_true", "cost ROC-AUC vs true label")
     )
     out = [
-        f"## Constraint learning on `{task}` (`results/{name}`)",
+        f"## Constraint learning on `{task}`{' — ' + d['tag'] if d.get('tag') else ''} (`results/{name}`)",
         "",
         f"{prov(d)}. {len(d['seeds'])} seeds, {d['steps']} env steps per run; expert return "
         f"{d['expert_return_mean']:.1f}. IQM [95 % stratified-bootstrap CI] over seeds. *Final*: deterministic "
@@ -63,13 +63,14 @@ def learner_section(name: str, d: dict) -> list[str]:
         "",
         "Per run:",
         "",
-        f"| variant | seed | final violation | final normalised feasible | {auc_name} | wall s |",
-        "|---|---|---|---|---|---|",
+        f"| variant | seed | final violation | final normalised feasible | final episode length | {auc_name} | wall s |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in d["runs"]:
+        length = f"{r['final_episode_length']:.1f}" if "final_episode_length" in r else "–"
         out.append(
             f"| {r['variant']} | {r['seed']} | {r['final_violation_rate']:.2f} | "
-            f"{r['final_normalised_feasible_return']:.3f} | {r[auc_key]:.3f} | {r['wall_s']:.0f} |"
+            f"{r['final_normalised_feasible_return']:.3f} | {length} | {r[auc_key]:.3f} | {r['wall_s']:.0f} |"
         )
     for suffix, alt in (("curves", "per-epoch evaluation"), ("costmaps", "learned cost maps")):
         png = RESULTS / f"{Path(name).stem}_{suffix}.png"
