@@ -287,3 +287,15 @@ def test_absorbing_cost_on_a_terminating_task(variant, tmp_path):
     out = export_constraint(tmp_path / "run", tmp_path / "c.onnx")
     props = {p.key: p.value for p in onnx.load(str(out)).metadata_props}
     assert float(props["absorbing_cost"]) == pytest.approx(float(rows[-1]["absorbing_cost"]))
+
+
+def test_policy_reset_skips_the_last_epoch(demos, tmp_path, monkeypatch):
+    """PR re-initialises heads for the training that follows; after the last epoch none follows, so the final
+    evaluation must see the trained policy, not fresh heads."""
+    from icl_gym.learn.sac import ICLSAC
+
+    resets = []
+    monkeypatch.setattr(ICLSAC, "reset_policy_heads", lambda self: resets.append(1))
+    cfg = make_config("irl+l2+pr", TASK, overrides=TINY)  # 3 epochs, warm start 1: constraint on in 1 and 2
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train()
+    assert len(resets) == 1

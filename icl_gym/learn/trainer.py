@@ -344,7 +344,9 @@ class ConstraintLearner:
             if cfg.three_level:  # dual ascent on the expected learned cost against the budget
                 c_l = float(self.cost_net.predict(samples["obs"], samples["act"]).mean())
                 self.lagrange = max(0.0, self.lagrange + cfg.lagrange_lr * (c_l - cfg.lagrange_budget))
-            if cfg.policy_reset:
+            if cfg.policy_reset and self.epoch + 1 < cfg.n_epochs:
+                # not after the last epoch: no training follows, so a reset would leave the final evaluation
+                # (and the saved policy) with freshly initialised heads
                 self.model.reset_policy_heads()
         # diagnostics: the learned cost against the true label on the learner's and the expert's samples
         o_r, a_r, c_r = buf.recent(DIAG_WINDOW)
