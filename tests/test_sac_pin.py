@@ -10,13 +10,12 @@ import icl_gym  # noqa: F401
 from icl_gym.learn.sac import ICLSAC, CorrectedReplayBuffer
 
 
-def _train(cls, **extra):
+def _trained(cls, setup=None, **extra):
     th.manual_seed(0)
     np.random.seed(0)
-    env = gym.make("ICL/PointNavConstrained-v0")
     model = cls(
         "MlpPolicy",
-        env,
+        gym.make("ICL/PointNavConstrained-v0"),
         learning_starts=50,
         batch_size=32,
         policy_kwargs={"net_arch": [16, 16]},
@@ -25,8 +24,14 @@ def _train(cls, **extra):
         buffer_size=1000,
         **extra,
     )
+    if setup is not None:
+        setup(model)
     model.learn(150)
-    return model.policy.state_dict()
+    return model
+
+
+def _train(cls, **extra):
+    return _trained(cls, **extra).policy.state_dict()
 
 
 def test_iclsac_matches_sb3_sac_without_a_cost():
@@ -46,25 +51,18 @@ def test_fast_update_equals_sb3_up_to_rounding():
 
 
 def test_fast_update_with_separate_critics_equals_the_slow_path():
+    def with_cost(model):
+        model.cost_fn = lambda obs, act: obs[:, :1].abs()
+        model.penalty_weight = 1.0
+
     def run(fast: bool):
-        th.manual_seed(0)
-        np.random.seed(0)
-        model = ICLSAC(
-            "MlpPolicy",
-            gym.make("ICL/PointNavConstrained-v0"),
-            learning_starts=50,
-            batch_size=32,
-            policy_kwargs={"net_arch": [16, 16]},
-            seed=0,
-            device="cpu",
-            buffer_size=1000,
+        model = _trained(
+            ICLSAC,
+            with_cost,
             replay_buffer_class=CorrectedReplayBuffer,
             separate_critics=True,
             fast_update=fast,
         )
-        model.cost_fn = lambda obs, act: obs[:, :1].abs()
-        model.penalty_weight = 1.0
-        model.learn(150)
         return model.policy.state_dict(), model.cost_critic.state_dict()
 
     (p_fast, q_fast), (p_slow, q_slow) = run(True), run(False)

@@ -55,17 +55,18 @@ class CorrectedReplayBuffer(ReplayBuffer):
     def valid_size(self) -> int:
         return self.buffer_size if self.full else self.pos
 
+    def _recent_index(self, n: int) -> np.ndarray:
+        """Buffer rows of the ``n`` most recent transitions, oldest first."""
+        return np.arange(self.pos - min(n, self.valid_size()), self.pos) % self.buffer_size
+
     def recent_terminations(self, n: int) -> int:
         """How many of the ``n`` most recent transitions of env 0 ended an episode by termination (not time)."""
-        n = min(n, self.valid_size())
-        idx = (np.arange(self.pos - n, self.pos)) % self.buffer_size
+        idx = self._recent_index(n)
         return int((self.dones[idx, 0] * (1 - self.timeouts[idx, 0])).sum())
 
     def recent(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The ``n`` most recent (obs, act, true cost) of env 0, oldest first."""
-        size = self.valid_size()
-        n = min(n, size)
-        idx = (np.arange(self.pos - n, self.pos)) % self.buffer_size
+        idx = self._recent_index(n)
         return self.observations[idx, 0], self.actions[idx, 0], self.true_costs[idx, 0]
 
 
