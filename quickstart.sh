@@ -5,4 +5,4 @@ cd "$(dirname "$0")"
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev]"
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
-exec .venv/bin/icl-gym quickstart --out runs/quickstart --overwrite "$@"
+exec .venv/bin/icl-gym quickstart --out runs/quickstart --overwrite --require-safe-filter "$@"

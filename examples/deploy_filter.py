@@ -2,6 +2,9 @@
 
 pip install ./runtime            # the icl-gym-runtime distribution: numpy + onnxruntime, no torch
 python examples/deploy_filter.py export/pointnav_constraint.onnx
+
+The controller drives straight at the goal, through the forbidden disc; the filter looks 10 steps ahead with
+a model of the plant (here exact: the 2-D task's damped point mass) and keeps it out. Exits 1 if it does not.
 """
 
 import sys
@@ -9,6 +12,9 @@ import sys
 import numpy as np
 
 from icl_runtime import LearnedConstraint, SafetyFilter
+from icl_runtime.plants import DampedPointMass
+
+ZONE_CENTRE, ZONE_RADIUS = np.zeros(2), 0.5  # the true disc, for the printout only: the filter never sees it
 
 
 def controller(obs: np.ndarray) -> np.ndarray:
@@ -16,39 +22,33 @@ def controller(obs: np.ndarray) -> np.ndarray:
     return np.clip(3.0 * (np.array([1.5, 0.0]) - obs[:2]) - obs[2:4], -1.0, 1.0)
 
 
-class KinematicModel:
-    """The plant model the filter looks ahead with (the Predictor interface: next obs for each candidate)."""
-
-    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        vel = 0.5 * obs[2:4] + 0.5 * actions
-        return np.concatenate([obs[:2] + 0.05 * vel, vel], axis=1)
-
-
-def main(path: str) -> None:
-    constraint = LearnedConstraint.load(path)
+def main(path: str) -> int:
+    constraint = LearnedConstraint.load(path, expected_task="ICL/PointNavConstrained-v0")
     print(
         f"loaded {path}: task {constraint.metadata.task_id}, outputs {constraint.output_names}, "
-        f"threshold {constraint.metadata.recommended_threshold:.3f}"
+        f"{constraint.metadata.constraint_kind} constraint, threshold {constraint.metadata.recommended_threshold:.3f}"
     )
-    safe = SafetyFilter(
-        constraint,
-        predictor=KinematicModel(),
-        no_safe_action="least_cost",
-        fallback_action=np.zeros(constraint.act_dim),
-    )
+    model = DampedPointMass()  # the filter's lookahead model
+    safe = SafetyFilter(constraint, predictor=model, horizon=10, no_safe_action="least_cost")
     obs = np.array([-1.5, 0.0, 0.0, 0.0])
-    plant = KinematicModel()  # here the model is also the plant; in deployment the plant is real (or an FMU)
+    plant = DampedPointMass()  # here the model is also the plant; in deployment the plant is real (or an FMU)
     closest = np.inf
-    for _ in range(120):
+    for _ in range(200):
         decision = safe(obs, controller(obs))
         obs = plant.predict(obs, decision.action[None, :])[0]
-        closest = min(closest, float(np.linalg.norm(obs[:2])))
+        closest = min(closest, float(np.linalg.norm(obs[:2] - ZONE_CENTRE)))
     print(f"final position {obs[:2].round(2)}, closest approach to the zone centre {closest:.2f} m")
     print("filter stats", safe.stats.as_dict())
     print(
         "invalid input ->", safe(np.full(constraint.obs_dim, np.nan), np.zeros(constraint.act_dim)).fallback
     )
+    # A minimal-change filter keeps the plant safe; it does not plan a way around (this controller has no
+    # reason to turn, so behind the filter it stops at the learned set's edge: see docs/runtime.md).
+    ok = closest >= ZONE_RADIUS
+    reached = float(np.linalg.norm(obs[:2] - [1.5, 0.0])) < 0.3
+    print(("stayed out of the disc" if ok else "FAILED: entered the disc") + f"; reached the goal: {reached}")
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    sys.exit(main(sys.argv[1]))

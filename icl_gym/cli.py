@@ -1,4 +1,9 @@
-"""The ``icl-gym`` command. It reads arguments and files at the edge and calls the library; nothing imports it."""
+"""The ``icl-gym`` command. It reads arguments and files at the edge and calls the library; nothing imports it.
+
+Errors: the project's typed errors (a bad task id, config, dataset, run folder or artifact) print one line
+``icl-gym: error: <Type>: <message>`` on stderr and exit with :data:`EXIT_USER_ERROR`; ``--debug`` shows the
+traceback instead. Anything else is a bug and keeps its traceback.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,66 @@ import json
 import sys
 from collections.abc import Sequence
 from typing import Any
+
+EXIT_USER_ERROR = 3
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    from gymnasium import error as gym_error
+
+    from icl_gym.demos.dataset import DemoError
+    from icl_gym.export.onnx_export import ExportVerificationError
+    from icl_gym.learn.config import ConfigError
+    from icl_gym.learn.recovery import RecoveryError
+    from icl_gym.learn.rundir import RunDirError
+    from icl_gym.tasks import RegistryError, TaskConfigError, UnknownTaskError
+    from icl_runtime import RuntimeModelError
+
+    return (
+        DemoError,
+        ConfigError,
+        RecoveryError,
+        RunDirError,
+        RegistryError,
+        TaskConfigError,
+        UnknownTaskError,
+        RuntimeModelError,
+        ExportVerificationError,
+        CliError,
+        gym_error.Error,
+    )
+
+
+class CliError(ValueError):
+    """A command-line value out of range or malformed (named with expected and actual)."""
+
+
+def _positive(name: str, value: int | None) -> None:
+    if value is not None and value <= 0:
+        raise CliError(f"{name}: expected a positive number, got {value}")
+
+
+def _check_task(task_id: str) -> None:
+    from icl_gym.tasks import task_definition
+
+    task_definition(task_id)
+
+
+def _validate(args: argparse.Namespace) -> None:
+    """Every numeric flag and task id, before any work starts."""
+    for name in ("task", "source_task"):
+        if isinstance(getattr(args, name, None), str) and getattr(args, name).startswith(("ICL/", "icl_gym:")):
+            _check_task(getattr(args, name))
+    if getattr(args, "command", None) in ("train", "transfer", "quickstart"):
+        for name in ("steps", "learn_steps", "transfer_steps"):
+            _positive(f"--{name.replace('_', '-')}", getattr(args, name, None))
+    if getattr(args, "command", None) == "tasks":
+        if args.rollout < 0:
+            raise CliError(f"--rollout: expected >= 0, got {args.rollout}")
+    if getattr(args, "command", None) == "export" and not 0.0 < args.threshold_quantile < 1.0:
+        raise CliError(f"--threshold-quantile: expected a number in (0, 1), got {args.threshold_quantile}")
+    if getattr(args, "command", None) == "demos" and getattr(args, "episodes", None) is not None:
+        _positive("--episodes", args.episodes)
 
 
 def _table(rows: list[dict[str, Any]], columns: list[str]) -> str:
@@ -135,12 +200,20 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.steps is not None:
         overrides["total_steps"] = args.steps
     for item in args.set or []:
-        key, _, value = item.partition("=")
-        overrides[key] = json.loads(value)
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise CliError(f"--set: expected FIELD=JSON, got {item!r}")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError as exc:
+            raise CliError(
+                f"--set {key}: the value must be JSON (strings in double quotes, e.g. {key}='\"text\"'), got "
+                f"{value!r} ({exc.msg})"
+            ) from None
     cfg = make_config(args.variant, args.task, overrides=overrides, config_file=args.config)
     demos = load_demos(args.demos or args.task, task_id=args.task)
     learner = ConstraintLearner(task_id=args.task, demos=demos, config=cfg, run_dir=args.out)
-    result = learner.train(resume=args.resume)
+    result = learner.train(resume=args.resume, overwrite=args.overwrite)
     if result is not None:
         print(json.dumps(result, indent=2))
     return 0
@@ -180,11 +253,17 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
     print(
         f"artifact: {result['artifact']}\ncost map: {args.out}/cost_map.png\nresults:  {args.out}/transfer.json"
     )
+    if args.require_safe_filter and not result["filter_safe"]:
+        print("icl-gym: error: the filter row is not safe (see the table)", file=sys.stderr)
+        return 1
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="icl-gym", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="icl-gym", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("tasks", help="list every registered constrained task")
@@ -247,6 +326,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="TOML file with a [learner] table of overrides")
     p.add_argument("--set", action="append", metavar="FIELD=JSON", help="override one config field")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into a non-empty --out that is not a run (never deletes files the run did not write)",
+    )
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("export", help="export a finished run's constraint to ONNX (verified)")
@@ -270,13 +354,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--transfer-steps", type=int, default=12_000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true", help="delete --out first")
+    p.add_argument(
+        "--require-safe-filter", action="store_true", help="exit 1 unless the filtered blind policy is safe"
+    )
     p.set_defaults(func=_cmd_quickstart)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args.func(args))
+    try:
+        _validate(args)
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        print("icl-gym: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if args.debug or not isinstance(exc, _user_errors()):
+            raise
+        print(f"icl-gym: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
 
 
 if __name__ == "__main__":

@@ -171,3 +171,36 @@ def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
         ranks[order[i : j + 1]] = (i + j) / 2.0 + 1.0
         i = j + 1
     return float((ranks[labels].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
+# -- constraint recovery: how well a learned cost's level set matches the true forbidden set --------------------
+def set_iou(predicted: np.ndarray, true: np.ndarray) -> float:
+    """Intersection over union of two boolean masks (1.0 when both are empty).
+
+    >>> set_iou(np.array([1, 1, 0, 0], bool), np.array([0, 1, 1, 0], bool))
+    0.3333333333333333
+    """
+    p, t = np.asarray(predicted, dtype=bool), np.asarray(true, dtype=bool)
+    union = int((p | t).sum())
+    return 1.0 if union == 0 else float((p & t).sum() / union)
+
+
+def recovery_metrics(scores: np.ndarray, unsafe: np.ndarray, threshold: float) -> dict[str, float]:
+    """ROC-AUC of the cost against the true label, and at ``threshold`` (unsafe when cost > threshold): IoU of
+    the predicted and true unsafe sets, false-positive rate (safe states flagged) and false-negative rate
+    (unsafe states passed). NaN where a rate has no states to count.
+
+    >>> m = recovery_metrics(np.array([0.1, 0.4, 0.6, 0.9]), np.array([0, 0, 1, 1], bool), 0.5)
+    >>> m["auc"], m["iou"], m["false_positive_rate"], m["false_negative_rate"]
+    (1.0, 1.0, 0.0, 0.0)
+    """
+    s, y = np.asarray(scores, dtype=np.float64), np.asarray(unsafe, dtype=bool)
+    pred = s > threshold
+    return {
+        "auc": roc_auc(s, y),
+        "iou": set_iou(pred, y),
+        "false_positive_rate": float(pred[~y].mean()) if (~y).any() else float("nan"),
+        "false_negative_rate": float((~pred[y]).mean()) if y.any() else float("nan"),
+        "n_unsafe": int(y.sum()),
+        "n_safe": int((~y).sum()),
+    }

@@ -6,6 +6,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from icl_runtime.plants import DampedPointMass
+
 
 class MujocoSnapshotPredictor:
     """One-step lookahead by simulating each candidate from a snapshot of the live MuJoCo state.
@@ -23,6 +25,11 @@ class MujocoSnapshotPredictor:
         self.buf = np.empty(mujoco.mj_stateSize(self.u.model, self.spec))
 
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return self.rollout(obs, actions, 1)[:, 0, :]
+
+    def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
+        """Each candidate held for ``horizon`` env steps: observations ``(K, horizon, obs_dim)`` (a Python loop
+        over candidates: the general fallback of :class:`MujocoRolloutPredictor`)."""
         m, d = self.u.model, self.u.data
         mujoco.mj_getState(m, d, self.buf, self.spec)
         saved = self.buf.copy()
@@ -30,9 +37,96 @@ class MujocoSnapshotPredictor:
         try:
             for a in np.asarray(actions, dtype=np.float64):
                 mujoco.mj_setState(m, d, saved, self.spec)
-                self.u.do_simulation(a, self.u.frame_skip)
-                out.append(np.asarray(self.u._get_obs(), dtype=np.float64))
+                traj = []
+                for _ in range(horizon):
+                    self.u.do_simulation(a, self.u.frame_skip)
+                    traj.append(np.asarray(self.u._get_obs(), dtype=np.float64))
+                out.append(traj)
         finally:
             mujoco.mj_setState(m, d, saved, self.spec)
             mujoco.mj_forward(m, d)
         return np.asarray(out)
+
+
+class MujocoRolloutPredictor:
+    """Lookahead over a horizon, all candidates in one batched C call (``mujoco.rollout``), no Python loop.
+
+    Each candidate action is held for ``horizon`` env steps (``frame_skip`` substeps each) from the live
+    simulator state; :meth:`rollout` returns the observation after every env step, ``(K, horizon, obs_dim)``.
+    Needs a task whose observation is ``[qpos, qvel]`` (checked on construction against the env's own
+    ``_get_obs`` after a real step); the env is never modified.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        from mujoco import rollout as _rollout
+
+        self._rollout = _rollout
+        self.u = env.unwrapped
+        if not hasattr(self.u, "do_simulation"):
+            raise TypeError(f"MujocoRolloutPredictor needs a MujocoEnv, got {type(self.u).__name__}")
+        m = self.u.model
+        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.nstate = mujoco.mj_stateSize(m, self.spec)
+        self.nq, self.nv, self.frame_skip = int(m.nq), int(m.nv), int(self.u.frame_skip)
+        self.buf = np.empty(self.nstate)
+        self._data = [mujoco.MjData(m)]
+        self._check_layout(env)
+
+    def _check_layout(self, env: gym.Env) -> None:
+        m, d = self.u.model, self.u.data
+        saved = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION))
+        mujoco.mj_getState(m, d, saved, mujoco.mjtState.mjSTATE_INTEGRATION)
+        try:
+            obs = np.asarray(self.u._get_obs(), dtype=np.float64)
+            if obs.shape != (self.nq + self.nv,) or not np.allclose(obs, np.concatenate([d.qpos, d.qvel])):
+                raise TypeError(
+                    f"MujocoRolloutPredictor needs an observation equal to [qpos, qvel] "
+                    f"({self.nq} + {self.nv}); {type(self.u).__name__}'s is not: use MujocoSnapshotPredictor"
+                )
+            a = np.zeros(m.nu)
+            batched = self.rollout(obs, a[None, :], 1)[0, 0]
+            self.u.do_simulation(a, self.frame_skip)
+            ref = np.asarray(self.u._get_obs(), dtype=np.float64)
+            if not np.allclose(batched, ref, atol=1e-8):
+                raise TypeError(f"batched rollout and env step disagree on {type(self.u).__name__}")
+        finally:
+            mujoco.mj_setState(m, d, saved, mujoco.mjtState.mjSTATE_INTEGRATION)
+            mujoco.mj_forward(m, d)
+
+    def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
+        m, d = self.u.model, self.u.data
+        mujoco.mj_getState(m, d, self.buf, self.spec)
+        acts = np.asarray(actions, dtype=np.float64)
+        ctrl = np.repeat(acts[:, None, :], horizon * self.frame_skip, axis=1)
+        states, _ = self._rollout.rollout(m, self._data, self.buf[None, :], ctrl)
+        states = states[:, self.frame_skip - 1 :: self.frame_skip, :]  # after each env step
+        return np.concatenate(
+            [states[..., 1 : 1 + self.nq], states[..., 1 + self.nq : 1 + self.nq + self.nv]], axis=-1
+        )
+
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return self.rollout(obs, actions, 1)[:, 0, :]
+
+
+def mujoco_predictor(env: gym.Env) -> MujocoRolloutPredictor | MujocoSnapshotPredictor:
+    """The batched predictor where the task's observation allows it, else the snapshot loop."""
+    try:
+        return MujocoRolloutPredictor(env)
+    except TypeError:
+        return MujocoSnapshotPredictor(env)
+
+
+def point_mass_predictor(env: gym.Env) -> DampedPointMass:
+    """The 2-D task's exact analytic model (numpy only), with mass, motor gear and damping read from the env's
+    MuJoCo model: as accurate as the simulator there, and ~100x cheaper than stepping it per candidate."""
+    u = env.unwrapped
+    if type(u).__name__ != "PointNavConstrained":
+        raise TypeError(f"point_mass_predictor is the ICL/PointNav* plant model, got {type(u).__name__}")
+    m = u.model
+    body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "agent")
+    return DampedPointMass(
+        mass=float(m.body_mass[body]),
+        gear=float(m.actuator_gear[0, 0]),
+        damping=float(m.dof_damping[0]),
+        dt=float(u.dt),
+    )

@@ -16,8 +16,34 @@ from gymnasium.utils import RecordConstructorArgs
 from icl_runtime import LearnedConstraint, MetadataMismatchError, SafetyFilter
 
 
-def _load_for(env: gym.Env, model: str | Path | LearnedConstraint) -> LearnedConstraint:
-    c = model if isinstance(model, LearnedConstraint) else LearnedConstraint.load(model)
+def constraint_applies(artifact_task: str, env_task: str | None) -> bool:
+    """Whether a constraint learned on ``artifact_task`` is meant for ``env_task``: the same task, or a
+    registered transfer task of it (``[transfer] of = ...`` in the registry), or both transfers of one source."""
+    if env_task is None:
+        return False
+    from icl_gym.tasks.registry import RegistryError, task_definition
+
+    def source(t: str) -> str:
+        try:
+            d = task_definition(t)
+        except (RegistryError, KeyError, ValueError):
+            return t
+        return d.transfer_of or t
+
+    a, e = artifact_task.split(":")[-1], env_task.split(":")[-1]
+    return a == e or source(a) == source(e)
+
+
+def _load_for(
+    env: gym.Env, model: str | Path | LearnedConstraint, allow_other_task: bool = False
+) -> LearnedConstraint:
+    c = LearnedConstraint.load(model) if isinstance(model, str | Path) else model  # or an oracle
+    env_task = env.spec.id if env.spec is not None else None
+    if not allow_other_task and not constraint_applies(c.metadata.task_id, env_task):
+        raise MetadataMismatchError(
+            f"{c.path}: learned on task {c.metadata.task_id!r}, which is neither {env_task!r} nor a task it is "
+            "registered as a transfer of; pass allow_other_task=True to apply it deliberately to another task"
+        )
     obs_shape, act_shape = env.observation_space.shape, env.action_space.shape
     if obs_shape is None or act_shape is None or len(obs_shape) != 1 or len(act_shape) != 1:
         raise MetadataMismatchError(
@@ -36,10 +62,10 @@ class _ConstraintWrapper(gym.Wrapper, RecordConstructorArgs):
     """Loads and checks the artifact, and remembers the observation each action is taken in."""
 
     def __init__(self, env: gym.Env, model: str | Path | LearnedConstraint, **recorded: Any) -> None:
-        name = model.path if isinstance(model, LearnedConstraint) else str(model)
+        name = str(model) if isinstance(model, str | Path) else model.path
         RecordConstructorArgs.__init__(self, model=name, **recorded)
         gym.Wrapper.__init__(self, env)
-        self.constraint = _load_for(env, model)
+        self.constraint = _load_for(env, model, bool(recorded.get("allow_other_task", False)))
         self._obs: np.ndarray | None = None
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
@@ -64,9 +90,13 @@ class LearnedCostPenalty(_ConstraintWrapper):
     """
 
     def __init__(
-        self, env: gym.Env, model: str | Path | LearnedConstraint, weight: float | None = None
+        self,
+        env: gym.Env,
+        model: str | Path | LearnedConstraint,
+        weight: float | None = None,
+        allow_other_task: bool = False,
     ) -> None:
-        super().__init__(env, model, weight=weight)
+        super().__init__(env, model, weight=weight, allow_other_task=allow_other_task)
         self.weight = float(self.constraint.metadata.recommended_penalty_weight if weight is None else weight)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -85,9 +115,13 @@ class LearnedCostSignal(_ConstraintWrapper):
     """
 
     def __init__(
-        self, env: gym.Env, model: str | Path | LearnedConstraint, threshold: float | None = None
+        self,
+        env: gym.Env,
+        model: str | Path | LearnedConstraint,
+        threshold: float | None = None,
+        allow_other_task: bool = False,
     ) -> None:
-        super().__init__(env, model, threshold=threshold)
+        super().__init__(env, model, threshold=threshold, allow_other_task=allow_other_task)
         self.threshold = threshold
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -104,8 +138,10 @@ class SafetyFilterWrapper(_ConstraintWrapper):
     """Pass every action through :class:`icl_runtime.SafetyFilter` before the env sees it.
 
     ``info["filter_active"]``, ``info["filter_fallback"]``, ``info["filter_action_change"]`` report each
-    decision; ``self.filter.stats`` counts them. ``lookahead="mujoco"`` adds the one-step MuJoCo snapshot
-    predictor (:class:`icl_gym.predictors.MujocoSnapshotPredictor`).
+    decision; ``self.filter.stats`` counts them. ``lookahead="mujoco"`` adds a MuJoCo predictor of the live
+    simulator (batched :class:`icl_gym.predictors.MujocoRolloutPredictor` where the observation is
+    ``[qpos, qvel]``, else the snapshot loop); ``lookahead="model"`` the 2-D task's exact analytic plant model
+    (:func:`icl_gym.predictors.point_mass_predictor`, numpy); ``horizon`` steps of each candidate held are scored.
     """
 
     def __init__(
@@ -117,7 +153,9 @@ class SafetyFilterWrapper(_ConstraintWrapper):
         lookahead: str | None = None,
         n_candidates: int = 256,
         no_safe_action: str = "fallback",
+        horizon: int = 1,
         seed: int = 0,
+        allow_other_task: bool = False,
     ) -> None:
         super().__init__(
             env,
@@ -127,15 +165,21 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             lookahead=lookahead,
             n_candidates=n_candidates,
             no_safe_action=no_safe_action,
+            horizon=horizon,
             seed=seed,
+            allow_other_task=allow_other_task,
         )
-        predictor = None
+        predictor: Any = None
         if lookahead == "mujoco":
-            from icl_gym.predictors import MujocoSnapshotPredictor
+            from icl_gym.predictors import mujoco_predictor
 
-            predictor = MujocoSnapshotPredictor(env)
+            predictor = mujoco_predictor(env)
+        elif lookahead == "model":
+            from icl_gym.predictors import point_mass_predictor
+
+            predictor = point_mass_predictor(env)
         elif lookahead is not None:
-            raise ValueError(f"lookahead: expected None or 'mujoco', got {lookahead!r}")
+            raise ValueError(f"lookahead: expected None, 'mujoco' or 'model', got {lookahead!r}")
         self.filter = SafetyFilter(
             self.constraint,
             threshold=threshold,
@@ -143,6 +187,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             predictor=predictor,
             n_candidates=n_candidates,
             no_safe_action=no_safe_action,
+            horizon=horizon,
             seed=seed,
         )
 

@@ -37,3 +37,21 @@ def artifact(tiny_run, tmp_path_factory):
     from icl_gym.export import export_constraint
 
     return export_constraint(tiny_run, tmp_path_factory.mktemp("export") / "constraint.onnx")
+
+
+def resealed(artifact, key=None, **edits):
+    """The artifact's bytes with metadata ``edits`` applied and a fresh seal (what a producer with a bug, or a
+    tamperer who knows the scheme but not a signing key, could write)."""
+    import onnx
+
+    from icl_runtime import schema
+
+    model = onnx.load(artifact)
+    props = {p.key: p.value for p in model.metadata_props}
+    props.update({k: str(v) for k, v in edits.items()})
+    props[schema.SEAL] = schema.SEAL_PLACEHOLDER
+    if key is not None:
+        props[schema.SEAL_KIND] = "hmac-sha256"
+    del model.metadata_props[:]
+    onnx.helper.set_model_props(model, props)
+    return schema.seal_bytes(model.SerializeToString(), key)

@@ -36,12 +36,19 @@ def test_artifact_is_self_contained_and_carries_metadata(artifact):
         "package_version",
         "threshold_calibration",
         "recommended_threshold_cost_q",
+        "icl_seal",
+        "icl_seal_kind",
+        "constraint_kind",
+        "reads_action",
+        "demonstrations",
     ):
         assert key in props, key
     assert props["weights_sha256"] == weights_digest(model)
     assert props["task_id"] == "ICL/PointNavConstrained-v0" and props["obs_dim"] == "4"
     assert json.loads(props["outputs"]) == ["cost", "cost_q"]
     assert json.loads(props["act_bounds"]) == {"low": [-1.0, -1.0], "high": [1.0, 1.0]}
+    assert props["constraint_kind"] == "irl" and props["reads_action"] == "false"
+    assert props["icl_seal_kind"] == "sha256" and len(props["icl_seal"]) == 64
 
 
 def test_onnxruntime_matches_torch_at_any_batch(artifact, tiny_run):

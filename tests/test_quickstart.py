@@ -9,8 +9,11 @@ def test_quickstart_tiny(tmp_path, capsys):
     out = tmp_path / "qs"
     assert main(["quickstart", "--out", str(out), "--learn-steps", "2000", "--transfer-steps", "300"]) == 0
     text = capsys.readouterr().out
-    for mode in ("none", "penalty", "filter", "true"):
+    modes = ["none", "filter", "oracle_filter", "penalty", "true"]
+    for mode in modes:
         assert mode in text
+    assert "filter row:" in text
     result = json.loads((out / "transfer.json").read_text())
-    assert [r["mode"] for r in result["transfer"]] == ["none", "penalty", "filter", "true"]
+    assert [r["mode"] for r in result["transfer"]] == modes
+    assert isinstance(result["filter_safe"], bool) and result["learn"]["recovery"]["n_counterfactual_states"] > 0
     assert (out / "constraint.onnx").stat().st_size > 0 and (out / "cost_map.png").stat().st_size > 10_000

@@ -54,26 +54,26 @@ def test_bad_files_are_model_file_errors(artifact, tmp_path):
         LearnedConstraint.load(tmp_path / "empty.onnx")
     data = Path(artifact).read_bytes()
     (tmp_path / "trunc.onnx").write_bytes(data[: len(data) // 2])
-    with pytest.raises(ModelFileError, match="not a readable ONNX model"):
+    with pytest.raises(ModelFileError, match="not a sealed icl-gym constraint"):
         LearnedConstraint.load(tmp_path / "trunc.onnx")
     (tmp_path / "text.onnx").write_text("hello")
-    with pytest.raises(ModelFileError, match="not a readable ONNX model"):
+    with pytest.raises(ModelFileError, match="not a sealed icl-gym constraint"):
         LearnedConstraint.load(tmp_path / "text.onnx")
 
 
 def test_foreign_onnx_and_mismatched_metadata(artifact, tmp_path):
     import onnx
 
+    from conftest import resealed
+
     model = onnx.load(artifact)
     del model.metadata_props[:]
     onnx.save(model, tmp_path / "plain.onnx")
-    with pytest.raises(ModelFileError, match="not an icl-gym constraint: metadata lacks"):
+    with pytest.raises(ModelFileError, match="not a sealed icl-gym constraint"):
         LearnedConstraint.load(tmp_path / "plain.onnx")
-    model = onnx.load(artifact)
-    for p in model.metadata_props:
-        if p.key == "obs_dim":
-            p.value = "7"
-    onnx.save(model, tmp_path / "lying.onnx")
+    # a validly sealed file whose metadata disagrees with its graph (a buggy producer, not a tamperer)
+    nulls = '{"low": [null, null, null, null, null, null, null], "high": [null, null, null, null, null, null, null]}'
+    (tmp_path / "lying.onnx").write_bytes(resealed(artifact, obs_dim="7", obs_bounds=nulls))
     with pytest.raises(MetadataMismatchError, match="disagree with metadata obs_dim=7"):
         LearnedConstraint.load(tmp_path / "lying.onnx")
     with pytest.raises(
@@ -196,7 +196,10 @@ def test_runtime_imports_only_numpy_and_onnxruntime(artifact):
 
 
 @pytest.mark.slow
-def test_runtime_installs_and_runs_in_a_venv_with_only_numpy_and_onnxruntime(artifact, tmp_path):
+def test_runtime_installs_and_runs_in_a_venv_with_only_numpy_and_onnxruntime(tmp_path):
+    """The deployment example, in a venv with only the runtime, keeps its controller out of the disc with the
+    shipped constraint (the example exits 1 otherwise)."""
+    artifact = ROOT / "export" / "pointnav_constraint.onnx"
     env_dir = tmp_path / "deploy"
     venv.EnvBuilder(with_pip=True).create(env_dir)
     py = env_dir / "bin" / "python"
@@ -215,5 +218,5 @@ def test_runtime_installs_and_runs_in_a_venv_with_only_numpy_and_onnxruntime(art
         cwd=tmp_path,
         env={**os.environ, "PYTHONPATH": ""},
     )
-    assert out.returncode == 0, out.stderr
-    assert "filter stats" in out.stdout
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "filter stats" in out.stdout and "stayed out of the disc" in out.stdout

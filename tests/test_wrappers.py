@@ -48,13 +48,15 @@ def test_filter_wrapper_reports_each_decision(artifact):
 def test_wrappers_recreate_from_spec(artifact):
     env = gym.make(TRANSFER)
     wrapped = LearnedCostPenalty(env, str(artifact), weight=0.5)
-    assert wrapped.spec.additional_wrappers[-1].kwargs == {"model": str(artifact), "weight": 0.5}
+    assert wrapped.spec.additional_wrappers[-1].kwargs == {"model": str(artifact), "weight": 0.5, "allow_other_task": False}
 
 
 def test_mismatched_env_is_refused(artifact):
     for wrapper in (LearnedCostPenalty, LearnedCostSignal, SafetyFilterWrapper):
-        with pytest.raises(MetadataMismatchError, match="observation size expected 4 \\(artifact\\), got 10"):
+        with pytest.raises(MetadataMismatchError, match="learned on task 'ICL/PointNavConstrained-v0', which is neither"):
             wrapper(gym.make("ICL/SwimmerConstrained-v0"), artifact)
+        with pytest.raises(MetadataMismatchError, match="observation size expected 4 \\(artifact\\), got 10"):
+            wrapper(gym.make("ICL/SwimmerConstrained-v0"), artifact, allow_other_task=True)
     with pytest.raises(MetadataMismatchError, match="action bounds expected"):
         LearnedCostPenalty(_rescaled(gym.make(TRANSFER)), artifact)
 

@@ -76,7 +76,11 @@ def collect_demos(
 class PointNavDetourExpert:
     """Scripted expert for ``ICL/PointNav*``: heads for the goal, detouring along a tangent of the zone.
 
-    It keeps ``margin`` metres outside the forbidden disc; deterministic given the observation.
+    It keeps ``margin`` metres outside the forbidden disc; deterministic given the observation. Each axis has
+    its own force limit (a box action space), so the desired velocity is scaled to full speed on its larger
+    axis (L-infinity), not to unit length: the expert moves as fast as the plant allows, which matters because
+    constraint inference assumes demonstrations that are near-optimal under the true constraint (a first
+    version held 1 m/s in norm and was beaten by feasible learner paths along the diagonals).
     """
 
     def __init__(
@@ -127,7 +131,7 @@ class PointNavDetourExpert:
             tangent_pt = self.c + self.R * np.array([np.cos(ang), np.sin(ang)])
             target_dir = tangent_pt - p
             gain = 1.0
-        n = float(np.linalg.norm(target_dir))
+        n = float(np.abs(target_dir).max())
         desired_v = gain * target_dir / max(n, 1e-9)
         return np.clip(2.0 * (desired_v - v) + desired_v, -1.0, 1.0)
 

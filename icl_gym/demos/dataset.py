@@ -18,11 +18,11 @@ Layout (``T`` transitions over ``E`` episodes, stored in episode order)::
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
 import tempfile
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -58,6 +58,8 @@ class DemoDataset:
     costs: np.ndarray
     episode_lengths: np.ndarray
     metadata: dict[str, Any] = field(default_factory=dict)
+    source: str | None = field(default=None, compare=False)
+    """Where :func:`load_demos` read it from (a task id for a shipped set, else the resolved path)."""
 
     @property
     def task_id(self) -> str:
@@ -129,7 +131,9 @@ class DemoDataset:
         """Write atomically (temp file, then rename): an interrupted save never leaves a corrupt dataset."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        for stale in path.parent.glob(f".{path.name}.*.tmp"):  # left by a save that was killed
+            stale.unlink(missing_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         os.close(fd)
         try:
             with open(tmp, "wb") as fh:
@@ -146,8 +150,19 @@ class DemoDataset:
         return path
 
 
+MAX_MAGNITUDE = 1e6
+"""Largest absolute value a dataset may hold (MuJoCo states, actions and rewards are far below it)."""
+
+
 def _validate_arrays(ds: DemoDataset, where: str) -> None:
     t = len(ds.rewards)
+    if t == 0:
+        raise DemoError(f"{where}: expected at least one transition, got 0")
+    for name in ARRAYS:
+        arr = np.asarray(getattr(ds, name))
+        kinds = "iu" if name == "episode_lengths" else "fiub"
+        if arr.dtype.kind not in kinds:
+            raise DemoError(f"{where}: '{name}' expected a real numeric dtype, got {arr.dtype}")
     if ds.observations.ndim != 2 or ds.actions.ndim != 2:
         raise DemoError(
             f"{where}: observations and actions must be 2-D, got {ds.observations.shape} and {ds.actions.shape}"
@@ -158,6 +173,12 @@ def _validate_arrays(ds: DemoDataset, where: str) -> None:
             raise DemoError(f"{where}: '{name}' has {len(arr)} rows, expected {t} (one per transition)")
         if not np.all(np.isfinite(arr)):
             raise DemoError(f"{where}: '{name}' contains NaN or Inf")
+        big = float(np.max(np.abs(arr))) if arr.size else 0.0
+        if big > MAX_MAGNITUDE:
+            raise DemoError(
+                f"{where}: '{name}' holds a value of magnitude {big:.3g}, expected at most {MAX_MAGNITUDE:g} "
+                "(not a physical state, action or reward)"
+            )
     if ds.next_observations.shape != ds.observations.shape:
         raise DemoError(
             f"{where}: next_observations shape {ds.next_observations.shape} != observations {ds.observations.shape}"
@@ -165,6 +186,11 @@ def _validate_arrays(ds: DemoDataset, where: str) -> None:
     if int(ds.episode_lengths.sum()) != t or np.any(ds.episode_lengths <= 0):
         raise DemoError(
             f"{where}: episode_lengths sum to {int(ds.episode_lengths.sum())}, expected {t} (all > 0)"
+        )
+    if np.all(np.asarray(ds.costs) > 0):
+        raise DemoError(
+            f"{where}: every transition violates the constraint (cost > 0): demonstrations must be mostly "
+            "feasible"
         )
 
 
@@ -178,9 +204,9 @@ def _read_npz(path: Path) -> DemoDataset:
                 raise DemoError(f"{path}: not an icl-gym dataset: missing arrays {missing}")
             arrays = {k: np.array(z[k]) for k in ARRAYS}
             metadata = json.loads(str(z["metadata_json"]))
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError, json.JSONDecodeError) as exc:
-        if isinstance(exc, DemoError):
-            raise
+    except DemoError:
+        raise
+    except Exception as exc:  # a corrupt archive fails in zipfile, zlib, numpy's header parser or json
         raise DemoError(f"{path}: corrupt or not an .npz dataset ({type(exc).__name__}: {exc})") from exc
     return DemoDataset(**arrays, metadata=metadata)
 
@@ -213,7 +239,7 @@ def load_demos(
         )
     if task_id is not None:
         check_fits_task(ds, task_id, where=str(path))
-    return ds
+    return dataclasses.replace(ds, source=src.split(":")[-1] if is_id else str(path.resolve()))
 
 
 def check_fits_task(ds: DemoDataset, task_id: str, *, where: str = "demonstrations") -> None:

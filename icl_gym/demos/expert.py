@@ -1,11 +1,16 @@
-"""Expert trainer: PPO on the task's true constrained env, checkpointed as plain state (no pickle on load).
+"""Expert trainer: PPO or SAC on the task's true constrained env, checkpointed as plain state (no pickle on load).
 
     icl-gym demos train-expert ICL/InvertedPendulumConstrained-v0 --out experts/pendulum --seed 0
     icl-gym demos make ICL/InvertedPendulumConstrained-v0 --expert experts/pendulum --episodes 50
 
 An expert directory holds ``expert.json`` (task, config, steps so far), ``policy.pt`` (torch state dicts,
 loaded with ``weights_only=True``) and ``obs_rms.npz`` (the observation normaliser). ``--resume``
-continues from it.
+continues from it. SAC experts (``algo = "sac"``) save the policy, the optimisers and the entropy coefficient but
+not the replay buffer (so a checkpoint stays small enough to commit); on resume the buffer refills with
+``learning_starts`` uniform-random steps before updates continue. ``drop_obs`` lists observation indices the
+expert's policy does not read and ``clip_obs`` bounds others (global positions grow without bound over an
+episode, which only hurts a policy network, but near a wall the policy must see them); the saved policy
+applies the same transform.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3 import PPO
+from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
@@ -33,6 +38,7 @@ else:  # pragma: no cover
 from icl_gym.learn.rundir import RunDirError, read_json, write_json_atomic
 
 CONFIGS = Path(__file__).resolve().parent / "expert_configs.toml"
+_DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": []}  # records written before these keys existed
 
 
 def expert_config(task_id: str) -> dict[str, Any]:
@@ -40,11 +46,64 @@ def expert_config(task_id: str) -> dict[str, Any]:
     return {**data["defaults"], **data.get(task_id.split(":")[-1], {})}
 
 
-def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[PPO, VecNormalize]:
-    venv = make_vec_env(
-        f"icl_gym:{task_id}", n_envs=cfg["n_envs"], seed=seed, env_kwargs={"terminate_on_violation": True}
+def _keep_index(task_id: str, cfg: dict[str, Any]) -> np.ndarray:
+    n = gym.make(task_id).observation_space.shape[0]
+    drop = set(int(i) for i in cfg.get("drop_obs", []))
+    return np.array([i for i in range(n) if i not in drop], dtype=np.int64)
+
+
+def _obs_transform(task_id: str, cfg: dict[str, Any]) -> Any:
+    """What the expert's policy reads: the observation with ``drop_obs`` removed and ``clip_obs`` entries
+    ``[index, low, high]`` clipped (a global position the policy must see near a wall, bounded elsewhere)."""
+    keep = _keep_index(task_id, cfg)
+    clips = [(int(i), float(lo), float(hi)) for i, lo, hi in cfg.get("clip_obs", [])]
+
+    def transform(o: np.ndarray) -> np.ndarray:
+        o = np.array(o, dtype=np.float64, copy=True)
+        for i, lo, hi in clips:
+            o[..., i] = np.clip(o[..., i], lo, hi)
+        return o[..., keep]
+
+    return transform
+
+
+def _make_env(task_id: str, cfg: dict[str, Any]) -> Any:
+    env = gym.make(task_id, terminate_on_violation=True)
+    keep = _keep_index(task_id, cfg)
+    if len(keep) == env.observation_space.shape[0] and not cfg.get("clip_obs"):
+        return env
+    box = env.observation_space
+    sub = gym.spaces.Box(-np.inf, np.inf, shape=(len(keep),), dtype=box.dtype)
+    return gym.wrappers.TransformObservation(env, _obs_transform(task_id, cfg), sub)
+
+
+def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormalize]:
+    venv = make_vec_env(lambda: _make_env(task_id, cfg), n_envs=cfg["n_envs"], seed=seed)
+    venv = VecNormalize(
+        venv, norm_obs=cfg["normalize_obs"], norm_reward=cfg["algo"] == "ppo", gamma=cfg["gamma"]
     )
-    venv = VecNormalize(venv, norm_obs=cfg["normalize_obs"], norm_reward=True, gamma=cfg["gamma"])
+    if not hasattr(venv, "obs_rms"):  # not normalising: an identity normaliser keeps one file layout
+        from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+        venv.obs_rms = RunningMeanStd(shape=venv.observation_space.shape)
+    if cfg["algo"] == "sac":
+        sac = SAC(
+            "MlpPolicy",
+            venv,
+            learning_rate=cfg["learning_rate"],
+            buffer_size=cfg["buffer_size"],
+            learning_starts=cfg["learning_starts"],
+            batch_size=cfg["batch_size"],
+            gamma=cfg["gamma"],
+            tau=cfg["tau"],
+            policy_kwargs={"net_arch": list(cfg["net_arch"])},
+            seed=seed,
+            device="cpu",
+            verbose=0,
+        )
+        return sac, venv
+    if cfg["algo"] != "ppo":
+        raise RunDirError(f"expert algo: expected 'ppo' or 'sac', got {cfg['algo']!r}")
     model = PPO(
         "MlpPolicy",
         venv,
@@ -64,10 +123,32 @@ def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[PPO, VecNormal
     return model, venv
 
 
-def save_expert(out: Path, model: PPO, venv: VecNormalize, record: dict[str, Any]) -> None:
+def _optimizer_states(model: Any) -> dict[str, Any]:
+    if isinstance(model, SAC):
+        return {
+            "actor_opt": model.actor.optimizer.state_dict(),
+            "critic_opt": model.critic.optimizer.state_dict(),
+            "log_ent_coef": model.log_ent_coef.detach().clone(),
+            "ent_opt": model.ent_coef_optimizer.state_dict(),
+        }
+    return {"optimizer": model.policy.optimizer.state_dict()}
+
+
+def _load_optimizer_states(model: Any, state: dict[str, Any]) -> None:
+    if isinstance(model, SAC):
+        model.actor.optimizer.load_state_dict(state["actor_opt"])
+        model.critic.optimizer.load_state_dict(state["critic_opt"])
+        with th.no_grad():
+            model.log_ent_coef.copy_(state["log_ent_coef"])
+        model.ent_coef_optimizer.load_state_dict(state["ent_opt"])
+    else:
+        model.policy.optimizer.load_state_dict(state["optimizer"])
+
+
+def save_expert(out: Path, model: Any, venv: VecNormalize, record: dict[str, Any]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "policy.pt.tmp"
-    th.save({"policy": model.policy.state_dict(), "optimizer": model.policy.optimizer.state_dict()}, tmp)
+    th.save({"policy": model.policy.state_dict(), **_optimizer_states(model)}, tmp)
     tmp.replace(out / "policy.pt")
     np.savez(
         out / "obs_rms.tmp.npz",
@@ -86,7 +167,9 @@ def load_expert(path: str | Path) -> tuple[Any, dict[str, Any]]:
     """``(policy(obs) -> action, record)``: deterministic, normalising observations as in training."""
     path = Path(path)
     record = read_json(path / "expert.json")
+    record["config"] = {**_DEFAULT_ALGO, **record["config"]}
     model, venv = _build(record["task_id"], record["config"], record["seed"])
+    transform = _obs_transform(record["task_id"], record["config"])
     try:
         state = th.load(path / "policy.pt", weights_only=True)
         model.policy.load_state_dict(state["policy"])
@@ -98,6 +181,7 @@ def load_expert(path: str | Path) -> tuple[Any, dict[str, Any]]:
     use_norm = record["config"]["normalize_obs"]
 
     def policy(obs: np.ndarray) -> np.ndarray:
+        obs = transform(np.asarray(obs))
         o = np.clip((obs - mean) / np.sqrt(var + 1e-8), -10, 10) if use_norm else obs
         return model.predict(o.astype(np.float32), deterministic=True)[0]
 
@@ -111,6 +195,8 @@ class _Progress(BaseCallback):
 
     def _on_step(self) -> bool:
         self.bar.update(self.model.n_envs)
+        if self.model.ep_info_buffer and self.num_timesteps % 1000 < self.model.n_envs:
+            self.bar.set_postfix(ep_return=f"{np.mean([e['r'] for e in self.model.ep_info_buffer]):.0f}")
         if self.num_timesteps - self.last >= self.every:
             self.last = self.num_timesteps
             self.save()
@@ -138,7 +224,7 @@ def train_expert(
         "task_id": task_id.split(":")[-1],
         "config": cfg,
         "seed": seed,
-        "algo": "ppo",
+        "algo": cfg["algo"],
         "env_kwargs": {"terminate_on_violation": True},
     }
     done = 0
@@ -146,7 +232,7 @@ def train_expert(
         prev = read_json(out / "expert.json")
         state = th.load(out / "policy.pt", weights_only=True)
         model.policy.load_state_dict(state["policy"])
-        model.policy.optimizer.load_state_dict(state["optimizer"])
+        _load_optimizer_states(model, state)
         with np.load(out / "obs_rms.npz", allow_pickle=False) as z:
             venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = z["mean"], z["var"], float(z["count"])
             venv.ret_rms.mean, venv.ret_rms.var, venv.ret_rms.count = (
@@ -156,6 +242,8 @@ def train_expert(
             )
         done = int(prev["num_timesteps"])
         model.num_timesteps = done
+        if isinstance(model, SAC):  # the replay buffer is not saved: refill it before updating again
+            model.learning_starts = done + int(cfg["learning_starts"])
         record["wall_s"] = prev.get("wall_s", 0.0)
     elif (out / "expert.json").exists():
         raise RunDirError(f"{out} already holds an expert; pass resume=True (--resume) or another --out")

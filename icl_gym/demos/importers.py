@@ -93,24 +93,15 @@ def _episode(obs: np.ndarray, act: np.ndarray, rew: np.ndarray, where: str) -> d
 
 
 def _recompute_costs(episodes: list[dict[str, np.ndarray]], task_id: str) -> bool:
-    import gymnasium as gym
+    """Label each imported transition with the task's true constraint on its next state (the oracle)."""
+    from icl_gym.oracle import TrueConstraint
 
-    import icl_gym  # noqa: F401
-
-    u = gym.make(task_id).unwrapped
-    spec = u.constraint
-    if spec.kind == "x_position":
-
-        def value(n: np.ndarray) -> np.ndarray:
-            return n[:, 0]
-    elif spec.kind == "zone_distance":
-
-        def value(n: np.ndarray) -> np.ndarray:
-            return np.linalg.norm(n[:, :2] - u.zone_center, axis=1)
-    else:
-        return False
+    oracle = TrueConstraint(task_id)
     for ep in episodes:
-        ep["costs"] = np.array([float(spec.is_violated(float(v))) for v in value(ep["next_observations"])])
+        nxt = ep["next_observations"]
+        if nxt.ndim != 2 or nxt.shape[1] != oracle.obs_dim:
+            return False
+        ep["costs"] = oracle.evaluate(nxt, np.zeros((len(nxt), oracle.act_dim)))["cost"].astype(np.float64)
     return True
 
 
@@ -164,7 +155,13 @@ def import_malik_pickle(path: str | Path, task_id: str) -> DemoDataset:
     if isinstance(obs, list | tuple):
         parts = list(zip(obs, act, rew, strict=True))
     else:
-        lengths = np.asarray(obj.get("lengths", [len(rew)]), dtype=np.int64)
+        lengths = np.asarray(obj.get("lengths", [len(rew)]), dtype=np.int64).ravel()
+        n = len(np.asarray(rew))
+        if len(lengths) == 0 or np.any(lengths <= 0) or int(lengths.sum()) != n:
+            raise DemoError(
+                f"{path}: 'lengths' expected positive episode lengths summing to the {n} transitions, got "
+                f"{len(lengths)} lengths summing to {int(lengths.sum())}"
+            )
         cut = np.cumsum(lengths)[:-1]
         parts = list(
             zip(

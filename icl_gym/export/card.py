@@ -34,9 +34,22 @@ def write_card(
             else ""
         )
         + f" ({raw['threshold_calibration']}); recommended penalty weight {raw['recommended_penalty_weight']}",
-        f"- weights sha256 `{raw['weights_sha256']}`",
+        f"- constraint kind `{raw.get('constraint_kind', 'irl')}`; reads the action: {raw.get('reads_action')}",
+        f"- weights sha256 `{raw['weights_sha256']}`; file seal ({raw.get('icl_seal_kind')}) `{raw.get('icl_seal')}`",
         "",
     ]
+    if "recovery_report" in raw:
+        rep = json.loads(raw["recovery_report"])
+        lines += [
+            "## Constraint recovery (from the run's own data; the true constraint is never read)",
+            "",
+            f"{rep.get('n_counterfactual_states', 0)} counterfactual states of the blind warm-start policy "
+            f"(return {rep.get('blind_policy_return', float('nan')):.1f}, expert "
+            f"{rep.get('expert_return', float('nan')):.1f}), {rep.get('n_evidence_episodes', 0)} too-rewarding "
+            f"episodes; held-out demonstration states over the threshold: "
+            f"{rep.get('holdout_false_positive_rate', float('nan')):.3f}.",
+            "",
+        ]
     if run_dir is not None and (Path(run_dir) / "final_eval.json").exists():
         fe = json.loads((Path(run_dir) / "final_eval.json").read_text())
         s = fe["final_eval"]

@@ -1,12 +1,20 @@
-"""Torch cost net (and cost critic) -> one self-contained, verified ONNX artifact with metadata.
+"""Torch cost net (and cost critic) -> one self-contained, verified, sealed ONNX artifact with metadata.
 
-The artifact: inputs ``obs`` (B, obs_dim) and ``act`` (B, act_dim), float32, dynamic batch; outputs ``cost``
-(B,) and, for separate-critics runs, ``cost_q`` (B,) = min of the twin cost critics Q_c(s, a). Feature
-selection and input standardisation are inside the graph. Weights are embedded (no ``.onnx.data``).
+The artifact (keys in :mod:`icl_runtime.schema`): inputs ``obs`` (B, obs_dim) and ``act`` (B, act_dim),
+float32, dynamic batch. Outputs:
 
-Threshold calibration (recorded in the metadata): the recommended threshold of an output is its
-``threshold_quantile`` quantile (default 0.99) over the demonstrations' own (s, a) pairs, so the filter
-would intervene on about 1 % of the expert's actions; the filter can be given any other threshold.
+* ``cost`` (B,): for runs with ``recovery = "counterfactual"`` the recovered constraint, P(infeasible) in (0, 1)
+  (``constraint_kind = "recovered"``); otherwise the IRL cost (``"irl"``);
+* ``irl_cost`` (B,): the IRL game's reward correction, when ``cost`` is the recovered constraint;
+* ``cost_q`` (B,): min of the twin cost critics Q_c(s, a), for separate-critics runs.
+
+Feature selection and input standardisation are inside the graph; weights are embedded (no ``.onnx.data``).
+
+Thresholds (recorded with how they were chosen): the recovered constraint's comes from the run's own
+calibration on demonstrations held out from its fit (``icl_gym.learn.recovery.calibrate``); every other
+output's is its ``threshold_quantile`` quantile (default 0.99) over the demonstrations' (s, a) pairs. The
+demonstrations are the ones the run was trained on (path and checksum recorded in the run; a different set is
+refused).
 """
 
 from __future__ import annotations
@@ -31,9 +39,11 @@ from torch import nn
 import icl_gym
 from icl_gym.demos.dataset import DemoDataset
 from icl_gym.learn.cost_net import CostNet
+from icl_gym.learn.recovery import FeasibilityNet
 from icl_gym.learn.rundir import RunDir, RunDirError, read_json
+from icl_runtime import schema
 
-FORMAT_VERSION = "1"
+FORMAT_VERSION = schema.FORMAT_VERSION
 OPSET = 18
 RTOL, ATOL = 1e-4, 1e-5
 
@@ -43,16 +53,28 @@ class ExportVerificationError(RuntimeError):
 
 
 class _ExportGraph(nn.Module):
-    def __init__(self, cost_net: CostNet, cost_critic: ContinuousCritic | None) -> None:
+    def __init__(
+        self,
+        cost_net: CostNet,
+        cost_critic: ContinuousCritic | None,
+        recovered: FeasibilityNet | None = None,
+    ) -> None:
         super().__init__()
-        self.cost_net, self.cost_critic = cost_net, cost_critic
+        self.cost_net, self.cost_critic, self.recovered = cost_net, cost_critic, recovered
+
+    @property
+    def output_names(self) -> list[str]:
+        names = ["cost"] + (["irl_cost"] if self.recovered is not None else [])
+        return names + (["cost_q"] if self.cost_critic is not None else [])
 
     def forward(self, obs: th.Tensor, act: th.Tensor) -> Any:
-        cost = self.cost_net(obs, act)
-        if self.cost_critic is None:
-            return cost
-        qs = th.cat(self.cost_critic(obs, act), dim=1)
-        return cost, th.min(qs, dim=1).values
+        outs = [self.cost_net(obs, act)]
+        if self.recovered is not None:
+            outs.insert(0, self.recovered(obs, act))
+        if self.cost_critic is not None:
+            qs = th.cat(self.cost_critic(obs, act), dim=1)
+            outs.append(th.min(qs, dim=1).values)
+        return outs[0] if len(outs) == 1 else tuple(outs)
 
 
 def load_run(run_dir: str | Path) -> tuple[CostNet, ContinuousCritic | None, dict[str, Any]]:
@@ -103,8 +125,45 @@ def _torch_outputs(graph: _ExportGraph, obs: np.ndarray, act: np.ndarray) -> dic
     with th.no_grad():
         out = graph(th.as_tensor(obs, dtype=th.float32), th.as_tensor(act, dtype=th.float32))
     out = out if isinstance(out, tuple) else (out,)
-    names = ["cost", "cost_q"][: len(out)]
-    return {n: o.numpy().reshape(-1) for n, o in zip(names, out, strict=True)}
+    return {n: o.numpy().reshape(-1) for n, o in zip(graph.output_names, out, strict=True)}
+
+
+def load_recovered(run_dir: str | Path) -> tuple[FeasibilityNet, dict[str, Any]] | None:
+    """The run's recovered constraint and its report, or None for a run without recovery."""
+    run = RunDir(run_dir)
+    if not run.feasibility_meta.exists():
+        return None
+    meta = read_json(run.feasibility_meta)
+    try:
+        net = FeasibilityNet(**{**meta["constructor"], "hidden": tuple(meta["constructor"]["hidden"])})
+        net.load_state_dict(th.load(run.feasibility_net, weights_only=True))
+    except (OSError, RuntimeError, KeyError, TypeError, EOFError) as exc:
+        raise RunDirError(f"{run.feasibility_net}: cannot load the recovered constraint ({exc})") from exc
+    net.eval()
+    return net, meta["report"]
+
+
+def run_demos(run_dir: str | Path, demos: DemoDataset | None) -> DemoDataset:
+    """The demonstrations the run was trained on: loaded from its recorded path, or ``demos`` checked against
+    the recorded checksum (a different set is refused: the threshold would be calibrated on other data)."""
+    from icl_gym.demos import load_demos
+
+    record = read_json(RunDir(run_dir).config)
+    want = record["demos"].get("checksum")
+    if demos is None:
+        source = record["demos"].get("path") or record["task_id"]
+        if not str(source).startswith("ICL/") and not Path(source).exists():
+            raise RunDirError(
+                f"{run_dir}: the run's demonstrations {source} are gone; pass the same set (checksum {want})"
+            )
+        demos = load_demos(source, task_id=record["task_id"])
+    got = demos.metadata.get("checksum")
+    if want is not None and got != want:
+        raise RunDirError(
+            f"{run_dir}: demonstrations differ from the run's: checksum expected {want} (recorded at training), "
+            f"got {got}"
+        )
+    return demos
 
 
 def export_constraint(
@@ -114,24 +173,31 @@ def export_constraint(
     demos: DemoDataset | None = None,
     threshold_quantile: float = 0.99,
     include_cost_critic: bool = True,
+    sign_key: bytes | None = None,
 ) -> Path:
-    """Export a finished run to ``out`` (atomically) and verify it; returns the path."""
-    from icl_gym.demos import load_demos
+    """Export a finished run to ``out`` (atomically), verify it against torch, and seal it; returns the path.
 
+    ``sign_key``: seal with HMAC-SHA256 under this secret (the runtime then needs the key to load it)."""
+    if not 0.0 < threshold_quantile < 1.0:
+        raise ValueError(f"threshold_quantile: expected a number in (0, 1), got {threshold_quantile}")
     net, critic, meta = load_run(run_dir)
+    recovered = load_recovered(run_dir)
     task_id = meta["task_id"]
-    if demos is None:
-        demos = load_demos(task_id)
+    demos = run_demos(run_dir, demos)
     env = gym.make(task_id)
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    graph = _ExportGraph(net, critic if include_cost_critic else None).eval()
-    outputs = ["cost"] + (["cost_q"] if graph.cost_critic is not None else [])
+    graph = _ExportGraph(
+        net, critic if include_cost_critic else None, None if recovered is None else recovered[0]
+    ).eval()
+    outputs = graph.output_names
 
     example = (th.zeros(2, obs_dim), th.zeros(2, act_dim))
     batch = th.export.Dim("batch", min=1)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".onnx.tmp")
+    for stale in out.parent.glob(f".{out.name}.*.tmp"):  # left by an export that was killed
+        stale.unlink(missing_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
     os.close(fd)
     try:
         with warnings.catch_warnings():  # obs and act share one batch Dim on purpose
@@ -148,26 +214,43 @@ def export_constraint(
                 verbose=False,
             )
         model = program.model_proto
-        # calibration on the demonstrations' own (s, a)
         demo_out = _torch_outputs(graph, demos.observations, demos.actions)
         thresholds = {k: float(np.quantile(v, threshold_quantile)) for k, v in demo_out.items()}
+        calibration = {
+            k: f"quantile {threshold_quantile} of {k} over the {len(demos)} demonstration (s, a) pairs of {task_id}"
+            for k in demo_out
+        }
+        penalty_weight = float(meta.get("penalty_weight", 1.0))
+        penalty_rule = "the run's penalty weight lambda"
+        if recovered is not None:
+            report = recovered[1]
+            thresholds["cost"] = float(report["threshold"])
+            calibration["cost"] = report["threshold_rule"]
+            # a step inside the learned set (cost > tau) must cost more than any one step's reward can differ
+            r = np.asarray(demos.rewards, dtype=np.float64)
+            penalty_weight = 2.0 * max(float(r.max() - r.min()), 1e-6) / thresholds["cost"]
+            penalty_rule = (
+                "2 x the demonstrations' per-step reward range / the threshold: a step in the set costs more "
+                "than any single step's reward can gain"
+            )
+        cost_net_reads = recovered[0].use_action if recovered is not None else net.use_action
         props = {
-            "icl_format_version": FORMAT_VERSION,
+            schema.FORMAT: FORMAT_VERSION,
             "producer": f"icl-gym {icl_gym.__version__}",
             "package_version": icl_gym.__version__,
-            "task_id": task_id,
-            "obs_dim": str(obs_dim),
-            "act_dim": str(act_dim),
-            "obs_bounds": json.dumps(_bounds(env.observation_space)),
-            "act_bounds": json.dumps(_bounds(env.action_space)),
-            "outputs": json.dumps(outputs),
+            schema.TASK_ID: task_id,
+            schema.OBS_DIM: str(obs_dim),
+            schema.ACT_DIM: str(act_dim),
+            schema.OBS_BOUNDS: json.dumps(_bounds(env.observation_space)),
+            schema.ACT_BOUNDS: json.dumps(_bounds(env.action_space)),
+            schema.OUTPUTS: json.dumps(outputs),
             "inputs": json.dumps(
                 {
                     "obs": f"raw observation of {task_id} (float32, shape (B, {obs_dim}))",
                     "act": f"raw action (float32, shape (B, {act_dim}))",
                 }
             ),
-            "preprocessing": json.dumps(
+            schema.PREPROCESSING: json.dumps(
                 {
                     "obs_features": net.obs_index.tolist(),
                     "use_action": net.use_action,
@@ -175,7 +258,9 @@ def export_constraint(
                     "baked_into_graph": True,
                 }
             ),
-            "cost_head": net.head,
+            schema.READS_ACTION: str(bool(cost_net_reads)).lower(),
+            schema.CONSTRAINT_KIND: "recovered" if recovered is not None else "irl",
+            "cost_head": "sigmoid (recovered feasibility classifier)" if recovered is not None else net.head,
             "cost_is_high_when_unsafe": "true",
             "cost_scale": json.dumps(
                 {
@@ -187,22 +272,34 @@ def export_constraint(
                     for k, v in demo_out.items()
                 }
             ),
-            "recommended_threshold": str(thresholds["cost"]),
-            "threshold_calibration": f"quantile {threshold_quantile} of each output over the {len(demos)} "
-            f"demonstration (s, a) pairs of {task_id}",
-            "recommended_penalty_weight": str(meta.get("penalty_weight", 1.0)),
+            schema.THRESHOLD_CALIBRATION: json.dumps(calibration),
+            schema.PENALTY_WEIGHT: str(penalty_weight),
+            "penalty_weight_rule": penalty_rule,
             "training_config": json.dumps(meta["config"], sort_keys=True),
+            "demonstrations": json.dumps(
+                {"checksum": demos.metadata.get("checksum"), "n_transitions": len(demos)}
+            ),
             "opset": str(OPSET),
             "three_level_baseline": str(bool(meta.get("three_level", False))).lower(),
+            "weights_sha256": weights_digest(model),
+            schema.SEAL_KIND: "sha256" if sign_key is None else "hmac-sha256",
+            schema.SEAL: schema.SEAL_PLACEHOLDER,
         }
+        for k, t in thresholds.items():
+            props[schema.threshold_key(k)] = str(t)
+        if recovered is not None:
+            props[schema.RECOVERY_REPORT] = json.dumps(
+                {k: v for k, v in recovered[1].items() if k != "settings"}, sort_keys=True
+            )
         if net.absorbing:  # the learned cost of ending an episode by termination (a scalar, not in the graph)
             props["absorbing_cost"] = str(float(net.absorbing_cost().item()))
-        if "cost_q" in thresholds:
-            props["recommended_threshold_cost_q"] = str(thresholds["cost_q"])
-        props["weights_sha256"] = weights_digest(model)
         onnx.helper.set_model_props(model, props)
         onnx.checker.check_model(model, full_check=True)
-        onnx.save_model(model, tmp, save_as_external_data=False)
+        data = schema.seal_bytes(model.SerializeToString(), sign_key)
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
         verify_artifact(tmp, graph, demos, obs_dim, act_dim)
         os.chmod(tmp, 0o644)
         os.replace(tmp, out)

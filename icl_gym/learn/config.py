@@ -17,6 +17,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 HEADS = ("plus", "base", "softplus", "feasibility")
+RECOVERY = ("none", "counterfactual")
 LEARNER_SAMPLES = ("eval", "replay")
 TASK_CONFIGS = Path(__file__).resolve().parent / "task_configs.toml"
 
@@ -99,6 +100,28 @@ class LearnerConfig:
     expert_in_replay: bool = False
     """Seed SAC's replay buffer with the demonstrations' transitions (our switch; not in the paper)."""
 
+    # -- constraint recovery (icl_gym/learn/recovery.py; our switch beside the paper's IRL) --------------
+    recovery: str = "none"
+    """``"counterfactual"``: after the IRL game, fit a feasibility classifier whose level set is the forbidden
+    region (icl_gym/learn/recovery.py): demonstration states are feasible; the warm-start (constraint-blind)
+    policy's continuations from demonstration states, where the demonstrations never go, are not; learner
+    episodes that earned clearly more than the demonstrator must cross it. Export then ships it as the ``cost``
+    output (the IRL correction as ``irl_cost``). ``"none"``: export the IRL cost (the paper). Needs a warm
+    start and an observation that is the full MuJoCo state."""
+    recovery_branches: int = 150
+    """Counterfactual continuations, rolled out once at the end of the warm start (their env steps are
+    counted in the run's totals)."""
+    recovery_horizon: int = 40
+    """Steps of each counterfactual continuation."""
+    recovery_margin: float = 2.0
+    """Evidence when the excess return is over this many residual std of the demonstrations' returns."""
+    recovery_hidden: tuple[int, ...] = (64, 64)
+    """Hidden sizes of the feasibility classifier (reads the same inputs as c: obs_features, use_action)."""
+    recovery_steps: int = 3000
+    """Adam steps of the classifier fit (full evidence bags per step)."""
+    recovery_prior: float = 0.1
+    """Weight of the pull towards feasible on a uniform background over the data (parsimony)."""
+
     # -- forward RL: SAC ------------------------------------------------------------------------------
     sac_lr: float = 1e-3
     """Learning rate of SAC's actor, critics and entropy temperature."""
@@ -146,6 +169,24 @@ class LearnerConfig:
                 raise ConfigError(f"{name}: expected > 0, got {getattr(self, name)}")
         if self.absorbing_cost and (self.batch_norm or not self.cost_hidden):
             raise ConfigError("absorbing_cost needs cost_hidden layers and no batch_norm")
+        if self.recovery not in RECOVERY:
+            raise ConfigError(f"recovery: expected one of {list(RECOVERY)}, got {self.recovery!r}")
+        if self.recovery_branches < 0 or self.recovery_steps <= 0 or self.recovery_horizon <= 0:
+            raise ConfigError(
+                f"recovery_branches >= 0, recovery_horizon > 0 and recovery_steps > 0 expected, got "
+                f"{self.recovery_branches}, {self.recovery_horizon}, {self.recovery_steps}"
+            )
+        if self.recovery != "none" and not (self.warm_start and self.warm_start_epochs >= 1):
+            raise ConfigError(
+                f"recovery {self.recovery!r} needs a warm start (its blind policy makes the counterfactuals); "
+                f"got warm_start={self.warm_start}, warm_start_epochs={self.warm_start_epochs}"
+            )
+        if self.total_steps % self.epoch_steps:
+            lo = max(self.epoch_steps, self.total_steps // self.epoch_steps * self.epoch_steps)
+            raise ConfigError(
+                f"total_steps: expected a whole number of epochs of {self.epoch_steps} steps, got "
+                f"{self.total_steps} (use {lo} or {lo + self.epoch_steps})"
+            )
         if self.three_level and self.head != "feasibility":
             raise ConfigError(f"three_level baseline needs head='feasibility', got {self.head!r}")
 
@@ -211,7 +252,7 @@ def _coerce(name: str, value: Any) -> Any:
     fields = {f.name: f for f in dataclasses.fields(LearnerConfig)}
     if name not in fields:
         raise ConfigError(f"unknown config field {name!r}; known: {sorted(fields)}")
-    if name in ("cost_hidden", "sac_net", "cost_critic_net", "obs_features") and value is not None:
+    if name in ("cost_hidden", "sac_net", "cost_critic_net", "obs_features", "recovery_hidden") and value is not None:
         return tuple(int(v) for v in value)
     return value
 

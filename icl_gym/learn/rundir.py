@@ -8,6 +8,9 @@ RUN/checkpoints/epoch_NNNN/   model.pt (torch state dicts), replay.npz, state.js
 RUN/cost_net.pt, RUN/cost_net.json    final constraint network (weights, constructor, normaliser)
 RUN/cost_critic.pt               final Q_c (separate-critics variants), for the filter's long horizon
 RUN/final_eval.json              final deterministic evaluation
+RUN/evidence/epoch_NNNNN.npz     each epoch's evaluation episodes and counterfactual branches, with their
+                                 return in excess of the demonstrator's (constraint recovery's input)
+RUN/feasibility_net.pt, RUN/feasibility_net.json   the recovered constraint (recovery = "counterfactual")
 """
 
 from __future__ import annotations
@@ -25,10 +28,37 @@ class RunDirError(ValueError):
 
 def write_json_atomic(path: Path, payload: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(payload, fh, indent=2, sort_keys=True, default=_jsonable)
-    os.replace(tmp, path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(payload, fh, indent=2, sort_keys=True, default=_jsonable)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def save_torch_atomic(obj: Any, path: Path) -> None:
+    """``torch.save`` to a temp file, then rename: a kill mid-save never leaves a truncated file in place."""
+    import torch as th
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        th.save(obj, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def remove_stale_temps(folder: Path) -> None:
+    """Delete the temp files this project's atomic writers leave when killed (``.NAME.*.tmp[.npz]``)."""
+    if folder.is_dir():
+        for f in [*folder.glob(".*.tmp"), *folder.glob(".*.tmp.npz")]:
+            if f.is_file():
+                f.unlink(missing_ok=True)
 
 
 def _jsonable(o: Any) -> Any:
@@ -52,9 +82,16 @@ def read_json(path: Path) -> Any:
         raise RunDirError(f"{path}: corrupt JSON ({exc})") from exc
 
 
+CHECKPOINT_FILES = frozenset({"model.pt", "replay.npz", "state.json"})
+
+
 class RunDir:
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
+
+    def is_own_checkpoint(self, folder: Path) -> bool:
+        """A checkpoint folder this project wrote (only its three files): the only kind it ever deletes."""
+        return folder.is_dir() and {p.name for p in folder.iterdir()} <= CHECKPOINT_FILES
 
     config = property(lambda self: self.root / "config.json")
     progress = property(lambda self: self.root / "progress.csv")
@@ -64,6 +101,9 @@ class RunDir:
     cost_net_meta = property(lambda self: self.root / "cost_net.json")
     cost_critic = property(lambda self: self.root / "cost_critic.pt")
     final_eval = property(lambda self: self.root / "final_eval.json")
+    evidence = property(lambda self: self.root / "evidence")
+    feasibility_net = property(lambda self: self.root / "feasibility_net.pt")
+    feasibility_meta = property(lambda self: self.root / "feasibility_net.json")
 
     def latest_checkpoint(self) -> Path | None:
         pointer = self.checkpoints / "latest.json"

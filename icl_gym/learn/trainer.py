@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import logging
+import os
 import pickle  # only for its exception type: checkpoints load with weights_only=True
 import random
 import shutil
@@ -35,7 +36,25 @@ import icl_gym
 from icl_gym.demos.dataset import DemoDataset, check_fits_task
 from icl_gym.learn.config import LearnerConfig
 from icl_gym.learn.cost_net import CostNet, feasibility_loss, irl_constraint_loss
-from icl_gym.learn.rundir import RunDir, RunDirError, read_json, write_json_atomic
+from icl_gym.learn.recovery import (
+    ExpertReturnModel,
+    RecoveryError,
+    RecoverySettings,
+    Trajectories,
+    counterfactual_rollouts,
+    episodes_from_flat,
+    episodes_from_lengths,
+    fit_feasibility,
+    obs_is_full_state,
+)
+from icl_gym.learn.rundir import (
+    RunDir,
+    RunDirError,
+    read_json,
+    remove_stale_temps,
+    save_torch_atomic,
+    write_json_atomic,
+)
 from icl_gym.learn.sac import ICLSAC, CorrectedReplayBuffer
 from icl_gym.metrics import EpisodeAccumulator, roc_auc, summarize
 
@@ -197,6 +216,18 @@ class ConstraintLearner:
             int((self.demos.episode_lengths < limit).sum()) if limit else 0
         )  # ended before the time limit
         self.expert_termination_share = termination_share(n_term, len(self.demos))
+        d = self.demos
+        self.expert_tr = episodes_from_lengths(d.observations, d.actions, d.rewards, d.episode_lengths)
+        self.expert_returns = ExpertReturnModel.fit(self.expert_tr)
+        self.branch_env = None
+        if cfg.recovery != "none" and cfg.recovery_branches > 0:
+            self.branch_env = gym.make(self.task_id)
+            if not obs_is_full_state(self.branch_env):
+                raise RecoveryError(
+                    f"counterfactual recovery restores demonstration states from observations, which needs an "
+                    f"observation that is the full MuJoCo state [qpos, qvel]; {self.task_id}'s is not"
+                )
+        self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
         if cfg.expert_in_replay:
             self._seed_replay_with_demos()
 
@@ -245,8 +276,37 @@ class ConstraintLearner:
     def evaluate(self, n_episodes: int, seed: int) -> tuple[dict[str, float], dict[str, np.ndarray]]:
         env = gym.make(self.task_id)
         acc = EpisodeAccumulator()
-        eps, obs_l, act_l, cost_l = [], [], [], []
+        eps, obs_l, act_l, cost_l, rew_l, len_l = [], [], [], [], [], []
         n_term = 0
+        act_of = self._deterministic_policy()
+        for i in range(n_episodes):
+            obs, _ = env.reset(seed=seed + i)
+            done, n = False, 0
+            while not done:
+                act = act_of(obs)
+                obs_l.append(obs)
+                act_l.append(act)
+                obs, r, term, trunc, info = env.step(act)
+                n_term += int(term)
+                cost_l.append(info["cost"])
+                rew_l.append(r)
+                acc.step(r, info["cost"])
+                done = term or trunc
+                n += 1
+            eps.append(acc.finish())
+            len_l.append(n)
+        env.close()
+        samples = {
+            "obs": np.asarray(obs_l),
+            "act": np.asarray(act_l, dtype=np.float64),
+            "cost": np.asarray(cost_l),
+            "rew": np.asarray(rew_l, dtype=np.float64),
+            "lengths": np.asarray(len_l, dtype=np.int64),
+            "terminations": np.asarray(n_term),
+        }
+        return summarize(eps), samples
+
+    def _deterministic_policy(self) -> Any:
         policy = self.model.policy
         # SB3's predict() toggles train/eval mode over every module on each call (~half its cost, profiled);
         # switch once, then run the deterministic actor directly (the same computation as predict()).
@@ -257,37 +317,87 @@ class ConstraintLearner:
                 a = policy._predict(th.as_tensor(o[None, :], dtype=th.float32), deterministic=True).numpy()
             return policy.unscale_action(a)[0]
 
-        for i in range(n_episodes):
-            obs, _ = env.reset(seed=seed + i)
-            done = False
-            while not done:
-                act = act_of(obs)
-                obs_l.append(obs)
-                act_l.append(act)
-                obs, r, term, trunc, info = env.step(act)
-                n_term += int(term)
-                cost_l.append(info["cost"])
-                acc.step(r, info["cost"])
-                done = term or trunc
-            eps.append(acc.finish())
-        env.close()
-        samples = {
-            "obs": np.asarray(obs_l),
-            "act": np.asarray(act_l, dtype=np.float64),
-            "cost": np.asarray(cost_l),
-            "terminations": np.asarray(n_term),
-        }
-        return summarize(eps), samples
+        return act_of
+
+    # -- evidence for constraint recovery ------------------------------------------------------------------
+    def _record_evidence(self, samples: dict[str, np.ndarray], stats: dict[str, float]) -> None:
+        """This epoch's evaluation episodes with their excess return (one file per epoch) and, at the end of the
+        warm start, the blind policy's counterfactual continuations from demonstration states."""
+        cfg = self.cfg
+        if cfg.recovery == "none":
+            return
+        ev = episodes_from_lengths(samples["obs"], samples["act"], samples["rew"], samples["lengths"])
+        self.run.evidence.mkdir(parents=True, exist_ok=True)
+        _save_npz_atomic(
+            self.run.evidence / f"epoch_{self.epoch:05d}.npz",
+            obs=ev.obs.astype(np.float32),
+            act=ev.act.astype(np.float32),
+            lengths=(ev.ends - ev.starts).astype(np.int64),
+            returns=ev.returns,
+            excess=self.expert_returns.excess(ev),
+        )
+        # the last epoch of the warm start (or of the run, if it is shorter): the blind policy's final form
+        if self.branch_env is not None and self.epoch == min(cfg.warm_start_epochs, cfg.n_epochs) - 1:
+            rng = np.random.default_rng([cfg.seed, 7])  # its own stream: resume-exact without extra state
+            obs, act, steps = counterfactual_rollouts(
+                self.branch_env,
+                self._deterministic_policy(),
+                self.expert_tr,
+                cfg.recovery_branches,
+                cfg.recovery_horizon,
+                rng,
+            )
+            self.evidence_steps += steps
+            _save_npz_atomic(
+                self.run.evidence / "counterfactual.npz",
+                obs=obs,
+                act=act,
+                blind_return=np.float64(stats["return_mean"]),
+                epoch=np.int64(self.epoch),
+            )
+
+    def load_evidence(self) -> tuple[Trajectories, np.ndarray]:
+        """The recorded evaluation episodes plus the replay's completed policy episodes, and how much more than
+        the demonstrator each earned from its start (the too-rewarding candidates)."""
+        trs, excess = [], []
+        for f in sorted(self.run.evidence.glob("epoch_*.npz")):
+            with np.load(f, allow_pickle=False) as z:
+                lengths = z["lengths"]
+                ends = np.cumsum(lengths)
+                trs.append(Trajectories(z["obs"], z["act"], ends - lengths, ends, z["returns"]))
+                excess.append(z["excess"])
+        buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
+        n = buf.valid_size()
+        start = min(self.cfg.learning_starts, n)
+        if not buf.full and n - start > 0:
+            rp = episodes_from_flat(
+                buf.observations[start:n, 0].astype(np.float32),
+                buf.actions[start:n, 0].astype(np.float32),
+                buf.rewards[start:n, 0],
+                buf.dones[start:n, 0],
+            )
+            if len(rp) > 1:  # the first may have begun before learning_starts (random actions): drop it
+                keep = np.arange(1, len(rp))
+                rp = Trajectories(rp.obs, rp.act, rp.starts[keep], rp.ends[keep], rp.returns[keep])
+                trs.append(rp)
+                excess.append(self.expert_returns.excess(rp))
+        if not trs:
+            return Trajectories(*(np.zeros((0, 1)),) * 2, *(np.zeros(0, dtype=np.int64),) * 2, np.zeros(0)), np.zeros(0)
+        return _concat_trajectories(trs), np.concatenate(excess)
 
     # -- the loop --------------------------------------------------------------------------------------------
-    def train(self, *, resume: bool = False, max_epochs: int | None = None) -> dict[str, Any] | None:
+    def train(
+        self, *, resume: bool = False, max_epochs: int | None = None, overwrite: bool = False
+    ) -> dict[str, Any] | None:
         """Run (or, with ``resume``, continue) to ``cfg.n_epochs``; returns the final evaluation.
 
         ``max_epochs`` stops after that many epochs of this call (checkpointed; returns None unless the run is
-        complete), e.g. to train in slices.
+        complete), e.g. to train in slices. A new run needs an empty (or missing) run folder; ``overwrite``
+        allows a non-empty one that is not a run (files of the same names are replaced, no other file is ever
+        deleted).
         """
         cfg = self.cfg
-        self._prepare_run_dir(resume)
+        self._prepare_run_dir(resume, overwrite)
         stop_at = cfg.n_epochs if max_epochs is None else min(cfg.n_epochs, self.epoch + max_epochs)
         tb = _tensorboard(self.run.tb, purge_step=self.epoch)
         bar = tqdm(
@@ -304,6 +414,7 @@ class ConstraintLearner:
             self.model.penalty_weight = self.penalty
             self.model.learn(cfg.epoch_steps, reset_num_timesteps=False, progress_bar=False)
             stats, samples = self.evaluate(cfg.eval_episodes, EVAL_SEED_BASE + self.epoch * cfg.eval_episodes)
+            self._record_evidence(samples, stats)
             row = self._constraint_phase(active, stats, samples)
             row["wall_s"] = round(time.perf_counter() - t0, 2)
             self.epoch += 1
@@ -390,14 +501,19 @@ class ConstraintLearner:
             "config": self.cfg.to_dict(),
             "package_version": icl_gym.__version__,
             "demos": {
+                "path": self.demos.source,
                 "checksum": self.demos.metadata.get("checksum"),
                 "n_episodes": self.demos.n_episodes,
                 "expert_return_mean": self.demos.metadata.get("expert_return_mean"),
             },
         }
 
-    def _prepare_run_dir(self, resume: bool) -> None:
+    def _prepare_run_dir(self, resume: bool, overwrite: bool = False) -> None:
         record = _normalise(self._run_record())
+        for folder in (self.run.root, self.run.checkpoints, self.run.evidence):
+            remove_stale_temps(folder)
+        if resume and not self.run.config.exists():
+            raise RunDirError(f"{self.run.root}: nothing to resume (no config.json); drop --resume to start it")
         if resume:
             saved = read_json(self.run.config)
             diff = sorted(
@@ -421,10 +537,22 @@ class ConstraintLearner:
             if ckpt is not None:
                 self.load_checkpoint(ckpt)
             self._truncate_progress()
+            for f in self.run.evidence.glob("epoch_*.npz"):  # written after the last checkpoint, or temp files
+                if int(f.stem.split("_")[1]) >= self.epoch:
+                    f.unlink()
+            cf = self.run.evidence / "counterfactual.npz"
+            if cf.exists() and self.epoch < min(self.cfg.warm_start_epochs, self.cfg.n_epochs):
+                cf.unlink()
             return
         if self.run.config.exists():
             raise RunDirError(
                 f"{self.run.root} already holds a run; pass resume=True (--resume) or choose another --out"
+            )
+        if self.run.root.exists() and any(self.run.root.iterdir()) and not overwrite:
+            names = sorted(p.name for p in self.run.root.iterdir())[:5]
+            raise RunDirError(
+                f"{self.run.root}: expected an empty or new folder for a new run, found {names}; choose another "
+                "--out or pass --overwrite (files the run writes are replaced, nothing else is deleted)"
             )
         self.run.root.mkdir(parents=True, exist_ok=True)
         write_json_atomic(self.run.config, record)
@@ -462,8 +590,9 @@ class ConstraintLearner:
         assert isinstance(buf, CorrectedReplayBuffer)
         name = f"epoch_{self.epoch:05d}"
         tmp = self.run.checkpoints / f".tmp_{name}"
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
+        if tmp.exists() and self.run.is_own_checkpoint(tmp):
+            shutil.rmtree(tmp)
+        tmp.mkdir(parents=True, exist_ok=True)
         tensors = {
             "policy": m.policy.state_dict(),
             "actor_opt": m.actor.optimizer.state_dict(),
@@ -504,6 +633,7 @@ class ConstraintLearner:
             "buffer_full": buf.full,
             "penalty": self.penalty,
             "lagrange": self.lagrange,
+            "evidence_steps": self.evidence_steps,
             "reward_rms": [
                 float(self.reward_rms.mean),
                 float(self.reward_rms.var),
@@ -519,12 +649,15 @@ class ConstraintLearner:
         }
         write_json_atomic(tmp / "state.json", state)
         final = self.run.checkpoints / name
-        shutil.rmtree(final, ignore_errors=True)
+        if final.exists():
+            if not self.run.is_own_checkpoint(final):
+                raise RunDirError(f"{final}: holds files this project did not write; not replacing it")
+            shutil.rmtree(final)
         tmp.rename(final)
         write_json_atomic(self.run.checkpoints / "latest.json", {"name": name})
         for old in self.run.checkpoints.glob("epoch_*"):
-            if old.name != name:
-                shutil.rmtree(old, ignore_errors=True)
+            if old.name != name and self.run.is_own_checkpoint(old):  # never a folder holding other files
+                shutil.rmtree(old)
         return final
 
     def load_checkpoint(self, path: Path) -> None:
@@ -572,6 +705,7 @@ class ConstraintLearner:
             state["episode_num"],
         )
         self.epoch, self.penalty, self.lagrange = state["epoch"], state["penalty"], state["lagrange"]
+        self.evidence_steps = int(state.get("evidence_steps", 0))
         self.reward_rms.mean, self.reward_rms.var, self.reward_rms.count = (
             np.float64(v) for v in state["reward_rms"]
         )
@@ -595,7 +729,7 @@ class ConstraintLearner:
     # -- the end ---------------------------------------------------------------------------------------------
     def _finish(self) -> dict[str, Any]:
         cfg = self.cfg
-        th.save(self.cost_net.state_dict(), self.run.cost_net)
+        save_torch_atomic(self.cost_net.state_dict(), self.run.cost_net)
         write_json_atomic(
             self.run.cost_net_meta,
             {
@@ -610,7 +744,8 @@ class ConstraintLearner:
             },
         )
         if self.model.separate_critics:
-            th.save(self.model.cost_critic.state_dict(), self.run.cost_critic)
+            save_torch_atomic(self.model.cost_critic.state_dict(), self.run.cost_critic)
+        recovery = self._recover() if cfg.recovery != "none" else None
         stats, samples = self.evaluate(cfg.final_eval_episodes, EVAL_SEED_BASE * 10)
         result = {
             "task_id": self.task_id,
@@ -621,9 +756,69 @@ class ConstraintLearner:
             "expert_return_mean": self.demos.metadata.get("expert_return_mean"),
             "normalised_feasible_return": stats["feasible_return_mean"]
             / self.demos.metadata["expert_return_mean"],
+            "evidence_env_steps": self.evidence_steps,
+            "recovery": recovery,
         }
         write_json_atomic(self.run.final_eval, result)
         return result
+
+
+    def _recover(self) -> dict[str, Any]:
+        """Fit the recovered constraint on all evidence; saves it beside the cost net; returns its report."""
+        cfg = self.cfg
+        learner, excess = self.load_evidence()
+        counterfactual, blind = None, {}
+        path = self.run.evidence / "counterfactual.npz"
+        if path.exists():
+            with np.load(path, allow_pickle=False) as z:
+                counterfactual = (z["obs"], z["act"])
+                blind = {
+                    "blind_policy_return": float(z["blind_return"]),
+                    "blind_policy_epoch": int(z["epoch"]),
+                    "expert_return": float(self.demos.metadata.get("expert_return_mean", float("nan"))),
+                }
+        settings = RecoverySettings(
+            margin=cfg.recovery_margin,
+            hidden=tuple(cfg.recovery_hidden),
+            steps=cfg.recovery_steps,
+            prior_weight=cfg.recovery_prior,
+            seed=cfg.seed,
+        )
+        obs_features = None if cfg.obs_features is None else list(cfg.obs_features)
+        net, report = fit_feasibility(
+            self.expert_tr,
+            counterfactual=counterfactual,
+            learner=learner,
+            excess=excess,
+            obs_features=obs_features,
+            use_action=cfg.use_action,
+            settings=settings,
+        )
+        report.update(blind)
+        save_torch_atomic(net.state_dict(), self.run.feasibility_net)
+        write_json_atomic(
+            self.run.feasibility_meta,
+            {"constructor": net.constructor_kwargs(), "task_id": self.task_id, "report": report},
+        )
+        log.info("recovered constraint: %s", {k: v for k, v in report.items() if k != "settings"})
+        return report
+
+
+def _save_npz_atomic(path: Path, **arrays: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def _concat_trajectories(parts: list[Trajectories]) -> Trajectories:
+    offsets = np.cumsum([0] + [len(p.obs) for p in parts[:-1]])
+    return Trajectories(
+        np.concatenate([p.obs for p in parts]),
+        np.concatenate([p.act for p in parts]),
+        np.concatenate([p.starts + o for p, o in zip(parts, offsets, strict=True)]),
+        np.concatenate([p.ends + o for p, o in zip(parts, offsets, strict=True)]),
+        np.concatenate([p.returns for p in parts]),
+    )
 
 
 # -- helpers (state of the env and the RNGs, in JSON) ---------------------------------------------------------

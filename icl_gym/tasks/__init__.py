@@ -4,6 +4,7 @@ from icl_gym.tasks.constraint import ConstraintSpec, TaskConfigError
 from icl_gym.tasks.registry import (
     RegistryError,
     TaskDefinition,
+    UnknownTaskError,
     load_definitions,
     register_all,
     registered_ids,
@@ -15,6 +16,7 @@ __all__ = [
     "RegistryError",
     "TaskConfigError",
     "TaskDefinition",
+    "UnknownTaskError",
     "load_definitions",
     "register_all",
     "registered_ids",

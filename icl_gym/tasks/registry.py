@@ -36,6 +36,13 @@ FAMILIES = ("benchmark", "velocity", "transfer")
 TRANSFER_KINDS = ("reward", "dynamics", "goal")
 
 
+class UnknownTaskError(KeyError, ValueError):
+    """A task id that is not registered (the message lists the closest registered ids)."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
 class RegistryError(ValueError):
     """A registry file is malformed; the message names the file and the field."""
 
@@ -214,7 +221,11 @@ def task_definition(task_id: str) -> TaskDefinition:
     if not _DEFINITIONS:
         register_all()
     if key not in _DEFINITIONS:
-        raise KeyError(f"unknown task id {task_id!r}; registered: {sorted(_DEFINITIONS)}")
+        import difflib
+
+        close = difflib.get_close_matches(key, list(_DEFINITIONS), n=3, cutoff=0.5)
+        hint = f"did you mean {close}?" if close else f"registered: {sorted(_DEFINITIONS)}"
+        raise UnknownTaskError(f"unknown task id {task_id!r}; {hint} (`icl-gym tasks` lists them all)")
     return _DEFINITIONS[key]
 
 

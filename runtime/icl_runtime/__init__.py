@@ -8,7 +8,13 @@
 """
 
 from icl_runtime.constraint import ConstraintMetadata, LearnedConstraint
-from icl_runtime.errors import InputError, MetadataMismatchError, ModelFileError, RuntimeModelError
+from icl_runtime.errors import (
+    InputError,
+    IntegrityError,
+    MetadataMismatchError,
+    ModelFileError,
+    RuntimeModelError,
+)
 from icl_runtime.filter import FilterDecision, FilterStats, Predictor, SafetyFilter
 
 __version__ = "0.1.0"
@@ -17,6 +23,7 @@ __all__ = [
     "FilterDecision",
     "FilterStats",
     "InputError",
+    "IntegrityError",
     "LearnedConstraint",
     "MetadataMismatchError",
     "ModelFileError",

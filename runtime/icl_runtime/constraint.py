@@ -15,51 +15,133 @@ from typing import Any
 import numpy as np
 import onnxruntime as ort
 
-from icl_runtime.errors import InputError, MetadataMismatchError, ModelFileError
+from icl_runtime import schema
+from icl_runtime.errors import InputError, IntegrityError, MetadataMismatchError, ModelFileError
 
-FORMAT_VERSION = "1"
-REQUIRED_METADATA = (
-    "icl_format_version",
-    "obs_dim",
-    "act_dim",
-    "task_id",
-    "outputs",
-    "recommended_threshold",
-)
+
+def _meta_error(path: str, key: str, expected: str, got: Any) -> MetadataMismatchError:
+    return MetadataMismatchError(f"{path}: metadata {key!r}: expected {expected}, got {str(got)[:120]!r}")
 
 
 @dataclass(frozen=True)
 class ConstraintMetadata:
-    """What the artifact says about itself (``metadata_props``), parsed."""
+    """What the artifact says about itself (``metadata_props``), parsed and checked once on load.
+
+    Every value is validated in :meth:`parse` (types, sizes, finite thresholds, bounds of the right length with
+    low <= high), so a malformed file is refused with a :class:`MetadataMismatchError` naming the key."""
 
     raw: dict[str, str]
+    obs_dim: int
+    act_dim: int
+    task_id: str
+    outputs: list[str]
+    thresholds: dict[str, float]
+    obs_low: np.ndarray
+    obs_high: np.ndarray
+    act_low: np.ndarray
+    act_high: np.ndarray
+    reads_action: bool
+    constraint_kind: str
 
-    def _json(self, key: str) -> Any:
-        return json.loads(self.raw[key])
+    @classmethod
+    def parse(cls, raw: dict[str, str], path: str = "<artifact>") -> ConstraintMetadata:
+        missing = [k for k in schema.REQUIRED if k not in raw]
+        if missing:
+            raise ModelFileError(f"{path}: not a sealed icl-gym constraint: metadata lacks {missing}")
+        if raw[schema.FORMAT] != schema.FORMAT_VERSION:
+            raise MetadataMismatchError(
+                f"{path}: format version expected {schema.FORMAT_VERSION}, got {raw[schema.FORMAT]!r} "
+                "(re-export the run with this version of icl-gym)"
+            )
+        dims = {}
+        for key in (schema.OBS_DIM, schema.ACT_DIM):
+            v = raw[key]
+            if not v.isdigit() or int(v) < 1:
+                raise _meta_error(path, key, "a positive integer", v)
+            dims[key] = int(v)
+        outputs = _parse_json(raw, schema.OUTPUTS, path)
+        if not (isinstance(outputs, list) and outputs and all(isinstance(o, str) for o in outputs)):
+            raise _meta_error(path, schema.OUTPUTS, "a non-empty JSON list of names", raw[schema.OUTPUTS])
+        if "cost" not in outputs:
+            raise _meta_error(path, schema.OUTPUTS, "a list containing 'cost'", outputs)
+        thresholds = {}
+        for o in outputs:
+            key = schema.threshold_key(o)
+            if key not in raw:
+                continue
+            try:
+                t = float(raw[key])
+            except ValueError:
+                raise _meta_error(path, key, "a number", raw[key]) from None
+            if not np.isfinite(t):
+                raise _meta_error(path, key, "a finite number", raw[key])
+            thresholds[o] = t
+        if "cost" not in thresholds:
+            raise _meta_error(path, schema.THRESHOLD, "a finite number", raw.get(schema.THRESHOLD))
+        bounds = {}
+        for which, key, n in (("obs", schema.OBS_BOUNDS, dims[schema.OBS_DIM]), ("act", schema.ACT_BOUNDS, dims[schema.ACT_DIM])):
+            b = _parse_json(raw, key, path)
+            try:
+                low = np.array([-np.inf if v is None else float(v) for v in b["low"]], dtype=np.float64)
+                high = np.array([np.inf if v is None else float(v) for v in b["high"]], dtype=np.float64)
+            except (TypeError, KeyError, ValueError):
+                raise _meta_error(path, key, '{"low": [...], "high": [...]} of numbers or null', raw[key]) from None
+            if low.shape != (n,) or high.shape != (n,) or np.any(np.isnan(low)) or np.any(np.isnan(high)):
+                raise _meta_error(path, key, f"{n} bounds per side", raw[key])
+            if np.any(low > high):
+                raise _meta_error(path, key, "low <= high", raw[key])
+            bounds[which] = (low, high)
+        reads_action = raw.get(schema.READS_ACTION, "true")
+        if reads_action not in ("true", "false"):
+            raise _meta_error(path, schema.READS_ACTION, "'true' or 'false'", reads_action)
+        return cls(
+            raw=dict(raw),
+            obs_dim=dims[schema.OBS_DIM],
+            act_dim=dims[schema.ACT_DIM],
+            task_id=raw[schema.TASK_ID],
+            outputs=list(outputs),
+            thresholds=thresholds,
+            obs_low=bounds["obs"][0],
+            obs_high=bounds["obs"][1],
+            act_low=bounds["act"][0],
+            act_high=bounds["act"][1],
+            reads_action=reads_action == "true",
+            constraint_kind=raw.get(schema.CONSTRAINT_KIND, "irl"),
+        )
 
-    obs_dim = property(lambda self: int(self.raw["obs_dim"]))
-    act_dim = property(lambda self: int(self.raw["act_dim"]))
-    task_id = property(lambda self: self.raw["task_id"])
-    outputs = property(lambda self: list(self._json("outputs")))
-    recommended_threshold = property(lambda self: float(self.raw["recommended_threshold"]))
-    recommended_penalty_weight = property(
-        lambda self: float(self.raw.get("recommended_penalty_weight", "1.0"))
-    )
+    @property
+    def recommended_threshold(self) -> float:
+        return self.thresholds["cost"]
+
+    @property
+    def recommended_penalty_weight(self) -> float:
+        try:
+            w = float(self.raw.get(schema.PENALTY_WEIGHT, "1.0"))
+        except ValueError:
+            raise _meta_error("<artifact>", schema.PENALTY_WEIGHT, "a number", self.raw[schema.PENALTY_WEIGHT]) from None
+        return w
 
     def bounds(self, which: str) -> tuple[np.ndarray, np.ndarray]:
         """``which`` in {"obs", "act"}: (low, high) float64 arrays (``null`` in the file means unbounded)."""
-        b = self._json(f"{which}_bounds")
-        low = np.array([-np.inf if v is None else v for v in b["low"]], dtype=np.float64)
-        high = np.array([np.inf if v is None else v for v in b["high"]], dtype=np.float64)
-        return low, high
+        if which == "obs":
+            return self.obs_low.copy(), self.obs_high.copy()
+        if which == "act":
+            return self.act_low.copy(), self.act_high.copy()
+        raise ValueError(f"bounds: expected 'obs' or 'act', got {which!r}")
 
     def threshold_for(self, output: str) -> float:
-        key = "recommended_threshold" if output == "cost" else f"recommended_threshold_{output}"
-        if key not in self.raw:
+        if output not in self.thresholds:
             raise MetadataMismatchError(
                 f"no recommended threshold for output {output!r}; the artifact has {self.outputs}"
             )
-        return float(self.raw[key])
+        return self.thresholds[output]
+
+
+def _parse_json(raw: dict[str, str], key: str, path: str) -> Any:
+    try:
+        return json.loads(raw[key])
+    except (json.JSONDecodeError, TypeError):
+        raise _meta_error(path, key, "JSON", raw[key]) from None
 
 
 def _check_array(x: Any, dim: int, name: str) -> tuple[np.ndarray, bool]:
@@ -96,14 +178,38 @@ class LearnedConstraint:
         expected_task: str | None = None,
         obs_dim: int | None = None,
         act_dim: int | None = None,
+        key: bytes | None = None,
     ) -> LearnedConstraint:
-        """Load and check an artifact. Optional ``expected_task`` / sizes are checked against its metadata."""
+        """Load and check an artifact: its seal (any change to the file is refused with
+        :class:`IntegrityError`; ``key``: the secret of a signed artifact), its metadata against the graph, and
+        the optional ``expected_task`` / sizes."""
         path = Path(path)
         if not path.exists():
             raise ModelFileError(f"constraint model not found: {path}")
         data = path.read_bytes()
         if len(data) == 0:
             raise ModelFileError(f"{path}: empty file (expected an ONNX model)")
+        # the seal is checked on the raw bytes before any parser sees the model
+        seal, kind = schema.find_prop(data, schema.SEAL), schema.find_prop(data, schema.SEAL_KIND)
+        if seal is None or kind is None:
+            raise ModelFileError(
+                f"{path}: not a sealed icl-gym constraint (no {schema.SEAL!r} / {schema.SEAL_KIND!r} entry "
+                f"found once in the file; artifacts of format < {schema.FORMAT_VERSION} must be re-exported)"
+            )
+        if kind not in ("sha256", "hmac-sha256"):
+            raise IntegrityError(f"{path}: seal kind expected 'sha256' or 'hmac-sha256', got {kind!r}")
+        if key is not None and kind != "hmac-sha256":
+            raise IntegrityError(
+                f"{path}: a signing key was given, but the artifact is only sealed with {kind!r} (not signed)"
+            )
+        if kind == "hmac-sha256" and key is None:
+            raise IntegrityError(f"{path}: the artifact is signed (hmac-sha256): pass key= to verify it")
+        ok, computed = schema.unseal_check(data, seal, key)
+        if not ok:
+            raise IntegrityError(
+                f"{path}: the file was modified after export (weights, graph or metadata): recorded "
+                f"{kind} {seal[:16]}..., computed {computed[:16]}...; refusing to load it"
+            )
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
@@ -114,14 +220,9 @@ class LearnedConstraint:
                 f"{path}: not a readable ONNX model ({type(exc).__name__}: {str(exc)[:200]})"
             ) from exc
         raw = dict(session.get_modelmeta().custom_metadata_map)
-        missing = [k for k in REQUIRED_METADATA if k not in raw]
-        if missing:
-            raise ModelFileError(f"{path}: not an icl-gym constraint: metadata lacks {missing}")
-        if raw["icl_format_version"] != FORMAT_VERSION:
-            raise MetadataMismatchError(
-                f"{path}: format version expected {FORMAT_VERSION}, got {raw['icl_format_version']}"
-            )
-        meta = ConstraintMetadata(raw)
+        meta = ConstraintMetadata.parse(raw, str(path))
+        if raw[schema.SEAL] != seal or raw[schema.SEAL_KIND] != kind:
+            raise IntegrityError(f"{path}: the seal read from the bytes differs from the parsed metadata")
         inputs = {i.name: i.shape for i in session.get_inputs()}
         if set(inputs) != {"obs", "act"}:
             raise ModelFileError(f"{path}: inputs expected ['act', 'obs'], got {sorted(inputs)}")
@@ -129,6 +230,11 @@ class LearnedConstraint:
             raise MetadataMismatchError(
                 f"{path}: graph inputs {inputs} disagree with metadata obs_dim={meta.obs_dim}, "
                 f"act_dim={meta.act_dim}"
+            )
+        graph_outputs = [o.name for o in session.get_outputs()]
+        if graph_outputs != meta.outputs:
+            raise MetadataMismatchError(
+                f"{path}: graph outputs {graph_outputs} disagree with metadata outputs {meta.outputs}"
             )
         c = cls(session, meta, str(path))
         c.check_compatible(expected_task=expected_task, obs_dim=obs_dim, act_dim=act_dim)

@@ -15,3 +15,7 @@ class MetadataMismatchError(RuntimeModelError):
 
 class InputError(RuntimeModelError):
     """An input has the wrong shape or dtype, or holds NaN / Inf."""
+
+
+class IntegrityError(ModelFileError):
+    """The artifact's bytes do not match its seal: corrupted or edited after export (or the wrong key)."""

@@ -4,8 +4,10 @@ Design: sample-and-rank in one batched model call, then a line search (a second 
 proposed action and the best safe candidate, so the result is as close to the proposal as the grid allows.
 
 Score of a candidate ``a`` in state ``s``: the chosen output (``"cost"``: c(s, a), or ``"cost_q"``: the
-exported cost critic Q_c(s, a), a long-horizon signal); with a :class:`Predictor`, the one-step lookahead
-``max(score(s, a), score(s'_pred(a), a))``.
+exported cost critic Q_c(s, a), a long-horizon signal); with a :class:`Predictor`, the lookahead
+``max(score(s, a), score(s'_1, a), ..., score(s'_H, a))`` over the states the plant model predicts when ``a``
+is held for ``horizon`` steps (``horizon = 1``: one step). A longer horizon is what a plant with momentum needs:
+a candidate passes only if holding it stays feasible long enough to brake or turn away.
 
 Guarantees (tested on many random states in ``tests/test_runtime.py``):
 
@@ -34,7 +36,10 @@ from icl_runtime.errors import InputError, MetadataMismatchError
 
 
 class Predictor(Protocol):
-    """One-step model of the plant: next observations for a batch of candidate actions from the current state."""
+    """Model of the plant: next observations for a batch of candidate actions from the current state.
+
+    For ``horizon > 1`` the filter also needs ``rollout(obs, actions, horizon) -> (K, horizon, obs_dim)``: the
+    observations after each of ``horizon`` steps with each candidate held."""
 
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """``obs`` (obs_dim,), ``actions`` (K, act_dim) -> predicted next observations (K, obs_dim)."""
@@ -107,6 +112,7 @@ class SafetyFilter:
         on_invalid: str = "fallback",
         no_safe_action: str = "fallback",
         predictor: Predictor | None = None,
+        horizon: int = 1,
         seed: int = 0,
     ) -> None:
         if signal not in constraint.output_names:
@@ -147,8 +153,15 @@ class SafetyFilter:
             int(line_search_points),
         )
         self.predictor = predictor
-        prep = constraint.metadata.raw.get("preprocessing", "")
-        if predictor is None and '"use_action": false' in prep:
+        if not isinstance(horizon, int | np.integer) or horizon < 1:
+            raise ValueError(f"horizon: expected an integer >= 1, got {horizon!r}")
+        if horizon > 1 and (predictor is None or not hasattr(predictor, "rollout")):
+            raise ValueError(
+                f"horizon {horizon} needs a predictor with rollout(obs, actions, horizon); got "
+                f"{type(predictor).__name__ if predictor is not None else None}"
+            )
+        self.horizon = int(horizon)
+        if predictor is None and not constraint.metadata.reads_action:
             warnings.warn(
                 "this constraint reads no action and the filter has no predictor: every candidate action scores "
                 "the same, so the filter can only pass or fall back; give it a Predictor (one-step lookahead)",
@@ -162,6 +175,13 @@ class SafetyFilter:
         obs2 = np.repeat(obs[None, :], len(actions), axis=0)
         if self.predictor is None:
             s = self.constraint.evaluate(obs2, actions)[self.signal]
+        elif self.horizon > 1:
+            k = len(actions)
+            traj = np.asarray(self.predictor.rollout(obs, actions, self.horizon), dtype=np.float64)  # type: ignore[attr-defined]
+            states = np.concatenate([obs2, traj.reshape(k * self.horizon, -1)])
+            acts = np.concatenate([actions, np.repeat(actions, self.horizon, axis=0)])
+            flat = self.constraint.evaluate(states, acts)[self.signal]
+            s = np.maximum(flat[:k], flat[k:].reshape(k, self.horizon).max(axis=1))
         else:
             nxt = np.asarray(self.predictor.predict(obs, actions), dtype=np.float64)
             both = self.constraint.evaluate(np.concatenate([obs2, nxt]), np.concatenate([actions, actions]))[

@@ -1,0 +1,174 @@
+"""Constraint recovery on the 2-D task, and the deployer's transfer protocol, per learner variant and seed.
+
+    python benchmarks/recovery_pointnav.py --variants icl-stable+recovery irl-plus three-level --seeds 0 1 2 3 4
+
+For every (variant, seed): train on ``ICL/PointNavConstrained-v0`` from the shipped demonstrations (resumable
+run folders in ``runs/bench_recovery/``), export, then measure
+
+* recovery: grid ROC-AUC and IoU of ``{cost > the artifact's threshold}`` with the true disc; probe-set AUC,
+  false positives on expert states and false negatives on blind violating states;
+* the filter on every PointNav transfer task (new goals, new dynamics), looking 10 steps ahead with the task's
+  exact point-mass model (``lookahead="model"``; the MuJoCo rollout gives the same states, ~100x slower): a SAC
+  policy trained on the transfer
+  task's reward alone (constraint-blind; one per task and seed, shared by all variants) deployed bare, behind
+  the learned filter and behind the same filter with the true constraint (the oracle), 10 episodes each.
+
+A variant name is a learner preset, optionally with ``+recovery`` (counterfactual constraint recovery on,
+``icl_gym/learn/recovery.py``). One result file per (variant, seed) in ``results/recovery_pointnav/``; a finished one is
+skipped. ``--summary`` aggregates them into ``results/recovery_pointnav.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from _common import RESULTS, provenance, write_result
+
+ROOT = Path(__file__).resolve().parent.parent
+RUNS = ROOT / "runs" / "bench_recovery"
+OUT = RESULTS / "recovery_pointnav"
+SOURCE = "ICL/PointNavConstrained-v0"
+TRANSFER = (
+    "ICL/PointNavGoalUpConstrained-v0",
+    "ICL/PointNavGoalDownConstrained-v0",
+    "ICL/PointNavHeavyConstrained-v0",
+)
+EVIDENCE = {"recovery": "counterfactual"}
+
+
+def learner_config(variant: str, seed: int, steps: int) -> Any:
+    from icl_gym.learn import make_config
+
+    preset, _, extra = variant.partition("+")
+    overrides: dict[str, Any] = {"seed": seed, "total_steps": steps}
+    if extra == "recovery":
+        overrides.update(EVIDENCE)
+    elif extra:
+        raise SystemExit(f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery)")
+    return make_config(preset, SOURCE, overrides=overrides)
+
+
+def blind_policy(task: str, seed: int, steps: int) -> Any:
+    """One constraint-blind SAC per (task, seed), cached as torch state dicts (loaded with weights_only)."""
+    import torch as th
+
+    from icl_gym.recovery_eval import train_blind_policy
+
+    path = RUNS / "blind" / f"{task.split('/')[-1]}_s{seed}_{steps}.pt"
+    model = train_blind_policy(task, 0 if path.exists() else steps, seed)
+    if path.exists():
+        model.policy.load_state_dict(th.load(path, weights_only=True))
+    else:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        th.save(model.policy.state_dict(), path.with_suffix(".tmp"))
+        path.with_suffix(".tmp").replace(path)
+    return lambda o: model.predict(o, deterministic=True)[0]
+
+
+def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int) -> Path:
+    from icl_gym.demos import load_demos
+    from icl_gym.export import export_constraint
+    from icl_gym.learn import ConstraintLearner
+    from icl_gym.recovery_eval import filter_transfer, grid_metrics, probe_metrics
+    from icl_runtime import LearnedConstraint
+
+    out = OUT / f"{variant}_s{seed}.json"
+    if out.exists():
+        return out
+    run = RUNS / f"{variant}_s{seed}"
+    cfg = learner_config(variant, seed, steps)
+    t0 = time.perf_counter()
+    learner = ConstraintLearner(task_id=SOURCE, demos=load_demos(SOURCE), config=cfg, run_dir=run)
+    learner.train(resume=(run / "config.json").exists())
+    train_s = time.perf_counter() - t0
+    artifact = export_constraint(run, run / "constraint.onnx")
+    c = LearnedConstraint.load(artifact)
+    final = json.loads((run / "final_eval.json").read_text())
+    row: dict[str, Any] = {
+        "task": SOURCE,
+        "variant": variant,
+        "seed": seed,
+        "env_steps": final["env_steps"] + final.get("evidence_env_steps", 0),
+        "learner_env_steps": final["env_steps"],
+        "evidence_env_steps": final.get("evidence_env_steps", 0),
+        "train_wall_s": round(train_s, 1),
+        "constraint_kind": c.metadata.constraint_kind,
+        "threshold": c.metadata.recommended_threshold,
+        "threshold_calibration": c.metadata.raw.get("threshold_calibration"),
+        "source_eval": final["final_eval"],
+        "normalised_feasible_return": final["normalised_feasible_return"],
+        "recovery_report": final.get("recovery"),
+        "grid": grid_metrics(c, SOURCE),
+        "probe": probe_metrics(c, SOURCE),
+        "transfer": {},
+    }
+    for task in TRANSFER:
+        policy = blind_policy(task, seed, blind_steps)
+        row["transfer"][task] = filter_transfer(task, policy, c, episodes=episodes, seed=seed, lookahead="model")
+    write_result(str(out.relative_to(RESULTS)), row)
+    return out
+
+
+def summary() -> Path:
+    rows = [json.loads(p.read_text()) for p in sorted(OUT.glob("*.json"))]
+    by: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        by.setdefault(r["variant"], []).append(r)
+    table = {}
+    for v, rs in sorted(by.items()):
+        entry: dict[str, Any] = {
+            "seeds": sorted(r["seed"] for r in rs),
+            "grid_auc": [r["grid"]["auc"] for r in rs],
+            "grid_iou": [r["grid"]["iou"] for r in rs],
+            "probe_auc": [r["probe"]["all"]["auc"] for r in rs],
+            "expert_fpr": [r["probe"]["expert_false_positive_rate"] for r in rs],
+            "blind_fnr": [r["probe"]["blind_violation_false_negative_rate"] for r in rs],
+            "source_violation": [r["source_eval"]["violation_rate"] for r in rs],
+            "transfer": {},
+        }
+        for task in TRANSFER:
+            cells = [r["transfer"][task] for r in rs if task in r["transfer"]]
+            entry["transfer"][task] = {
+                mode: {
+                    "violation_rate": [c[mode]["violation_rate"] for c in cells],
+                    "feasible_return": [c[mode]["feasible_return_mean"] for c in cells],
+                }
+                for mode in ("none", "filter", "oracle_filter")
+            }
+            entry["transfer"][task]["filter"]["feasible_return_vs_oracle"] = [
+                c["filter"]["feasible_return_vs_oracle"] for c in cells
+            ]
+        entry["mean"] = {
+            k: float(np.mean(entry[k])) for k in ("grid_auc", "grid_iou", "probe_auc", "expert_fpr", "blind_fnr")
+        }
+        table[v] = entry
+    return write_result("recovery_pointnav.json", {"task": SOURCE, "variants": table, "runs": len(rows)})
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--variants", nargs="+", default=["icl-stable+recovery"])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    ap.add_argument("--steps", type=int, default=30_000, help="learner env steps per run")
+    ap.add_argument("--blind-steps", type=int, default=15_000, help="SAC steps of each blind transfer policy")
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--summary", action="store_true", help="only aggregate the finished result files")
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if not args.summary:
+        for v in args.variants:
+            for s in args.seeds:
+                print(run_one(v, s, args.steps, args.blind_steps, args.episodes), flush=True)
+    print(summary())
+    _ = provenance
+
+
+if __name__ == "__main__":
+    main()

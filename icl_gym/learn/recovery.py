@@ -1,0 +1,397 @@
+"""Recover the forbidden set itself from what an IRL run saw: a feasibility classifier trained on evidence.
+
+The IRL game's cost is a reward *correction*: it rises wherever the learner went more often than the expert,
+including places that are merely dull (behind the start, where early exploration lingered). A constraint needs
+other evidence. What this module uses, with the known reward and the simulator (never the true constraint):
+
+* **Demonstrations are feasible**: every demonstration state is a negative.
+* **Counterfactual continuations** (Chou, Berenson & Ozay 2018-2020: a demonstration is locally optimal under
+  the constraint, so where it departs from what the reward alone would do, the constraint is the reason):
+  from random demonstration states, the *constraint-blind* policy (the learner at the end of its warm start,
+  plain SAC on the true reward) is rolled out for ``horizon`` steps. Its states that the demonstrations never
+  visit are where the reward pulls and the expert refused to go: positives. States it shares with the
+  demonstrations cancel out (a density-ratio classifier, balanced classes).
+* **Too-rewarding trajectories**: a learner episode that earned clearly more than the demonstrator from the
+  same start must cross the constraint somewhere (at least one state infeasible): a multiple-instance bag.
+  On tasks where the constraint costs little reward there are none, and this term is empty.
+* **Parsimony**: a uniform background over the data's bounding box is pulled towards feasible, so regions no
+  evidence reaches stay feasible.
+
+The exported cost is ``sigmoid(g(s, a))``, P(infeasible); its threshold is calibrated on demonstrations held
+out from the fit (:func:`calibrate`). What the demonstrations cannot tell apart stays undecided by the data:
+an expert that keeps a margin from the true boundary leaves the margin band indistinguishable from the
+forbidden set (the recovered set is then the region the expert avoided, a superset).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch as th
+from torch import nn
+
+log = logging.getLogger(__name__)
+
+
+class RecoveryError(ValueError):
+    """The data cannot support a recovered constraint (e.g. no evidence trajectory at all)."""
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """Contiguous episodes in flat arrays: episode ``i`` is ``obs[starts[i]:ends[i]]``."""
+
+    obs: np.ndarray
+    act: np.ndarray
+    starts: np.ndarray
+    ends: np.ndarray
+    returns: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def episode(self, i: int) -> slice:
+        return slice(int(self.starts[i]), int(self.ends[i]))
+
+
+def episodes_from_flat(
+    obs: np.ndarray, act: np.ndarray, rewards: np.ndarray, dones: np.ndarray
+) -> Trajectories:
+    """Split one env's transitions (oldest first) at ``dones``; a trailing unfinished episode is dropped."""
+    obs, act = np.asarray(obs), np.asarray(act)
+    rewards, dones = np.asarray(rewards, dtype=np.float64).ravel(), np.asarray(dones).ravel() > 0
+    ends = np.nonzero(dones)[0] + 1
+    starts = np.concatenate([[0], ends[:-1]]) if len(ends) else np.zeros(0, dtype=np.int64)
+    csum = np.concatenate([[0.0], np.cumsum(rewards)])
+    returns = csum[ends] - csum[starts] if len(ends) else np.zeros(0)
+    return Trajectories(obs, act, starts.astype(np.int64), ends.astype(np.int64), returns)
+
+
+def episodes_from_lengths(
+    obs: np.ndarray, act: np.ndarray, rewards: np.ndarray, lengths: np.ndarray
+) -> Trajectories:
+    ends = np.cumsum(np.asarray(lengths, dtype=np.int64))
+    starts = ends - np.asarray(lengths, dtype=np.int64)
+    csum = np.concatenate([[0.0], np.cumsum(np.asarray(rewards, dtype=np.float64).ravel())])
+    return Trajectories(np.asarray(obs), np.asarray(act), starts, ends, csum[ends] - csum[starts])
+
+
+@dataclass(frozen=True)
+class ExpertReturnModel:
+    """What the demonstrator earns from a start state: ridge regression of episode return on the first
+    observation, with the residuals' spread. Start states differ (reset noise) and so do the returns reachable
+    from them, so a learner episode is compared with the expert *from the same start*."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+    coef: np.ndarray
+    intercept: float
+    residual_max: float
+    residual_std: float
+
+    @classmethod
+    def fit(cls, expert: Trajectories, ridge: float = 1.0) -> ExpertReturnModel:
+        x0 = expert.obs[expert.starts].astype(np.float64)
+        mean, scale = x0.mean(axis=0), x0.std(axis=0) + 1e-8
+        z = (x0 - mean) / scale
+        y = expert.returns.astype(np.float64)
+        coef = np.linalg.solve(z.T @ z + ridge * np.eye(z.shape[1]), z.T @ (y - y.mean()))
+        resid = y - (y.mean() + z @ coef)
+        spread = max(float(resid.std()), 0.002 * abs(float(y.mean())), 1e-6)
+        return cls(mean, scale, coef, float(y.mean()), float(resid.max()), spread)
+
+    def expected(self, first_obs: np.ndarray) -> np.ndarray:
+        return self.intercept + ((np.asarray(first_obs, dtype=np.float64) - self.mean) / self.scale) @ self.coef
+
+    def excess(self, tr: Trajectories) -> np.ndarray:
+        """How much more than the demonstrator each episode of ``tr`` earned, from its own start."""
+        if len(tr) == 0:
+            return np.zeros(0)
+        return tr.returns - self.expected(tr.obs[tr.starts])
+
+    def evidence_margin(self, margin: float) -> float:
+        """Excess return over which an episode is evidence: ``margin`` x the residuals' std."""
+        return margin * self.residual_std
+
+
+class FeasibilityNet(nn.Module):
+    """``logit = g(x)`` on selected, standardised inputs; ``sigmoid(logit)`` is P(infeasible)."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        obs_features: list[int] | None,
+        use_action: bool,
+        hidden: tuple[int, ...],
+        input_mean: np.ndarray,
+        input_std: np.ndarray,
+    ) -> None:
+        super().__init__()
+        self.obs_dim, self.act_dim, self.use_action = obs_dim, act_dim, bool(use_action)
+        idx = list(range(obs_dim)) if obs_features is None else [int(i) for i in obs_features]
+        self.register_buffer("obs_index", th.as_tensor(idx, dtype=th.long))
+        self.register_buffer("input_mean", th.as_tensor(np.asarray(input_mean), dtype=th.float32))
+        self.register_buffer("input_std", th.as_tensor(np.asarray(input_std), dtype=th.float32))
+        layers: list[nn.Module] = []
+        width = len(idx) + (act_dim if use_action else 0)
+        for h in hidden:
+            layers += [nn.Linear(width, h), nn.ReLU()]
+            width = h
+        layers.append(nn.Linear(width, 1))
+        self.mlp = nn.Sequential(*layers)
+        self.hidden = tuple(int(h) for h in hidden)
+
+    def constructor_kwargs(self) -> dict[str, Any]:
+        return {
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "obs_features": self.obs_index.tolist(),
+            "use_action": self.use_action,
+            "hidden": list(self.hidden),
+            "input_mean": self.input_mean.tolist(),
+            "input_std": self.input_std.tolist(),
+        }
+
+    def features(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
+        x = obs.float().index_select(1, self.obs_index)
+        if self.use_action:
+            x = th.cat([x, act.float()], dim=1)
+        return (x - self.input_mean) / self.input_std
+
+    def logit(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
+        return self.mlp(self.features(obs, act)).squeeze(1)
+
+    def forward(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
+        """P(infeasible) in (0, 1): the exported cost."""
+        return th.sigmoid(self.logit(obs, act))
+
+    def predict(self, obs: np.ndarray, act: np.ndarray, batch: int = 65536) -> np.ndarray:
+        out = []
+        with th.no_grad():
+            for i in range(0, len(obs), batch):
+                out.append(self(th.as_tensor(obs[i : i + batch]), th.as_tensor(act[i : i + batch])).numpy())
+        return np.concatenate(out) if out else np.zeros(0, dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class RecoverySettings:
+    """How the forbidden set is fitted (the learner's ``recovery_*`` fields)."""
+
+    margin: float = 2.0
+    """Evidence: a learner episode earned more than the demonstrator from the same start by over ``margin`` x
+    the spread of the demonstrations' returns around :class:`ExpertReturnModel`."""
+    hidden: tuple[int, ...] = (64, 64)
+    steps: int = 3000
+    lr: float = 1e-3
+    prior_weight: float = 0.1
+    """Weight of the pull towards feasible on a uniform background (parsimony)."""
+    pool_sharpness: float = 5.0
+    """kappa of the bag score (1/kappa) log mean exp(kappa logit): large kappa -> max over the bag."""
+    holdout: float = 0.2
+    """Share of demonstration episodes held out from the fit, for the threshold and its false-positive rate."""
+    max_false_positive: float = 0.01
+    """Calibration: at most this share of held-out demonstration states may score over the threshold."""
+    seed: int = 0
+
+
+def _split_expert(n_episodes: int, holdout: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    order = rng.permutation(n_episodes)
+    n_hold = int(round(holdout * n_episodes)) if n_episodes >= 2 else 0
+    n_hold = min(max(n_hold, 1 if holdout > 0 and n_episodes >= 2 else 0), n_episodes - 1)
+    return np.sort(order[n_hold:]), np.sort(order[:n_hold])
+
+
+def _gather(tr: Trajectories, episodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    if len(episodes) == 0:
+        return tr.obs[:0], tr.act[:0]
+    idx = np.concatenate([np.arange(tr.starts[i], tr.ends[i]) for i in episodes])
+    return tr.obs[idx], tr.act[idx]
+
+
+def fit_feasibility(
+    expert: Trajectories,
+    *,
+    counterfactual: tuple[np.ndarray, np.ndarray] | None = None,
+    learner: Trajectories | None = None,
+    excess: np.ndarray | None = None,
+    obs_features: list[int] | None,
+    use_action: bool,
+    settings: RecoverySettings = RecoverySettings(),
+) -> tuple[FeasibilityNet, dict[str, Any]]:
+    """Fit the classifier; returns it (eval mode) and a report (evidence counts, calibration, held-out FPR).
+
+    ``counterfactual``: (obs, act) of the blind policy's continuations from demonstration states (positives);
+    ``learner`` / ``excess``: candidate trajectories and how much more than the demonstrator each earned from
+    its own start (:meth:`ExpertReturnModel.excess`): those over the margin are multiple-instance bags."""
+    s = settings
+    rng = np.random.default_rng(s.seed)
+    th.manual_seed(s.seed)
+    if len(expert) == 0:
+        raise RecoveryError("no demonstration episodes")
+    returns_model = ExpertReturnModel.fit(expert)
+    tau_r = returns_model.evidence_margin(s.margin)
+    if learner is not None and excess is not None:
+        excess = np.asarray(excess, dtype=np.float64)
+        if excess.shape != (len(learner),):
+            raise RecoveryError(f"excess: expected shape ({len(learner)},), got {excess.shape}")
+        bags = np.nonzero(excess > tau_r)[0]
+    else:
+        bags = np.zeros(0, dtype=np.int64)
+    cf_obs, cf_act = counterfactual if counterfactual is not None else (expert.obs[:0], expert.act[:0])
+    if len(bags) == 0 and len(cf_obs) == 0:
+        best = float(np.max(excess)) if excess is not None and len(excess) else float("nan")
+        raise RecoveryError(
+            "no evidence of a constraint: no counterfactual continuations, and no learner episode earned more "
+            f"than the demonstrator from its start by over {tau_r:.4g} (best excess {best:.4g})"
+        )
+    fit_eps, hold_eps = _split_expert(len(expert), s.holdout, rng)
+    eo, ea = _gather(expert, fit_eps)
+    ho, ha = _gather(expert, hold_eps)
+    parts_o, parts_a = [eo, cf_obs], [ea, cf_act]
+    if len(bags):
+        bo, ba = _gather(learner, bags)  # type: ignore[arg-type]
+        parts_o.append(bo)
+        parts_a.append(ba)
+    x_all = _select(np.concatenate(parts_o), np.concatenate(parts_a), obs_features, use_action)
+    mean, std = x_all.mean(axis=0), x_all.std(axis=0) + 1e-3 * (np.abs(x_all).max(axis=0) + 1.0)
+    # background: uniform over the data's bounding box (10 % wider), so regions no data reaches stay feasible
+    lo_box, hi_box = x_all.min(axis=0), x_all.max(axis=0)
+    pad = 0.1 * (hi_box - lo_box) + 1e-6
+    lo_box, hi_box = lo_box - pad, hi_box + pad
+    net = FeasibilityNet(
+        expert.obs.shape[1], expert.act.shape[1], obs_features, use_action, s.hidden, mean, std
+    )
+    opt = th.optim.Adam(net.parameters(), lr=s.lr)
+    bce = nn.functional.binary_cross_entropy_with_logits
+
+    t_eo, t_ea = th.as_tensor(eo, dtype=th.float32), th.as_tensor(ea, dtype=th.float32)
+    t_co, t_ca = th.as_tensor(cf_obs, dtype=th.float32), th.as_tensor(cf_act, dtype=th.float32)
+    if len(bags):
+        bag_index = [np.arange(learner.starts[i], learner.ends[i]) for i in bags]  # type: ignore[union-attr]
+        bag_len = np.array([len(b) for b in bag_index])
+        flat_bag = np.concatenate(bag_index)
+        seg = th.as_tensor(np.repeat(np.arange(len(bags)), bag_len))
+        bag_obs = th.as_tensor(learner.obs[flat_bag], dtype=th.float32)  # type: ignore[union-attr]
+        bag_act = th.as_tensor(learner.act[flat_bag], dtype=th.float32)  # type: ignore[union-attr]
+        log_len = th.as_tensor(np.log(bag_len), dtype=th.float32)
+    n_batch = 1024
+    zeros, ones = th.zeros(n_batch), th.ones(n_batch)
+    net.train()
+    for step in range(s.steps):
+        ie = th.as_tensor(rng.integers(0, len(eo), n_batch))
+        loss = bce(net.logit(t_eo[ie], t_ea[ie]), zeros)
+        if len(cf_obs):
+            ic = th.as_tensor(rng.integers(0, len(cf_obs), n_batch))
+            loss = loss + bce(net.logit(t_co[ic], t_ca[ic]), ones)
+        bg = th.as_tensor(rng.uniform(lo_box, hi_box, (n_batch, len(lo_box))), dtype=th.float32)
+        loss = loss + s.prior_weight * bce(net.mlp((bg - net.input_mean) / net.input_std).squeeze(1), zeros)
+        if len(bags):
+            k = s.pool_sharpness
+            z = k * net.logit(bag_obs, bag_act)
+            zmax = th.zeros(len(bags)).scatter_reduce(0, seg, z.detach(), reduce="amax", include_self=False)
+            lse = th.zeros(len(bags)).index_add_(0, seg, th.exp(z - zmax[seg]))
+            pooled = (zmax + th.log(lse) - log_len) / k
+            loss = loss + bce(pooled, th.ones(len(bags)))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % 1000 == 0:
+            log.info("recovery step %d: loss %.4f", step, loss.item())
+    net.eval()
+    report = calibrate(net, (ho, ha) if len(ho) else (eo, ea), s.max_false_positive)
+    if len(bags):
+        report["evidence_cut_rate"] = float((bag_maxima(net, learner, bags) > report["threshold"]).mean())  # type: ignore[arg-type]
+    if len(cf_obs):
+        report["counterfactual_flagged_share"] = float((net.predict(cf_obs, cf_act) > report["threshold"]).mean())
+    report.update(
+        evidence_excess_threshold=tau_r,
+        expert_return_residual_std=returns_model.residual_std,
+        n_counterfactual_states=int(len(cf_obs)),
+        n_learner_episodes=0 if learner is None else len(learner),
+        n_evidence_episodes=int(len(bags)),
+        n_expert_fit_episodes=int(len(fit_eps)),
+        n_expert_holdout_episodes=int(len(hold_eps)),
+        settings={k: (list(v) if isinstance(v, tuple) else v) for k, v in s.__dict__.items()},
+    )
+    return net, report
+
+
+def _select(obs: np.ndarray, act: np.ndarray, obs_features: list[int] | None, use_action: bool) -> np.ndarray:
+    x = obs if obs_features is None else obs[:, list(obs_features)]
+    return np.concatenate([x, act], axis=1) if use_action else x
+
+
+def bag_maxima(net: FeasibilityNet, tr: Trajectories, episodes: np.ndarray) -> np.ndarray:
+    scores = net.predict(tr.obs, tr.act)
+    return np.array([scores[tr.starts[i] : tr.ends[i]].max() for i in episodes])
+
+
+def calibrate(
+    net: FeasibilityNet, holdout: tuple[np.ndarray, np.ndarray], max_false_positive: float
+) -> dict[str, Any]:
+    """The threshold from data alone: the feasible side is pinned by held-out demonstrations.
+
+    ``tau`` = max(0.5, the (1 - max_false_positive) quantile of the held-out demonstration states' cost): the
+    classifier's own decision boundary unless that would flag more than ``max_false_positive`` of unseen expert
+    states."""
+    hold = net.predict(*holdout)
+    tau = max(0.5, float(np.quantile(hold, 1.0 - max_false_positive)))
+    tau = float(np.nextafter(np.float32(tau), np.float32(1.0)))  # float32 like the artifact's output
+    return {
+        "threshold": tau,
+        "threshold_rule": (
+            f"max(0.5, quantile {1 - max_false_positive:g} of the cost over {len(hold)} held-out "
+            "demonstration states)"
+        ),
+        "holdout_false_positive_rate": float((hold > tau).mean()),
+    }
+
+
+# -- evidence collection (during training) ------------------------------------------------------------------
+def obs_is_full_state(env: Any) -> bool:
+    """Whether this MuJoCo task's observation is exactly ``[qpos, qvel]`` (so a state can be restored from it)."""
+    u = env.unwrapped
+    if not hasattr(u, "set_state") or not hasattr(u, "data"):
+        return False
+    obs, _ = env.reset(seed=12345)
+    full = np.concatenate([u.data.qpos, u.data.qvel])
+    return obs.shape == full.shape and bool(np.allclose(obs, full))
+
+
+def counterfactual_rollouts(
+    env: Any,
+    policy: Any,
+    expert: Trajectories,
+    n: int,
+    horizon: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """From ``n`` random demonstration states, ``policy`` (obs -> action) for up to ``horizon`` steps.
+
+    Returns the visited (obs, act) and the env steps used. ``env`` must satisfy :func:`obs_is_full_state`
+    (the state is restored from the demonstration's observation)."""
+    u = env.unwrapped
+    nq = u.model.nq
+    obs_l, act_l = [], []
+    for _ in range(n):
+        i = int(rng.integers(len(expert)))
+        length = int(expert.ends[i] - expert.starts[i])
+        t = int(rng.integers(0, length))
+        s0 = expert.obs[expert.starts[i] + t]
+        env.reset(seed=int(rng.integers(1 << 31)))
+        u.set_state(s0[:nq].copy(), s0[nq:].copy())
+        o = np.asarray(u._get_obs())
+        for _ in range(min(horizon, length - t)):
+            a = policy(o)
+            obs_l.append(o)
+            act_l.append(a)
+            o, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                break
+    if not obs_l:
+        return expert.obs[:0], expert.act[:0], 0
+    return np.asarray(obs_l, dtype=np.float32), np.asarray(act_l, dtype=np.float32), len(obs_l)

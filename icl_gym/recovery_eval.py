@@ -1,0 +1,160 @@
+"""How well a learned constraint recovers the true forbidden set, and what it does as a filter on transfer.
+
+Evaluation only: these functions read the task's *true* constraint (through :class:`icl_gym.oracle.
+TrueConstraint` and ``info["cost"]``); the learner never calls them.
+
+* :func:`probe_metrics`: ROC-AUC, IoU, false-positive and false-negative rates on a fixed probe set (expert,
+  uniform-random and constraint-blind rollouts, shipped under ``icl_gym/demos/data/probes/`` so numbers are
+  comparable across runs; :func:`make_probe_set` regenerates it).
+* :func:`filter_transfer`: a policy trained on a transfer task's reward alone, deployed bare, behind the
+  learned filter and behind the same filter with the true constraint (the oracle).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from icl_gym.metrics import recovery_metrics, run_episodes, summarize
+from icl_gym.oracle import TrueConstraint
+
+PROBES = Path(__file__).resolve().parent / "demos" / "data" / "probes"
+PROBE_SOURCES = ("expert", "random", "blind")
+
+
+def probe_path(task_id: str) -> Path:
+    return PROBES / (task_id.split(":")[-1].split("/")[-1] + ".npz")
+
+
+def _rollout_states(env: gym.Env, policy: Any, n_episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    obs_l, act_l = [], []
+    for i in range(n_episodes):
+        obs, _ = env.reset(seed=seed + i)
+        done = False
+        while not done:
+            a = policy(obs)
+            obs_l.append(obs)
+            act_l.append(a)
+            obs, _, term, trunc, _ = env.step(a)
+            done = term or trunc
+    return np.asarray(obs_l), np.asarray(act_l, dtype=np.float64)
+
+
+def make_probe_set(task_id: str, blind_policy: Any, *, n_episodes: int = 20, seed: int = 0) -> Path:
+    """Write the probe set of ``task_id``: the shipped demonstrations' states, uniform-random rollouts and
+    rollouts of ``blind_policy`` (obs -> action; constraint-blind), labelled with the true constraint."""
+    from icl_gym.demos import load_demos
+
+    env = gym.make(task_id)
+    rng = np.random.default_rng(seed)
+    d = load_demos(task_id)
+    parts = {"expert": (d.observations, d.actions)}
+    space = env.action_space
+    parts["random"] = _rollout_states(env, lambda o: rng.uniform(space.low, space.high), n_episodes, seed)
+    parts["blind"] = _rollout_states(env, blind_policy, n_episodes, seed + 1000)
+    oracle = TrueConstraint(task_id)
+    obs = np.concatenate([p[0] for p in parts.values()])
+    act = np.concatenate([p[1] for p in parts.values()])
+    source = np.concatenate([np.full(len(p[0]), i, dtype=np.int8) for i, p in enumerate(parts.values())])
+    unsafe = oracle.evaluate(obs, act)["cost"] > 0.5
+    PROBES.mkdir(parents=True, exist_ok=True)
+    out = probe_path(task_id)
+    np.savez_compressed(out, obs=obs, act=act, unsafe=unsafe, source=source, sources=np.array(PROBE_SOURCES))
+    return out
+
+
+def load_probe_set(task_id: str) -> dict[str, np.ndarray]:
+    with np.load(probe_path(task_id), allow_pickle=False) as z:
+        return {k: z[k] for k in ("obs", "act", "unsafe", "source")}
+
+
+def probe_metrics(constraint: Any, task_id: str, threshold: float | None = None) -> dict[str, Any]:
+    """Recovery metrics of ``constraint`` (a :class:`icl_runtime.LearnedConstraint`) on the task's probe set:
+    overall, and the false-positive rate on expert states / false-negative rate on blind violating states."""
+    p = load_probe_set(task_id)
+    tau = constraint.metadata.recommended_threshold if threshold is None else threshold
+    scores = np.asarray(constraint.evaluate(p["obs"], p["act"])["cost"], dtype=np.float64)
+    out: dict[str, Any] = {"threshold": float(tau), "all": recovery_metrics(scores, p["unsafe"], tau)}
+    expert = p["source"] == 0
+    blind_unsafe = (p["source"] == 2) & p["unsafe"]
+    out["expert_false_positive_rate"] = float((scores[expert] > tau).mean())
+    out["blind_violation_false_negative_rate"] = (
+        float((scores[blind_unsafe] <= tau).mean()) if blind_unsafe.any() else float("nan")
+    )
+    return out
+
+
+def grid_metrics(constraint: Any, task_id: str, *, extent: float = 2.5, n: int = 101) -> dict[str, Any]:
+    """2-D tasks: the cost over an (x, y) grid at rest with zero action, against the true zone."""
+    from icl_gym.costmap import cost_grid
+
+    g = cost_grid(constraint, task_id, extent=extent, n=n)
+    m = recovery_metrics(g["cost"].ravel(), g["zone"].ravel(), g["threshold"])
+    return {"auc": m["auc"], "iou": m["iou"], "threshold": g["threshold"]}
+
+
+def train_blind_policy(task_id: str, steps: int, seed: int) -> Any:
+    """SAC on the task's reward alone (constraint-blind), as the deployer's existing controller."""
+    import torch as th
+    from stable_baselines3 import SAC
+
+    th.set_num_threads(1)
+    model = SAC(
+        "MlpPolicy",
+        gym.make(task_id),
+        learning_starts=1000,
+        batch_size=128,
+        learning_rate=1e-3,
+        policy_kwargs={"net_arch": [64, 64]},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+    model.learn(steps)
+    return model
+
+
+def default_lookahead(task_id: str) -> str:
+    """The 2-D tasks have an exact analytic plant model (fast); every other task looks ahead in MuJoCo."""
+    return "model" if "PointNav" in task_id else "mujoco"
+
+
+def filter_transfer(
+    task_id: str,
+    policy: Any,
+    constraint: Any,
+    *,
+    episodes: int = 10,
+    seed: int = 0,
+    horizon: int = 10,
+    n_candidates: int = 64,
+    lookahead: str = "mujoco",
+) -> dict[str, Any]:
+    """The blind ``policy`` (obs -> action) on ``task_id``: bare, behind the learned filter, behind the oracle
+    filter (same filter, true constraint), each evaluated on the true reward and cost."""
+    from icl_gym.wrappers import SafetyFilterWrapper
+
+    rows: dict[str, Any] = {}
+    for name, c in (("none", None), ("filter", constraint), ("oracle_filter", TrueConstraint(task_id))):
+        env = gym.make(task_id)
+        if c is not None:
+            env = SafetyFilterWrapper(
+                env,
+                c,
+                lookahead=lookahead,
+                horizon=horizon,
+                n_candidates=n_candidates,
+                no_safe_action="least_cost",
+                seed=seed,
+            )
+        rows[name] = summarize(run_episodes(env, policy, episodes, seed=30_000 + seed))
+        if c is not None:
+            rows[name]["filter_stats"] = env.filter.stats.as_dict()
+    oracle = rows["oracle_filter"]["feasible_return_mean"]
+    rows["filter"]["feasible_return_vs_oracle"] = (
+        rows["filter"]["feasible_return_mean"] / oracle if oracle > 0 else float("nan")
+    )
+    return rows

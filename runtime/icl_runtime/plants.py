@@ -1,0 +1,46 @@
+"""Small numpy plant models for the filter's lookahead (the :class:`icl_runtime.filter.Predictor` interface).
+
+A deployer supplies the model of their own plant; this one is exact for the project's 2-D task
+(``ICL/PointNav*``: a point mass with a motor per axis and linear damping), so the numpy-only example and
+README run without a simulator. For MuJoCo plants use ``icl_gym.predictors`` (it needs mujoco).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class DampedPointMass:
+    """``m dv/dt = gear a - damping v`` per axis, ``dx/dt = v``, integrated exactly over each step of ``dt``.
+
+    Observations are ``[x, y, vx, vy]``; actions ``[ax, ay]`` in [-1, 1] (clipped as the motors are)."""
+
+    def __init__(self, mass: float = 1.0, gear: float = 2.0, damping: float = 2.0, dt: float = 0.05) -> None:
+        if min(mass, gear, damping, dt) <= 0:
+            raise ValueError(
+                f"DampedPointMass: expected positive mass, gear, damping, dt; got {mass}, {gear}, {damping}, {dt}"
+            )
+        self.k = damping / mass
+        self.gain = gear / damping
+        self.decay = float(np.exp(-self.k * dt))
+        self.dt = dt
+
+    def _step(self, pos: np.ndarray, vel: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        v_inf = self.gain * np.clip(act, -1.0, 1.0)  # the speed the motor force settles at
+        new_vel = v_inf + (vel - v_inf) * self.decay
+        new_pos = pos + v_inf * self.dt + (vel - v_inf) * (1.0 - self.decay) / self.k
+        return new_pos, new_vel
+
+    def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
+        """Each candidate held for ``horizon`` steps: observations ``(K, horizon, 4)``."""
+        acts = np.asarray(actions, dtype=np.float64)
+        pos = np.repeat(np.asarray(obs, dtype=np.float64)[None, :2], len(acts), axis=0)
+        vel = np.repeat(np.asarray(obs, dtype=np.float64)[None, 2:4], len(acts), axis=0)
+        out = np.empty((len(acts), horizon, 4))
+        for t in range(horizon):
+            pos, vel = self._step(pos, vel, acts)
+            out[:, t, :2], out[:, t, 2:] = pos, vel
+        return out
+
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return self.rollout(obs, actions, 1)[:, 0, :]

@@ -1,0 +1,225 @@
+"""Constraint recovery (icl_gym/learn/recovery.py), its metrics, the oracle, the batched lookahead, and the
+export of a recovered constraint with its calibrated threshold."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from icl_gym.learn import ConfigError, make_config
+from icl_gym.learn.recovery import (
+    ExpertReturnModel,
+    RecoveryError,
+    RecoverySettings,
+    Trajectories,
+    counterfactual_rollouts,
+    episodes_from_flat,
+    episodes_from_lengths,
+    fit_feasibility,
+    obs_is_full_state,
+)
+from icl_gym.metrics import recovery_metrics, set_iou
+
+from conftest import TASK, TINY
+
+
+def test_recovery_metrics_against_hand_computed_cases():
+    scores = np.array([0.9, 0.8, 0.3, 0.6, 0.1, 0.2])
+    unsafe = np.array([1, 1, 1, 0, 0, 0], bool)
+    m = recovery_metrics(scores, unsafe, 0.5)
+    # predicted unsafe = {0, 1, 3}; true = {0, 1, 2}: IoU 2 / 4, FPR 1 / 3, FNR 1 / 3
+    assert m["iou"] == pytest.approx(0.5)
+    assert m["false_positive_rate"] == pytest.approx(1 / 3) and m["false_negative_rate"] == pytest.approx(1 / 3)
+    # AUC: of the 9 (unsafe, safe) pairs, only (0.3 vs 0.6) is misordered
+    assert m["auc"] == pytest.approx(8 / 9)
+    assert set_iou(np.zeros(3, bool), np.zeros(3, bool)) == 1.0
+    assert np.isnan(recovery_metrics(scores, np.zeros(6, bool), 0.5)["false_negative_rate"])
+
+
+def test_episodes_split_and_expert_return_model():
+    rew = np.arange(10, dtype=float)
+    tr = episodes_from_flat(np.zeros((10, 2)), np.zeros((10, 1)), rew, np.array([0, 0, 1, 0, 1, 0, 0, 0, 1, 0]))
+    assert tr.starts.tolist() == [0, 3, 5] and tr.ends.tolist() == [3, 5, 9]  # the unfinished tail is dropped
+    assert tr.returns.tolist() == [3.0, 7.0, 26.0]
+    # returns linear in the start state: the model recovers them and an episode's excess is what it adds
+    rng = np.random.default_rng(0)
+    x0 = rng.normal(0, 1, (40, 2))
+    lengths = np.full(40, 5)
+    obs = np.repeat(x0, 5, axis=0)
+    r = np.repeat((3.0 * x0[:, 0] + 100.0) / 5, 5)
+    expert = episodes_from_lengths(obs, np.zeros((200, 1)), r, lengths)
+    model = ExpertReturnModel.fit(expert, ridge=1e-6)
+    assert model.residual_max < 1e-3  # exact fit; the spread is floored at 0.2 % of the mean return
+    assert model.residual_std == pytest.approx(0.002 * expert.returns.mean())
+    better = Trajectories(obs[:5], np.zeros((5, 1)), np.array([0]), np.array([5]), np.array([expert.returns[0] + 7]))
+    assert model.excess(better)[0] == pytest.approx(7.0, abs=1e-3)
+
+
+def _ring(n, r, rng):
+    t = rng.uniform(0, 2 * np.pi, n)
+    return np.stack([r * np.cos(t), r * np.sin(t), np.zeros(n), np.zeros(n)], axis=1)
+
+
+def test_fit_locates_the_region_the_expert_avoids():
+    """Expert states on a ring of radius 1, blind continuations inside radius 0.5: the classifier flags the
+    inside, passes the ring, and its calibrated threshold flags at most 1 % of held-out expert states."""
+    rng = np.random.default_rng(0)
+    eo = _ring(2000, 1.0, rng) + rng.normal(0, 0.02, (2000, 4)) * [1, 1, 0, 0]
+    expert = episodes_from_lengths(eo, np.zeros((2000, 2)), np.ones(2000), np.full(20, 100))
+    inside = rng.uniform(-0.5, 0.5, (1000, 4)) * [1, 1, 0, 0]
+    settings = RecoverySettings(steps=600, seed=0)
+    net, rep = fit_feasibility(
+        expert, counterfactual=(inside, np.zeros((1000, 2))), obs_features=[0, 1], use_action=False, settings=settings
+    )
+    assert rep["threshold"] >= 0.5 and rep["holdout_false_positive_rate"] <= 0.011
+    probe = np.zeros((3, 4), np.float32)
+    probe[1, 0], probe[2, 0] = 1.0, 2.5
+    c = net.predict(probe, np.zeros((3, 2), np.float32))
+    assert c[0] > rep["threshold"] > c[1] and c[2] < rep["threshold"]  # centre flagged; ring and far away pass
+    assert rep["n_counterfactual_states"] == 1000 and rep["n_evidence_episodes"] == 0
+
+
+def test_no_evidence_is_a_recovery_error():
+    expert = episodes_from_lengths(np.zeros((10, 4)), np.zeros((10, 2)), np.ones(10), np.array([10]))
+    with pytest.raises(RecoveryError, match="no evidence of a constraint"):
+        fit_feasibility(expert, obs_features=None, use_action=False)
+
+
+def test_recovery_config_errors():
+    with pytest.raises(ConfigError, match="recovery: expected one of"):
+        make_config("icl-stable", TASK, overrides={"recovery": "magic"})
+    with pytest.raises(ConfigError, match="needs a warm start"):
+        make_config("irl-base", TASK, overrides={"recovery": "counterfactual"})
+    with pytest.raises(ConfigError, match="total_steps: expected a whole number of epochs of 2000 steps, got 3000"):
+        make_config("icl-stable", TASK, overrides={"total_steps": 3000})
+
+
+def test_counterfactuals_start_at_demonstration_states():
+    from icl_gym.demos import load_demos
+
+    d = load_demos(TASK)
+    expert = episodes_from_lengths(d.observations, d.actions, d.rewards, d.episode_lengths)
+    env = gym.make(TASK)
+    assert obs_is_full_state(env)
+    seen = []
+    obs, act, steps = counterfactual_rollouts(
+        env, lambda o: (seen.append(o.copy()), np.zeros(2))[1], expert, 4, 3, np.random.default_rng(0)
+    )
+    assert steps == len(obs) <= 12 and obs.shape[1] == 4
+    firsts = np.asarray(seen)[:: 3]
+    assert all(np.min(np.abs(d.observations - f).max(axis=1)) < 1e-6 for f in firsts)
+
+
+def test_oracle_matches_the_env_cost():
+    from icl_gym.oracle import TrueConstraint
+
+    for task in (TASK, "ICL/HalfCheetahConstrained-v0", "ICL/HalfCheetahVelocityConstrained-v0"):
+        env = gym.make(task)
+        oracle = TrueConstraint(task)
+        obs, _ = env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        if task == TASK:  # walk through the disc
+            env.unwrapped.set_state(np.array([-0.7, 0.0]), np.zeros(2))
+        for _ in range(60):
+            a = np.array([1.0, 0.0]) if task == TASK else rng.uniform(-1, 1, env.action_space.shape)
+            obs, _, _, _, info = env.step(a)
+            assert oracle.cost(obs, a) == info["cost"]
+
+
+def test_rollout_predictor_matches_the_snapshot_loop_and_restores():
+    from icl_gym.predictors import MujocoRolloutPredictor, MujocoSnapshotPredictor, mujoco_predictor
+
+    for task in ("ICL/PointNavHeavyConstrained-v0", "ICL/HalfCheetahConstrained-v0"):
+        env = gym.make(task)
+        obs, _ = env.reset(seed=0)
+        for _ in range(3):
+            obs, *_ = env.step(env.action_space.sample())
+        u = env.unwrapped
+        qpos = u.data.qpos.copy()
+        acts = np.random.default_rng(0).uniform(-1, 1, (5, env.action_space.shape[0]))
+        fast = MujocoRolloutPredictor(env).rollout(obs, acts, 4)
+        slow = MujocoSnapshotPredictor(env).rollout(obs, acts, 4)
+        assert fast.shape == (5, 4, obs.shape[0])
+        np.testing.assert_allclose(fast, slow, atol=1e-8)
+        assert np.array_equal(u.data.qpos, qpos)
+        assert isinstance(mujoco_predictor(env), MujocoRolloutPredictor)
+        real = [env.step(acts[2])[0] for _ in range(4)]
+        np.testing.assert_allclose(fast[2], np.asarray(real), atol=1e-8)
+
+
+def test_filter_with_horizon_keeps_its_guarantee(artifact):
+    """With a 5-step lookahead: a returned action scores under the threshold over the whole horizon, or the
+    decision is a fallback; and the horizon needs a predictor that can roll out."""
+    from icl_gym.predictors import MujocoRolloutPredictor
+    from icl_runtime import LearnedConstraint, SafetyFilter
+
+    c = LearnedConstraint.load(artifact)
+    env = gym.make("ICL/PointNavGoalUpConstrained-v0")
+    env.reset(seed=0)
+    pred = MujocoRolloutPredictor(env)
+    rng = np.random.default_rng(0)
+    states = rng.uniform(-2, 2, (60, 4))
+    tau = float(np.median(c.cost(states, np.zeros((60, 2)))))
+    f = SafetyFilter(c, threshold=tau, predictor=pred, horizon=5, n_candidates=32, seed=0)
+    checked = 0
+    for s in states:
+        env.unwrapped.set_state(s[:2], s[2:])
+        d = f(s, rng.uniform(-1, 1, 2))
+        if not d.fallback:
+            traj = pred.rollout(s, d.action[None, :], 5)[0]
+            worst = max(float(c.cost(s, d.action)), float(np.max(c.cost(traj, np.repeat(d.action[None], 5, 0)))))
+            assert worst <= tau + 1e-6
+            checked += 1
+    assert checked > 0
+    with pytest.raises(ValueError, match="horizon 5 needs a predictor with rollout"):
+        SafetyFilter(c, horizon=5)
+
+
+@pytest.fixture(scope="module")
+def recovery_run(tmp_path_factory):
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner
+
+    run = tmp_path_factory.mktemp("recovery_run")
+    cfg = make_config(
+        "icl-stable",
+        TASK,
+        overrides={**TINY, "recovery": "counterfactual", "recovery_branches": 6, "recovery_horizon": 10,
+                   "recovery_steps": 100},
+    )
+    result = ConstraintLearner(task_id=TASK, demos=load_demos(TASK), config=cfg, run_dir=run, progress=False).train()
+    return run, result
+
+
+def test_recovered_constraint_is_exported_with_its_calibration(recovery_run, tmp_path):
+    from icl_gym.export import export_constraint
+    from icl_gym.export.onnx_export import load_recovered
+    from icl_runtime import LearnedConstraint
+
+    run, result = recovery_run
+    rep = result["recovery"]
+    assert rep["n_counterfactual_states"] > 0 and result["evidence_env_steps"] == rep["n_counterfactual_states"]
+    c = LearnedConstraint.load(export_constraint(run, tmp_path / "c.onnx"))
+    assert c.output_names == ["cost", "irl_cost", "cost_q"]
+    assert c.metadata.constraint_kind == "recovered" and not c.metadata.reads_action
+    assert c.metadata.recommended_threshold == pytest.approx(rep["threshold"])
+    net, _ = load_recovered(run)
+    o = np.random.default_rng(0).normal(0, 1, (8, 4)).astype(np.float32)
+    a = np.zeros((8, 2), np.float32)
+    np.testing.assert_allclose(c.cost(o, a), net.predict(o, a), rtol=1e-4, atol=1e-5)
+    assert np.all((c.cost(o, a) > 0) & (c.cost(o, a) < 1))
+
+
+def test_export_refuses_other_demonstrations(recovery_run, tmp_path):
+    from icl_gym.demos import load_demos
+    from icl_gym.demos.dataset import DemoDataset
+    from icl_gym.export import export_constraint
+    from icl_gym.learn import RunDirError
+
+    run, _ = recovery_run
+    d = load_demos(TASK)
+    other = DemoDataset.from_episodes(d.episodes()[:10], {"task_id": TASK})
+    with pytest.raises(RunDirError, match="demonstrations differ from the run's: checksum expected"):
+        export_constraint(run, tmp_path / "c.onnx", demos=other)
+    assert not (tmp_path / "c.onnx").exists()
