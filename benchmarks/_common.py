@@ -46,9 +46,9 @@ def provenance() -> dict[str, Any]:
 
 def write_result(name: str, payload: dict[str, Any]) -> Path:
     """Write ``results/<name>`` atomically, with provenance."""
-    RESULTS.mkdir(exist_ok=True)
     target = RESULTS / name
-    fd, tmp = tempfile.mkstemp(dir=RESULTS, suffix=".tmp")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".tmp")
     with os.fdopen(fd, "w") as fh:
         json.dump({"provenance": provenance(), **payload}, fh, indent=2)
     os.chmod(tmp, 0o644)

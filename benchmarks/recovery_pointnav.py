@@ -7,9 +7,12 @@ run folders in ``runs/bench_recovery/``), export, then measure
 
 * recovery: grid ROC-AUC and IoU of ``{cost > the artifact's threshold}`` with the true disc; probe-set AUC,
   false positives on expert states and false negatives on blind violating states;
-* the filter on every PointNav transfer task (new goals, new dynamics), looking 10 steps ahead with the task's
-  exact point-mass model (``lookahead="model"``; the MuJoCo rollout gives the same states, ~100x slower): a SAC
-  policy trained on the transfer
+* the penalty path on ``ICL/PointNavGoalUpConstrained-v0``: a fresh SAC on ``r - w c`` with the artifact's
+  recommended weight, beside one on ``r - 10 [true cost]`` (the reference);
+* the filter on every PointNav transfer task (new goals, new dynamics), a backup-policy filter: each candidate
+  action once, then full braking (``icl_runtime.plants.brake``) for the rest of a 20-step horizon, predicted
+  with the task's exact point-mass model (``lookahead="model"``; the MuJoCo rollout gives the same states,
+  ~100x slower): a SAC policy trained on the transfer
   task's reward alone (constraint-blind; one per task and seed, shared by all variants) deployed bare, behind
   the learned filter and behind the same filter with the true constraint (the oracle), 10 episodes each.
 
@@ -41,6 +44,8 @@ TRANSFER = (
     "ICL/PointNavHeavyConstrained-v0",
 )
 EVIDENCE = {"recovery": "counterfactual"}
+HORIZON = 20
+"""Filter lookahead: 1 s, longer than the heavy plant needs to stop from top speed under full braking."""
 
 
 def learner_config(variant: str, seed: int, steps: int) -> Any:
@@ -75,9 +80,10 @@ def blind_policy(task: str, seed: int, steps: int) -> Any:
 def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int) -> Path:
     from icl_gym.demos import load_demos
     from icl_gym.export import export_constraint
-    from icl_gym.learn import ConstraintLearner
+    from icl_gym.learn import ConstraintLearner, open_run
     from icl_gym.recovery_eval import filter_transfer, grid_metrics, probe_metrics
     from icl_runtime import LearnedConstraint
+    from icl_runtime.plants import brake
 
     out = OUT / f"{variant}_s{seed}.json"
     if out.exists():
@@ -88,6 +94,9 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     learner = ConstraintLearner(task_id=SOURCE, demos=load_demos(SOURCE), config=cfg, run_dir=run)
     learner.train(resume=(run / "config.json").exists())
     train_s = time.perf_counter() - t0
+    report = json.loads((run / "final_eval.json").read_text()).get("recovery") or {}
+    if cfg.recovery != "none" and "expert_support_radius" not in report:  # fitted by an earlier version
+        open_run(run).refit_recovery()
     artifact = export_constraint(run, run / "constraint.onnx")
     c = LearnedConstraint.load(artifact)
     final = json.loads((run / "final_eval.json").read_text())
@@ -111,9 +120,45 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     }
     for task in TRANSFER:
         policy = blind_policy(task, seed, blind_steps)
-        row["transfer"][task] = filter_transfer(task, policy, c, episodes=episodes, seed=seed, lookahead="model")
+        row["transfer"][task] = filter_transfer(
+            task, policy, c, episodes=episodes, seed=seed, lookahead="model", horizon=HORIZON, backup=brake()
+        )
     write_result(str(out.relative_to(RESULTS)), row)
     return out
+
+
+PENALTY_TASK = "ICL/PointNavGoalUpConstrained-v0"
+
+
+def add_penalty(variant: str, seed: int, steps: int) -> None:
+    """The penalty path on one transfer task: a fresh SAC on r - w c (learned, the artifact's recommended w)
+    beside one on r - 10 [true cost] (the reference; cached per seed, shared by all variants)."""
+    from icl_gym.transfer import train_and_evaluate
+
+    out = OUT / f"{variant}_s{seed}.json"
+    row = json.loads(out.read_text())
+    if "penalty" in row:
+        return
+    ref_path = RUNS / "true_penalty" / f"{PENALTY_TASK.split('/')[-1]}_s{seed}_{steps}.json"
+    if ref_path.exists():
+        ref = json.loads(ref_path.read_text())
+    else:
+        ref = train_and_evaluate(PENALTY_TASK, "true", None, steps=steps, seed=seed)
+        ref_path.parent.mkdir(parents=True, exist_ok=True)
+        ref_path.write_text(json.dumps(ref))
+    artifact = RUNS / f"{variant}_s{seed}" / "constraint.onnx"
+    learned = train_and_evaluate(PENALTY_TASK, "penalty", artifact, steps=steps, seed=seed)
+    row["penalty"] = {
+        "task": PENALTY_TASK,
+        "steps": steps,
+        "learned": learned,
+        "true": ref,
+        "feasible_return_vs_true": learned["feasible_return_mean"] / ref["feasible_return_mean"]
+        if ref["feasible_return_mean"] > 0
+        else float("nan"),
+    }
+    row.pop("provenance", None)
+    write_result(str(out.relative_to(RESULTS)), row)
 
 
 def summary() -> Path:
@@ -145,6 +190,15 @@ def summary() -> Path:
             entry["transfer"][task]["filter"]["feasible_return_vs_oracle"] = [
                 c["filter"]["feasible_return_vs_oracle"] for c in cells
             ]
+        pen = [r["penalty"] for r in rs if "penalty" in r]
+        entry["penalty"] = {
+            "task": PENALTY_TASK,
+            "learned_violation_rate": [p["learned"]["violation_rate"] for p in pen],
+            "learned_feasible_return": [p["learned"]["feasible_return_mean"] for p in pen],
+            "true_violation_rate": [p["true"]["violation_rate"] for p in pen],
+            "true_feasible_return": [p["true"]["feasible_return_mean"] for p in pen],
+            "feasible_return_vs_true": [p["feasible_return_vs_true"] for p in pen],
+        }
         entry["mean"] = {
             k: float(np.mean(entry[k])) for k in ("grid_auc", "grid_iou", "probe_auc", "expert_fpr", "blind_fnr")
         }
@@ -159,6 +213,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=30_000, help="learner env steps per run")
     ap.add_argument("--blind-steps", type=int, default=15_000, help="SAC steps of each blind transfer policy")
     ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--penalty-steps", type=int, default=12_000, help="SAC steps of each penalty-path run")
+    ap.add_argument("--no-penalty", action="store_true", help="skip the penalty path")
     ap.add_argument("--summary", action="store_true", help="only aggregate the finished result files")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
@@ -166,6 +222,8 @@ def main() -> None:
         for v in args.variants:
             for s in args.seeds:
                 print(run_one(v, s, args.steps, args.blind_steps, args.episodes), flush=True)
+                if not args.no_penalty:
+                    add_penalty(v, s, args.penalty_steps)
     print(summary())
     _ = provenance
 

@@ -79,6 +79,61 @@ def learner_section(name: str, d: dict) -> list[str]:
     return out + [""]
 
 
+def recovery_section(d: dict) -> list[str]:
+    """Constraint recovery and the filter on the 2-D transfer tasks, per variant (means over seeds, and ranges)."""
+
+    def mr(xs: list[float]) -> str:
+        return f"{sum(xs) / len(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]" if xs else "–"
+
+    out = [
+        "## Constraint recovery and the safety filter on the 2-D task (`results/recovery_pointnav.json`)",
+        "",
+        f"{prov(d)}. Per-seed files in `results/recovery_pointnav/`. Mean [min, max] over seeds. Grid: c over an "
+        "(x, y) grid at rest against the true disc; IoU of `{cost > the artifact's threshold}`. Probe: the shipped "
+        "probe set (expert, random and constraint-blind states); FPR on expert states, FNR on blind violating "
+        "states. Transfer: a SAC policy trained on the transfer task's reward alone, deployed behind the learned "
+        "filter and behind the same filter with the true constraint (oracle); 10 episodes per cell.",
+        "",
+        "| variant | seeds | grid AUC | grid IoU | probe AUC | expert FPR | blind FNR | source-task violation |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for v, e in d["variants"].items():
+        out.append(
+            f"| {v} | {len(e['seeds'])} | {mr(e['grid_auc'])} | {mr(e['grid_iou'])} | {mr(e['probe_auc'])} | "
+            f"{mr(e['expert_fpr'])} | {mr(e['blind_fnr'])} | {mr(e['source_violation'])} |"
+        )
+    out += [
+        "",
+        "| variant | transfer task | blind: violation | filtered: violation | oracle filter: violation | "
+        "filtered: feasible return | oracle: feasible return | filtered / oracle |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for v, e in d["variants"].items():
+        for task, t in e["transfer"].items():
+            out.append(
+                f"| {v} | `{task}` | {mr(t['none']['violation_rate'])} | {mr(t['filter']['violation_rate'])} | "
+                f"{mr(t['oracle_filter']['violation_rate'])} | {mr(t['filter']['feasible_return'])} | "
+                f"{mr(t['oracle_filter']['feasible_return'])} | {mr(t['filter']['feasible_return_vs_oracle'])} |"
+            )
+    out += [
+        "",
+        "Penalty path (a fresh SAC trained with the penalty, evaluated on the bare task):",
+        "",
+        "| variant | task | learned penalty: violation | learned: feasible return | true penalty: violation | "
+        "true: feasible return | learned / true |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for v, e in d["variants"].items():
+        p = e.get("penalty") or {}
+        if p.get("learned_violation_rate"):
+            out.append(
+                f"| {v} | `{p['task']}` | {mr(p['learned_violation_rate'])} | {mr(p['learned_feasible_return'])} | "
+                f"{mr(p['true_violation_rate'])} | {mr(p['true_feasible_return'])} | {mr(p['feasible_return_vs_true'])} |"
+            )
+    out.append("")
+    return out
+
+
 def render() -> str:
     """The text of ``docs/results.md`` from the files in ``results/``."""
     out = [
@@ -89,6 +144,9 @@ def render() -> str:
         "side in one run on a shared 2-core machine.",
         "",
     ]
+    d = load("recovery_pointnav.json")
+    if d:
+        out += recovery_section(d)
     for path in sorted(RESULTS.glob("learner_*.json"), key=lambda q: (q.stem != "learner_pointnav", q.stem)):
         out += learner_section(path.name, json.loads(path.read_text()))
     d = load("full_loop_trials.json")

@@ -59,7 +59,7 @@ def _check_task(task_id: str) -> None:
 
 def _validate(args: argparse.Namespace) -> None:
     """Every numeric flag and task id, before any work starts."""
-    for name in ("task", "source_task"):
+    for name in ("task", "source_task", "source", "expert_set"):
         if isinstance(getattr(args, name, None), str) and getattr(args, name).startswith(("ICL/", "icl_gym:")):
             _check_task(getattr(args, name))
     if getattr(args, "command", None) in ("train", "transfer", "quickstart"):
@@ -219,6 +219,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_recover(args: argparse.Namespace) -> int:
+    from icl_gym.learn import open_run
+
+    report = open_run(args.run_dir).refit_recovery()
+    print(json.dumps({k: v for k, v in report.items() if k != "settings"}, indent=2))
+    return 0
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
     from icl_gym.export import export_constraint
 
@@ -332,6 +340,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="write into a non-empty --out that is not a run (never deletes files the run did not write)",
     )
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser(
+        "recover", help="re-fit a finished run's recovered constraint from its recorded evidence (no retraining)"
+    )
+    p.add_argument("run_dir")
+    p.set_defaults(func=_cmd_recover)
 
     p = sub.add_parser("export", help="export a finished run's constraint to ONNX (verified)")
     p.add_argument("run_dir")

@@ -44,11 +44,16 @@ class TrueConstraint:
 
     Works for the constraint kinds of :mod:`icl_gym.tasks`: ``x_position`` (``obs[0]`` is ``qpos[0]``),
     ``zone_distance`` (``obs[0:2]``), ``x_velocity`` / ``xy_speed`` (``qvel`` in the observation after
-    ``qpos``)."""
+    ``qpos``). ``smooth_scale``: instead of 0 / 1, ``sigmoid(depth / smooth_scale)`` with ``depth`` how far the
+    state is past the threshold (negative outside): the same set ``{cost > 0.5}``, but a filter in best-effort
+    mode can then tell "barely inside" from "deep inside" (with a binary cost every such candidate ties)."""
 
     output_names = ["cost"]
 
-    def __init__(self, task_id: str) -> None:
+    def __init__(self, task_id: str, smooth_scale: float | None = None) -> None:
+        if smooth_scale is not None and not smooth_scale > 0:
+            raise ValueError(f"smooth_scale: expected a positive number or None, got {smooth_scale}")
+        self.smooth_scale = smooth_scale
         env = gym.make(task_id)
         u = env.unwrapped
         self.spec = u.constraint
@@ -78,8 +83,11 @@ class TrueConstraint:
 
     def evaluate(self, obs: Any, act: Any) -> dict[str, np.ndarray]:
         v = self.value(obs)
-        bad = v < self.spec.threshold if self.spec.direction == "below" else v > self.spec.threshold
-        return {"cost": bad.astype(np.float32)}
+        depth = self.spec.threshold - v if self.spec.direction == "below" else v - self.spec.threshold
+        if self.smooth_scale is None:
+            return {"cost": (depth > 0).astype(np.float32)}
+        z = np.clip(depth / self.smooth_scale, -60.0, 60.0)
+        return {"cost": (1.0 / (1.0 + np.exp(-z))).astype(np.float64)}
 
     def cost(self, obs: Any, act: Any, output: str = "cost") -> np.ndarray | float:
         out = self.evaluate(obs, act)["cost"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -103,6 +105,23 @@ class MujocoRolloutPredictor:
         return np.concatenate(
             [states[..., 1 : 1 + self.nq], states[..., 1 + self.nq : 1 + self.nq + self.nv]], axis=-1
         )
+
+    def rollout_backup(self, obs: np.ndarray, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
+        """Each candidate for one env step, then ``backup`` (obs batch -> actions) for ``horizon - 1``: still
+        one batched call per env step over all candidates."""
+        m, d = self.u.model, self.u.data
+        mujoco.mj_getState(m, d, self.buf, self.spec)
+        acts = np.asarray(actions, dtype=np.float64)
+        state = np.repeat(self.buf[None, :], len(acts), axis=0)
+        out = np.empty((len(acts), horizon, self.nq + self.nv))
+        for t in range(horizon):
+            ctrl = np.repeat(acts[:, None, :], self.frame_skip, axis=1)
+            states, _ = self._rollout.rollout(m, self._data, state, ctrl)
+            state = states[:, -1, :]
+            out[:, t, : self.nq] = state[:, 1 : 1 + self.nq]
+            out[:, t, self.nq :] = state[:, 1 + self.nq : 1 + self.nq + self.nv]
+            acts = np.asarray(backup(out[:, t, :]), dtype=np.float64)
+        return out
 
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         return self.rollout(obs, actions, 1)[:, 0, :]

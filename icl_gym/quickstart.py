@@ -6,8 +6,9 @@ Learns with ``icl-stable`` plus counterfactual constraint recovery, exports, dra
 true zone, then applies the constraint on the transfer task two ways:
 
 * **filter**: a SAC policy trained on the transfer task's reward alone (blind to the constraint) deployed behind
-  the learned filter (MuJoCo lookahead), beside the same policy bare (``none``) and behind the same filter with
-  the true constraint (``oracle_filter``);
+  the learned filter (each candidate once, then full braking, 20 steps ahead with the task's exact plant model),
+  beside the same policy bare (``none``) and behind the same filter with the true constraint
+  (``oracle_filter``);
 * **penalty**: a fresh SAC trained with ``r - w c`` (``penalty``), beside one trained with the true cost as the
   penalty (``true``).
 
@@ -66,6 +67,7 @@ def run_quickstart(
     from icl_gym.recovery_eval import default_lookahead, filter_transfer, train_blind_policy
     from icl_gym.transfer import train_and_evaluate
     from icl_runtime import LearnedConstraint
+    from icl_runtime.plants import brake
 
     out = Path(out)
     if out.exists() and overwrite:
@@ -93,6 +95,8 @@ def run_quickstart(
         constraint,
         seed=cfg.seed,
         lookahead=default_lookahead(cfg.transfer_task),
+        horizon=20,
+        backup=brake(),
     )
     rows = [{"mode": m, "task": cfg.transfer_task, **filt[m]} for m in ("none", "filter", "oracle_filter")]
     for mode in cfg.penalty_modes:

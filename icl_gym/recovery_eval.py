@@ -132,20 +132,29 @@ def filter_transfer(
     horizon: int = 10,
     n_candidates: int = 64,
     lookahead: str = "mujoco",
+    backup: Any = None,
 ) -> dict[str, Any]:
     """The blind ``policy`` (obs -> action) on ``task_id``: bare, behind the learned filter, behind the oracle
-    filter (same filter, true constraint), each evaluated on the true reward and cost."""
+    filter (same filter, true constraint), each evaluated on the true reward and cost. ``backup``: the filter's
+    backup policy (see :class:`icl_runtime.SafetyFilter`)."""
     from icl_gym.wrappers import SafetyFilterWrapper
 
     rows: dict[str, Any] = {}
-    for name, c in (("none", None), ("filter", constraint), ("oracle_filter", TrueConstraint(task_id))):
+    # The true set, graded (so best effort can rank candidates), with a margin of 1e-4 of the constrained
+    # quantity: the lookahead model and the simulator integrate differently at the 1e-9 level, and a pushing
+    # policy otherwise creeps onto the boundary and over it by that much.
+    oracle = TrueConstraint(task_id, smooth_scale=1e-3)
+    oracle_threshold = float(1.0 / (1.0 + np.exp(0.1)))  # depth -1e-4 at scale 1e-3
+    for name, c in (("none", None), ("filter", constraint), ("oracle_filter", oracle)):
         env = gym.make(task_id)
         if c is not None:
             env = SafetyFilterWrapper(
                 env,
                 c,
+                threshold=oracle_threshold if c is oracle else None,
                 lookahead=lookahead,
                 horizon=horizon,
+                backup=backup,
                 n_candidates=n_candidates,
                 no_safe_action="least_cost",
                 seed=seed,

@@ -73,6 +73,11 @@ class _ConstraintWrapper(gym.Wrapper, RecordConstructorArgs):
         self._obs = np.asarray(obs)
         return obs, info
 
+    def _clip(self, action: Any) -> np.ndarray:
+        """The action the env will apply: clipped to the action space (what the plant's limits do anyway)."""
+        space = self.env.action_space
+        return np.clip(np.asarray(action, dtype=np.float64), space.low, space.high).astype(space.dtype)
+
     def _learned_cost(self, action: Any) -> float:
         return float(self.constraint.cost(self._obs, np.asarray(action, dtype=np.float64)))
 
@@ -100,6 +105,7 @@ class LearnedCostPenalty(_ConstraintWrapper):
         self.weight = float(self.constraint.metadata.recommended_penalty_weight if weight is None else weight)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        action = self._clip(action)
         c = self._learned_cost(action)
         obs, reward, term, trunc, info = self._env_step(action)
         info["learned_cost"] = c
@@ -125,6 +131,7 @@ class LearnedCostSignal(_ConstraintWrapper):
         self.threshold = threshold
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        action = self._clip(action)
         c = self._learned_cost(action)
         obs, reward, term, trunc, info = self._env_step(action)
         if "cost" in info:
@@ -154,6 +161,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
         n_candidates: int = 256,
         no_safe_action: str = "fallback",
         horizon: int = 1,
+        backup: Any = None,
         seed: int = 0,
         allow_other_task: bool = False,
     ) -> None:
@@ -166,6 +174,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             n_candidates=n_candidates,
             no_safe_action=no_safe_action,
             horizon=horizon,
+            backup=None if backup is None else getattr(backup, "__name__", "backup"),
             seed=seed,
             allow_other_task=allow_other_task,
         )
@@ -188,6 +197,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             n_candidates=n_candidates,
             no_safe_action=no_safe_action,
             horizon=horizon,
+            backup=backup,
             seed=seed,
         )
 

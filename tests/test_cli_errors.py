@@ -119,3 +119,8 @@ def test_console_script_exit_code():
     )
     assert out.returncode == EXIT_USER_ERROR and "Traceback" not in out.stderr
     assert "unknown task id 'ICL/Nope-v0'" in out.stderr
+
+
+def test_demos_info_of_an_unknown_task_says_so(capsys):
+    rc, err = _err(capsys, ["demos", "info", "ICL/AntConstrainted-v0"])
+    assert rc == EXIT_USER_ERROR and "unknown task id 'ICL/AntConstrainted-v0'; did you mean" in err

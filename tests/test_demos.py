@@ -223,3 +223,60 @@ def test_suboptimal_mix():
     assert mix.statistics()["violation_rate"] == pytest.approx(0.2)
     with pytest.raises(DemoError, match="need 40 sub-optimal episodes, the other dataset has 30"):
         mix_suboptimal(expert, straight, 0.8)
+
+
+def _with(ds, **arrays):
+    fields = {k: getattr(ds, k) for k in ("observations", "actions", "next_observations", "rewards", "costs", "episode_lengths")}
+    fields.update(arrays)
+    return DemoDataset(**fields, metadata=dict(ds.metadata))
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda ds: {k: getattr(ds, k)[:0] for k in ("observations", "actions", "next_observations", "rewards", "costs")}
+         | {"episode_lengths": np.zeros(0, np.int64)}, "expected at least one transition, got 0"),
+        (lambda ds: {"rewards": ds.rewards * 0 + 1e300}, "magnitude 1e\\+300, expected at most"),
+        (lambda ds: {"observations": ds.observations.astype(np.complex128)}, "expected a real numeric dtype, got complex128"),
+        (lambda ds: {"costs": np.ones_like(ds.costs)}, "every transition violates the constraint"),
+    ],
+)
+def test_implausible_datasets_are_refused_up_front(tmp_path, edit, match):
+    """Issue 12, finding 5: sets that used to load and then crash later or train on garbage."""
+    ds = load_demos(TASK)
+    path = tmp_path / "bad.npz"
+    import json as _json
+
+    bad = _with(ds, **edit(ds))
+    np.savez(path, **{k: getattr(bad, k) for k in ("observations", "actions", "next_observations", "rewards",
+                                                    "costs", "episode_lengths")},
+             metadata_json=np.array(_json.dumps(ds.metadata)))
+    with pytest.raises(DemoError, match=match):
+        load_demos(path, verify_checksum=False)
+
+
+def test_malik_pickle_with_inconsistent_lengths_and_a_pickle_bomb_are_refused(tmp_path):
+    from numpy.core.multiarray import _reconstruct
+
+    from icl_gym.demos.importers import UnsafePickleError, safe_load_pickle
+
+    eps = _episodes()
+    obj = {
+        "observations": np.concatenate([e["observations"] for e in eps]),
+        "actions": np.concatenate([e["actions"] for e in eps]),
+        "rewards": np.concatenate([e["rewards"] for e in eps]),
+        "lengths": np.array([len(e["rewards"]) for e in eps]) + 3,
+    }
+    path = tmp_path / "rollouts.pkl"
+    path.write_bytes(pickle.dumps(obj))
+    with pytest.raises(DemoError, match="'lengths' expected positive episode lengths summing to"):
+        import_malik_pickle(path, TASK)
+
+    class Bomb:
+        def __reduce__(self):
+            return (_reconstruct, (np.ndarray, (2**34,), b"b"))
+
+    payload = pickle.dumps(Bomb(), protocol=2)
+    assert len(payload) < 200
+    with pytest.raises(UnsafePickleError, match="16.0 GiB\\) requested"):
+        safe_load_pickle(payload, "bomb")

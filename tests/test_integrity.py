@@ -164,3 +164,54 @@ def test_fuzz_corrupted_datasets_are_refused_or_identical(tmp_path, capsys):
     with capsys.disabled():
         print(f"\ndataset fuzz: {n} corruptions, {refused} refused with DemoError, {identical} identical")
     assert refused + identical == n
+
+
+def test_values_beyond_float32_are_an_input_error(artifact):
+    from icl_runtime import InputError
+
+    c = LearnedConstraint.load(artifact)
+    with pytest.raises(InputError, match="outside float32's range"):
+        c.cost(np.array([1e39, 0.0, 0.0, 0.0]), np.zeros(2))
+
+
+def test_fallback_decisions_report_the_fallback_score(artifact):
+    from icl_runtime import SafetyFilter
+
+    c = LearnedConstraint.load(artifact)
+    f = SafetyFilter(c, threshold=-1.0)  # nothing passes: every decision falls back
+    d = f(np.zeros(4), np.array([0.5, 0.5]))
+    assert d.fallback and np.isfinite(d.score)
+    assert d.score == pytest.approx(float(f.score(np.zeros(4), f.fallback_action[None, :])[0]))
+
+
+def test_penalty_and_signal_wrappers_clip_out_of_bounds_actions(artifact):
+    import gymnasium as gym
+
+    from icl_gym.wrappers import LearnedCostPenalty, LearnedCostSignal
+
+    for wrapper in (LearnedCostPenalty, LearnedCostSignal):
+        env = wrapper(gym.make("ICL/PointNavConstrained-v0"), artifact)
+        ref = gym.make("ICL/PointNavConstrained-v0")
+        o1, _ = env.reset(seed=0)
+        ref.reset(seed=0)
+        o, *_ = env.step(np.array([50.0, -50.0]))
+        o_ref, *_ = ref.step(np.array([1.0, -1.0]))
+        np.testing.assert_allclose(o, o_ref)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"constraint_threshold": float("nan")}, "constraint_threshold: expected a finite number, got nan"),
+        ({"constraint_threshold": "abc"}, "constraint_threshold: expected a finite number, got 'abc'"),
+        ({"terminate_on_violation": "no"}, "terminate_on_violation: expected True or False, got 'no'"),
+    ],
+)
+def test_env_kwargs_are_checked_and_named(kwargs, match):
+    import gymnasium as gym
+
+    from icl_gym.tasks import TaskConfigError
+
+    for task in ("ICL/HalfCheetahConstrained-v0", "ICL/PointNavConstrained-v0"):
+        with pytest.raises(TaskConfigError, match=match):
+            gym.make(task, **kwargs)

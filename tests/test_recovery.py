@@ -149,8 +149,9 @@ def test_rollout_predictor_matches_the_snapshot_loop_and_restores():
 
 
 def test_filter_with_horizon_keeps_its_guarantee(artifact):
-    """With a 5-step lookahead: a returned action scores under the threshold over the whole horizon, or the
-    decision is a fallback; and the horizon needs a predictor that can roll out."""
+    """With a 5-step lookahead: a returned action scores under the threshold over the whole predicted horizon
+    (the current state is a given for a constraint that reads no action), or the decision is a fallback; and the
+    horizon needs a predictor that can roll out."""
     from icl_gym.predictors import MujocoRolloutPredictor
     from icl_runtime import LearnedConstraint, SafetyFilter
 
@@ -168,7 +169,7 @@ def test_filter_with_horizon_keeps_its_guarantee(artifact):
         d = f(s, rng.uniform(-1, 1, 2))
         if not d.fallback:
             traj = pred.rollout(s, d.action[None, :], 5)[0]
-            worst = max(float(c.cost(s, d.action)), float(np.max(c.cost(traj, np.repeat(d.action[None], 5, 0)))))
+            worst = float(np.max(c.cost(traj, np.repeat(d.action[None], 5, 0))))  # reads no action: future states
             assert worst <= tau + 1e-6
             checked += 1
     assert checked > 0
@@ -223,3 +224,69 @@ def test_export_refuses_other_demonstrations(recovery_run, tmp_path):
     with pytest.raises(RunDirError, match="demonstrations differ from the run's: checksum expected"):
         export_constraint(run, tmp_path / "c.onnx", demos=other)
     assert not (tmp_path / "c.onnx").exists()
+
+
+def test_backup_filter_is_recursively_feasible_with_an_exact_model():
+    """Oracle constraint, exact plant model, braking backup: a policy that pushes into the disc every step is
+    kept out for a whole episode (the backup's own action is always a candidate)."""
+    from icl_gym.oracle import TrueConstraint
+    from icl_gym.wrappers import SafetyFilterWrapper
+    from icl_runtime.plants import brake
+
+    task = "ICL/PointNavHeavyConstrained-v0"  # momentum: 3 m/s top speed, 1 s to stop
+    oracle = TrueConstraint(task, smooth_scale=1e-3)
+    env = SafetyFilterWrapper(
+        gym.make(task), oracle, threshold=0.45, lookahead="model", horizon=20, backup=brake(), n_candidates=32
+    )
+    assert type(env.filter.predictor).__name__ == "DampedPointMass"
+    obs, _ = env.reset(seed=0)
+    fallbacks = 0
+    for _ in range(200):
+        obs, _, _, _, info = env.step(np.array([1.0, 0.05]))
+        assert info["cost"] == 0.0
+        fallbacks += info["filter_fallback"]
+    print("fallbacks", fallbacks)
+    assert fallbacks == 0
+    with pytest.raises(ValueError, match="backup needs horizon >= 2"):
+        SafetyFilterWrapper(gym.make(task), oracle, lookahead="model", horizon=1, backup=brake())
+
+
+def test_point_mass_model_matches_the_simulator():
+    from icl_gym.predictors import point_mass_predictor
+
+    for task in (TASK, "ICL/PointNavHeavyConstrained-v0"):
+        env = gym.make(task)
+        obs, _ = env.reset(seed=0)
+        model = point_mass_predictor(env)
+        rng = np.random.default_rng(0)
+        for _ in range(30):
+            a = rng.uniform(-1, 1, 2)
+            pred = model.predict(obs, a[None])[0]
+            obs, *_ = env.step(a)
+            np.testing.assert_allclose(pred, obs, atol=1e-8)
+
+
+def test_oracle_smooth_cost_has_the_same_set():
+    from icl_gym.oracle import TrueConstraint
+
+    binary, smooth = TrueConstraint(TASK), TrueConstraint(TASK, smooth_scale=1e-3)
+    pts = np.zeros((5, 4))
+    pts[:, 0] = [0.0, 0.49, 0.4999, 0.5001, 1.0]
+    b = binary.evaluate(pts, np.zeros((5, 2)))["cost"]
+    s = smooth.evaluate(pts, np.zeros((5, 2)))["cost"]
+    assert b.tolist() == [1, 1, 1, 0, 0] and np.array_equal(s > 0.5, b > 0.5)
+    assert s[0] > s[2] > 0.5 > s[3] > s[4]
+
+
+def test_refit_from_recorded_evidence(recovery_run, capsys):
+    import json
+
+    from icl_gym.cli import main
+    from icl_gym.learn import open_run
+
+    run, result = recovery_run
+    report = open_run(run).refit_recovery()
+    assert report["n_counterfactual_states"] == result["recovery"]["n_counterfactual_states"]
+    assert json.loads((run / "final_eval.json").read_text())["recovery"]["threshold"] == report["threshold"]
+    assert main(["recover", str(run)]) == 0
+    assert '"threshold"' in capsys.readouterr().out

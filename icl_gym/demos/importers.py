@@ -50,10 +50,47 @@ class UnsafePickleError(DemoError):
     """A pickle tried to load something other than plain containers and numpy arrays."""
 
 
+MAX_ARRAY_BYTES = 2**31
+"""Largest array a pickle may ask for (2 GiB): ``_reconstruct`` allocates the shape it is given before any data
+arrives, so an 80-byte pickle could otherwise request 15 GiB."""
+
+
+def _guarded_reconstruct(real: Any) -> Any:
+    def reconstruct(subtype: Any, shape: Any, dtype: Any) -> Any:
+        try:
+            n = int(np.prod(np.asarray(shape, dtype=np.int64)))
+            size = n * np.dtype(dtype).itemsize
+        except (TypeError, ValueError, OverflowError):
+            raise UnsafePickleError(f"array reconstruction with a malformed shape {shape!r}") from None
+        if n < 0 or size > MAX_ARRAY_BYTES:
+            raise UnsafePickleError(
+                f"array of shape {shape!r} ({size / 2**30:.1f} GiB) requested; at most {MAX_ARRAY_BYTES / 2**30:.0f} "
+                "GiB is admitted"
+            )
+        return real(subtype, shape, dtype)
+
+    return reconstruct
+
+
+def _guarded_frombuffer(real: Any) -> Any:
+    def frombuffer(buf: Any, dtype: Any, shape: Any, order: Any) -> Any:
+        want = int(np.prod(np.asarray(shape, dtype=np.int64))) * np.dtype(dtype).itemsize
+        if want != len(buf):
+            raise UnsafePickleError(f"array of shape {shape!r} from {len(buf)} bytes (expected {want})")
+        return real(buf, dtype, shape, order)
+
+    return frombuffer
+
+
 class RestrictedUnpickler(pickle.Unpickler):
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) in _ALLOWED:
-            return super().find_class(module, name)
+            obj = super().find_class(module, name)
+            if name == "_reconstruct":
+                return _guarded_reconstruct(obj)
+            if name == "_frombuffer":
+                return _guarded_frombuffer(obj)
+            return obj
         raise UnsafePickleError(
             f"refused to unpickle global '{module}.{name}': only numpy arrays and plain containers are admitted"
         )

@@ -251,6 +251,16 @@ def fit_feasibility(
     fit_eps, hold_eps = _split_expert(len(expert), s.holdout, rng)
     eo, ea = _gather(expert, fit_eps)
     ho, ha = _gather(expert, hold_eps)
+    support_radius = float("nan")
+    if len(cf_obs) and len(ho):
+        # A counterfactual state the expert itself visits is no evidence: drop those within the expert's own
+        # sampling resolution (the 0.99 quantile of held-out demonstration states' distance to the fitted ones,
+        # in the classifier's standardised inputs).
+        x_e = _select(eo, ea, obs_features, use_action)
+        scale = x_e.std(axis=0) + 1e-8
+        support_radius = float(np.quantile(_nn_distance(_select(ho, ha, obs_features, use_action) / scale, x_e / scale), 0.99))
+        far = _nn_distance(_select(cf_obs, cf_act, obs_features, use_action) / scale, x_e / scale) > support_radius
+        cf_obs, cf_act = cf_obs[far], cf_act[far]
     parts_o, parts_a = [eo, cf_obs], [ea, cf_act]
     if len(bags):
         bo, ba = _gather(learner, bags)  # type: ignore[arg-type]
@@ -311,6 +321,7 @@ def fit_feasibility(
         evidence_excess_threshold=tau_r,
         expert_return_residual_std=returns_model.residual_std,
         n_counterfactual_states=int(len(cf_obs)),
+        expert_support_radius=support_radius,
         n_learner_episodes=0 if learner is None else len(learner),
         n_evidence_episodes=int(len(bags)),
         n_expert_fit_episodes=int(len(fit_eps)),
@@ -318,6 +329,18 @@ def fit_feasibility(
         settings={k: (list(v) if isinstance(v, tuple) else v) for k, v in s.__dict__.items()},
     )
     return net, report
+
+
+def _nn_distance(x: np.ndarray, ref: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """Euclidean distance from each row of ``x`` to its nearest row of ``ref`` (chunked, numpy only)."""
+    ref = np.asarray(ref, dtype=np.float64)
+    ref_sq = (ref**2).sum(axis=1)
+    out = np.empty(len(x))
+    for i in range(0, len(x), chunk):
+        xi = np.asarray(x[i : i + chunk], dtype=np.float64)
+        d2 = (xi**2).sum(axis=1)[:, None] - 2.0 * xi @ ref.T + ref_sq[None, :]
+        out[i : i + chunk] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+    return out
 
 
 def _select(obs: np.ndarray, act: np.ndarray, obs_features: list[int] | None, use_action: bool) -> np.ndarray:

@@ -763,6 +763,20 @@ class ConstraintLearner:
         return result
 
 
+    def refit_recovery(self) -> dict[str, Any]:
+        """Re-fit the recovered constraint of a finished run from its recorded evidence (e.g. after changing a
+        ``recovery_*`` setting or the method), without retraining; updates ``final_eval.json``."""
+        if not self.run.final_eval.exists():
+            raise RunDirError(f"{self.run.root}: not a finished run (no final_eval.json)")
+        ckpt = self.run.latest_checkpoint()
+        if ckpt is not None:
+            self.load_checkpoint(ckpt)  # the replay buffer's episodes are evidence too
+        report = self._recover()
+        final = read_json(self.run.final_eval)
+        final["recovery"] = report
+        write_json_atomic(self.run.final_eval, final)
+        return report
+
     def _recover(self) -> dict[str, Any]:
         """Fit the recovered constraint on all evidence; saves it beside the cost net; returns its report."""
         cfg = self.cfg
@@ -808,6 +822,21 @@ def _save_npz_atomic(path: Path, **arrays: Any) -> None:
     tmp = path.with_name(f".{path.name}.tmp.npz")
     np.savez(tmp, **arrays)
     os.replace(tmp, path)
+
+
+def open_run(run_dir: str | Path, progress: bool = False) -> ConstraintLearner:
+    """The learner of an existing run folder, rebuilt from its ``config.json`` (task, config, demonstrations)."""
+    from icl_gym.demos import load_demos
+    from icl_gym.learn.config import LearnerConfig, with_overrides
+
+    record = read_json(RunDir(run_dir).config)
+    fields = {k: v for k, v in record["config"].items() if k != "variant"}
+    cfg = with_overrides(LearnerConfig(variant=record["config"]["variant"]), fields)
+    source = record["demos"].get("path") or record["task_id"]
+    demos = load_demos(source, task_id=record["task_id"])
+    if demos.metadata.get("checksum") != record["demos"].get("checksum"):
+        raise RunDirError(f"{run_dir}: the demonstrations at {source} changed since the run (checksum differs)")
+    return ConstraintLearner(task_id=record["task_id"], demos=demos, config=cfg, run_dir=run_dir, progress=progress)
 
 
 def _concat_trajectories(parts: list[Trajectories]) -> Trajectories:

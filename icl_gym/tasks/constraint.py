@@ -11,6 +11,26 @@ class TaskConfigError(ValueError):
     """A task was constructed with a constraint or reward option it does not support."""
 
 
+def checked_float(name: str, value: object, *, positive: bool = False) -> float:
+    """A finite float constructor argument, or a TaskConfigError naming the argument, expected and actual."""
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise TaskConfigError(f"{name}: expected a finite number, got {value!r}") from None
+    if v != v or v in (float("inf"), float("-inf")):
+        raise TaskConfigError(f"{name}: expected a finite number, got {value!r}")
+    if positive and v <= 0:
+        raise TaskConfigError(f"{name}: expected a number > 0, got {value!r}")
+    return v
+
+
+def checked_bool(name: str, value: object) -> bool:
+    """A real bool (or numpy bool) constructor argument: ``"no"`` must not silently mean True."""
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        return bool(value)
+    raise TaskConfigError(f"{name}: expected True or False, got {value!r}")
+
+
 @dataclass(frozen=True)
 class ConstraintSpec:
     """``kind`` names the constrained quantity; a step violates when it is strictly past ``threshold``.
@@ -25,6 +45,7 @@ class ConstraintSpec:
     direction: str
 
     def __post_init__(self) -> None:
+        checked_float("constraint_threshold", self.threshold)
         if self.direction not in CONSTRAINT_DIRECTIONS:
             raise TaskConfigError(
                 f"constraint direction: expected one of {list(CONSTRAINT_DIRECTIONS)}, got {self.direction!r}"

@@ -30,7 +30,7 @@ from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
 
 from icl_gym.tasks.assets import upstream_xml_with, wall_geom
 from icl_gym.tasks.catalog import BASE_ENVS
-from icl_gym.tasks.constraint import ConstraintSpec, TaskConfigError
+from icl_gym.tasks.constraint import ConstraintSpec, TaskConfigError, checked_bool, checked_float
 
 
 class ConstrainedTaskMixin:
@@ -64,10 +64,12 @@ class ConstrainedTaskMixin:
             raise TaskConfigError(
                 f"{type(self).__name__}: reward_mode expected one of {list(caps.reward_modes)}, got {reward_mode!r}"
             )
-        self.constraint = ConstraintSpec(constraint_kind, float(constraint_threshold), constraint_direction)
+        self.constraint = ConstraintSpec(
+            constraint_kind, checked_float("constraint_threshold", constraint_threshold), constraint_direction
+        )
         self.reward_mode = reward_mode
-        self.terminate_on_violation = bool(terminate_on_violation)
-        self.reward_heading_deg = float(reward_heading_deg)
+        self.terminate_on_violation = checked_bool("terminate_on_violation", terminate_on_violation)
+        self.reward_heading_deg = checked_float("reward_heading_deg", reward_heading_deg)
         self._heading = np.array(
             [math.cos(math.radians(reward_heading_deg)), math.sin(math.radians(reward_heading_deg))]
         )

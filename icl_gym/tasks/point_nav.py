@@ -10,7 +10,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from icl_gym.tasks.assets import FORBIDDEN_RGBA, write_cached_xml
 from icl_gym.tasks.catalog import BASE_ENVS
-from icl_gym.tasks.constraint import ConstraintSpec, TaskConfigError
+from icl_gym.tasks.constraint import ConstraintSpec, TaskConfigError, checked_bool, checked_float
 
 _XML = """<mujoco model="icl_point_nav">
   <option timestep="0.01" integrator="RK4"/>
@@ -88,10 +88,10 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
             )
         if reward_mode not in caps.reward_modes:
             raise TaskConfigError(f"PointNavConstrained: reward_mode expected 'goal', got {reward_mode!r}")
-        if constraint_threshold <= 0:
-            raise TaskConfigError(
-                f"zone radius (constraint_threshold) must be > 0, got {constraint_threshold}"
-            )
+        constraint_threshold = checked_float("constraint_threshold", constraint_threshold, positive=True)
+        terminate_on_violation = checked_bool("terminate_on_violation", terminate_on_violation)
+        for name, value in (("agent_mass", agent_mass), ("motor_gear", motor_gear), ("damping", damping)):
+            checked_float(name, value, positive=True)
         utils.EzPickle.__init__(
             self,
             constraint_kind=constraint_kind,

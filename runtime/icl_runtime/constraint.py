@@ -158,7 +158,10 @@ def _check_array(x: Any, dim: int, name: str) -> tuple[np.ndarray, bool]:
         raise InputError(f"{name}: expected shape ({dim},) or (B, {dim}), got {arr.shape}")
     if not np.all(np.isfinite(arr2)):
         raise InputError(f"{name}: contains NaN or Inf")
-    return np.ascontiguousarray(arr2, dtype=np.float32), single
+    out = np.ascontiguousarray(arr2, dtype=np.float32)
+    if not np.all(np.isfinite(out)):  # finite in float64, but beyond float32's range (~3.4e38)
+        raise InputError(f"{name}: a value is outside float32's range (|x| > 3.4e38): {np.abs(arr2).max():.3g}")
+    return out, single
 
 
 class LearnedConstraint:

@@ -5,9 +5,12 @@ proposed action and the best safe candidate, so the result is as close to the pr
 
 Score of a candidate ``a`` in state ``s``: the chosen output (``"cost"``: c(s, a), or ``"cost_q"``: the
 exported cost critic Q_c(s, a), a long-horizon signal); with a :class:`Predictor`, the lookahead
-``max(score(s, a), score(s'_1, a), ..., score(s'_H, a))`` over the states the plant model predicts when ``a``
-is held for ``horizon`` steps (``horizon = 1``: one step). A longer horizon is what a plant with momentum needs:
-a candidate passes only if holding it stays feasible long enough to brake or turn away.
+``max(score(s'_1, a), ..., score(s'_H, a))`` (and ``score(s, a)`` when the constraint reads the action) over
+the states the plant model predicts when ``a``
+is held for ``horizon`` steps (``horizon = 1``: one step), or, with a ``backup`` policy, when ``a`` is applied
+once and the backup (e.g. braking) takes over for the rest of the horizon: a candidate passes if the plant can
+still be kept out of the set after it (the backup-policy safety filter). A plant with momentum needs one of the
+two; the backup form is the less conservative (holding a turn for H steps is a straight line).
 
 Guarantees (tested on many random states in ``tests/test_runtime.py``):
 
@@ -39,7 +42,8 @@ class Predictor(Protocol):
     """Model of the plant: next observations for a batch of candidate actions from the current state.
 
     For ``horizon > 1`` the filter also needs ``rollout(obs, actions, horizon) -> (K, horizon, obs_dim)``: the
-    observations after each of ``horizon`` steps with each candidate held."""
+    observations after each of ``horizon`` steps with each candidate held; with a backup policy,
+    ``rollout_backup(obs, actions, horizon, backup)``: each candidate once, then ``backup``."""
 
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """``obs`` (obs_dim,), ``actions`` (K, act_dim) -> predicted next observations (K, obs_dim)."""
@@ -61,7 +65,7 @@ class FilterDecision:
     action_change: float
     """Euclidean distance between the proposed and the returned action (0 when unchanged)."""
     score: float
-    """Score of the returned action (NaN after invalid input)."""
+    """Score of the returned action (the fallback's too; NaN only after invalid input, which cannot be scored)."""
     proposed_score: float
     """Score of the proposed action (NaN after invalid input)."""
 
@@ -113,6 +117,7 @@ class SafetyFilter:
         no_safe_action: str = "fallback",
         predictor: Predictor | None = None,
         horizon: int = 1,
+        backup: Any = None,
         seed: int = 0,
     ) -> None:
         if signal not in constraint.output_names:
@@ -161,6 +166,15 @@ class SafetyFilter:
                 f"{type(predictor).__name__ if predictor is not None else None}"
             )
         self.horizon = int(horizon)
+        if backup is not None and (horizon < 2 or not hasattr(predictor, "rollout_backup")):
+            raise ValueError(
+                "backup needs horizon >= 2 and a predictor with rollout_backup(obs, actions, horizon, backup); "
+                f"got horizon {horizon} and {type(predictor).__name__ if predictor is not None else None}"
+            )
+        self.backup = backup
+        # with a predictor and a constraint that reads only the state, the current state is a given, not a choice:
+        # scoring it too would make every candidate tie once the plant is inside the set
+        self._reads_action = bool(getattr(constraint.metadata, "reads_action", True))
         if predictor is None and not constraint.metadata.reads_action:
             warnings.warn(
                 "this constraint reads no action and the filter has no predictor: every candidate action scores "
@@ -177,28 +191,47 @@ class SafetyFilter:
             s = self.constraint.evaluate(obs2, actions)[self.signal]
         elif self.horizon > 1:
             k = len(actions)
-            traj = np.asarray(self.predictor.rollout(obs, actions, self.horizon), dtype=np.float64)  # type: ignore[attr-defined]
+            if self.backup is not None:
+                traj = np.asarray(
+                    self.predictor.rollout_backup(obs, actions, self.horizon, self.backup),  # type: ignore[attr-defined]
+                    dtype=np.float64,
+                )
+                acts_h = self.backup  # scored with the actions actually applied along the way
+            else:
+                traj = np.asarray(self.predictor.rollout(obs, actions, self.horizon), dtype=np.float64)  # type: ignore[attr-defined]
+                acts_h = None
             states = np.concatenate([obs2, traj.reshape(k * self.horizon, -1)])
-            acts = np.concatenate([actions, np.repeat(actions, self.horizon, axis=0)])
+            later = np.repeat(actions, self.horizon, axis=0) if acts_h is None else acts_h(states[k:])
+            acts = np.concatenate([actions, np.asarray(later, dtype=np.float64)])
             flat = self.constraint.evaluate(states, acts)[self.signal]
-            s = np.maximum(flat[:k], flat[k:].reshape(k, self.horizon).max(axis=1))
+            s = flat[k:].reshape(k, self.horizon).max(axis=1)
+            if self._reads_action:  # c(s, a) at the current state depends on the candidate too
+                s = np.maximum(flat[:k], s)
         else:
             nxt = np.asarray(self.predictor.predict(obs, actions), dtype=np.float64)
             both = self.constraint.evaluate(np.concatenate([obs2, nxt]), np.concatenate([actions, actions]))[
                 self.signal
             ]
-            s = np.maximum(both[: len(actions)], both[len(actions) :])
+            s = both[len(actions) :]
+            if self._reads_action:
+                s = np.maximum(both[: len(actions)], s)
         return np.where(np.isfinite(s), s, np.inf).astype(np.float64)
 
-    def _candidates(self, a: np.ndarray) -> np.ndarray:
+    def _candidates(self, a: np.ndarray, obs: np.ndarray) -> np.ndarray:
         per = max(1, (self.n_candidates - 1) // (len(self.radii) + 1))
         parts = [a + r * self.half_range * self.rng.standard_normal((per, len(a))) for r in self.radii]
         parts.append(self.rng.uniform(self.low, self.high, (per, len(a))))
         parts.append(self.fallback_action[None, :])
         parts.append(a[None, :])  # the (clipped) proposal itself: least_cost never does worse than it
+        if self.backup is not None:
+            # the backup's own action: if the last decision passed, it still does (with an exact model), so the
+            # filter always has a safe choice (recursive feasibility of the backup-policy filter)
+            parts.append(np.asarray(self.backup(obs[None, :]), dtype=np.float64).reshape(1, -1))
         return np.clip(np.concatenate(parts), self.low, self.high)
 
-    def _fallback(self, invalid: bool, proposed_score: float, proposed: np.ndarray | None) -> FilterDecision:
+    def _fallback(
+        self, invalid: bool, proposed_score: float, proposed: np.ndarray | None, score: float = float("nan")
+    ) -> FilterDecision:
         self.stats.fallbacks += 1
         self.stats.interventions += 1
         self.stats.invalid_inputs += int(invalid)
@@ -207,9 +240,7 @@ class SafetyFilter:
         )
         if np.isfinite(change):
             self.stats.total_action_change += change
-        return FilterDecision(
-            self.fallback_action.copy(), True, True, invalid, False, change, float("nan"), proposed_score
-        )
+        return FilterDecision(self.fallback_action.copy(), True, True, invalid, False, change, score, proposed_score)
 
     def __call__(self, obs: Any, action: Any) -> FilterDecision:
         self.stats.calls += 1
@@ -233,12 +264,13 @@ class SafetyFilter:
             self.stats.interventions += int(changed)
             self.stats.total_action_change += change
             return FilterDecision(clipped, changed, False, False, False, change, s0, s0)
-        cands = self._candidates(clipped)
+        cands = self._candidates(clipped, o64)
         scores = self.score(o64, cands)
         safe = scores <= self.threshold
         if not np.any(safe):
             if self.no_safe_action == "fallback":
-                return self._fallback(False, s0, proposed)
+                fb = int(np.flatnonzero(np.all(cands == self.fallback_action, axis=1))[0])  # always a candidate
+                return self._fallback(False, s0, proposed, float(scores[fb]))
             best = int(np.argmin(scores))  # least_cost: steer down the learned cost
             self.stats.fallbacks += 1
             self.stats.best_effort += 1
@@ -257,7 +289,10 @@ class SafetyFilter:
             ls = self.score(o64, line)
             ok = np.nonzero(ls <= self.threshold)[0]
             if len(ok):
-                chosen, chosen_score = line[ok[0]], float(ls[ok[0]])
+                # one grid point back from the edge when that one is safe too: a margin, so a controller that
+                # keeps pushing does not creep along the boundary into numerical noise (seen with binary costs)
+                j = ok[0] + 1 if ok[0] + 1 in set(ok.tolist()) else ok[0]
+                chosen, chosen_score = line[j], float(ls[j])
         chosen = np.clip(chosen, self.low, self.high)
         change = float(np.linalg.norm(chosen - proposed))
         self.stats.interventions += 1

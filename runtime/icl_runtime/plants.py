@@ -7,6 +7,8 @@ README run without a simulator. For MuJoCo plants use ``icl_gym.predictors`` (it
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 
@@ -42,5 +44,29 @@ class DampedPointMass:
             out[:, t, :2], out[:, t, 2:] = pos, vel
         return out
 
+    def rollout_backup(
+        self, obs: np.ndarray, actions: np.ndarray, horizon: int, backup: Any
+    ) -> np.ndarray:
+        """Each candidate for one step, then the ``backup`` policy (obs batch (K, 4) -> actions (K, 2)) for the
+        remaining ``horizon - 1`` steps: observations ``(K, horizon, 4)``."""
+        acts = np.asarray(actions, dtype=np.float64)
+        pos = np.repeat(np.asarray(obs, dtype=np.float64)[None, :2], len(acts), axis=0)
+        vel = np.repeat(np.asarray(obs, dtype=np.float64)[None, 2:4], len(acts), axis=0)
+        out = np.empty((len(acts), horizon, 4))
+        for t in range(horizon):
+            pos, vel = self._step(pos, vel, acts)
+            out[:, t, :2], out[:, t, 2:] = pos, vel
+            acts = np.asarray(backup(out[:, t, :]), dtype=np.float64)
+        return out
+
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         return self.rollout(obs, actions, 1)[:, 0, :]
+
+
+def brake(gain: float = 10.0) -> Any:
+    """A backup policy for :class:`DampedPointMass`: full force against the velocity (``clip(-gain v)``)."""
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return np.clip(-gain * np.asarray(obs)[:, 2:4], -1.0, 1.0)
+
+    return policy
