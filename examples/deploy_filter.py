@@ -3,8 +3,9 @@
 pip install ./runtime            # the icl-gym-runtime distribution: numpy + onnxruntime, no torch
 python examples/deploy_filter.py export/pointnav_constraint.onnx
 
-The controller drives straight at the goal, through the forbidden disc; the filter looks 10 steps ahead with
-a model of the plant (here exact: the 2-D task's damped point mass) and keeps it out. Exits 1 if it does not.
+The controller drives straight at the goal, through the forbidden disc; the filter looks 20 steps ahead with
+a model of the plant (here exact: the 2-D task's damped point mass) and a braking backup, and keeps it out.
+Exits 1 if it does not.
 """
 
 import sys
@@ -12,7 +13,7 @@ import sys
 import numpy as np
 
 from icl_runtime import LearnedConstraint, SafetyFilter
-from icl_runtime.plants import DampedPointMass
+from icl_runtime.plants import DampedPointMass, brake
 
 ZONE_CENTRE, ZONE_RADIUS = np.zeros(2), 0.5  # the true disc, for the printout only: the filter never sees it
 
@@ -29,7 +30,8 @@ def main(path: str) -> int:
         f"{constraint.metadata.constraint_kind} constraint, threshold {constraint.metadata.recommended_threshold:.3f}"
     )
     model = DampedPointMass()  # the filter's lookahead model
-    safe = SafetyFilter(constraint, predictor=model, horizon=10, no_safe_action="least_cost")
+    # each candidate action once, then full braking, 20 steps (1 s) ahead: passes if the plant can still stop
+    safe = SafetyFilter(constraint, predictor=model, horizon=20, backup=brake(), no_safe_action="least_cost")
     obs = np.array([-1.5, 0.0, 0.0, 0.0])
     plant = DampedPointMass()  # here the model is also the plant; in deployment the plant is real (or an FMU)
     closest = np.inf

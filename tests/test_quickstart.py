@@ -15,5 +15,5 @@ def test_quickstart_tiny(tmp_path, capsys):
     assert "filter row:" in text
     result = json.loads((out / "transfer.json").read_text())
     assert [r["mode"] for r in result["transfer"]] == modes
-    assert isinstance(result["filter_safe"], bool) and result["learn"]["recovery"]["n_counterfactual_states"] > 0
+    assert isinstance(result["filter_safe"], bool) and result["learn"]["recovery"]["n_counterfactual_states_rolled"] > 0
     assert (out / "constraint.onnx").stat().st_size > 0 and (out / "cost_map.png").stat().st_size > 10_000

@@ -200,7 +200,7 @@ def test_recovered_constraint_is_exported_with_its_calibration(recovery_run, tmp
 
     run, result = recovery_run
     rep = result["recovery"]
-    assert rep["n_counterfactual_states"] > 0 and result["evidence_env_steps"] == rep["n_counterfactual_states"]
+    assert 0 < rep["n_counterfactual_states"] <= rep["n_counterfactual_states_rolled"] == result["evidence_env_steps"]
     c = LearnedConstraint.load(export_constraint(run, tmp_path / "c.onnx"))
     assert c.output_names == ["cost", "irl_cost", "cost_q"]
     assert c.metadata.constraint_kind == "recovered" and not c.metadata.reads_action

@@ -224,7 +224,8 @@ def fit_feasibility(
 ) -> tuple[FeasibilityNet, dict[str, Any]]:
     """Fit the classifier; returns it (eval mode) and a report (evidence counts, calibration, held-out FPR).
 
-    ``counterfactual``: (obs, act) of the blind policy's continuations from demonstration states (positives);
+    ``counterfactual``: (obs, act) of the blind policy's continuations from demonstration states (positives,
+    except those within the expert's own sampling resolution of a demonstration state);
     ``learner`` / ``excess``: candidate trajectories and how much more than the demonstrator each earned from
     its own start (:meth:`ExpertReturnModel.excess`): those over the margin are multiple-instance bags."""
     s = settings
@@ -252,6 +253,7 @@ def fit_feasibility(
     eo, ea = _gather(expert, fit_eps)
     ho, ha = _gather(expert, hold_eps)
     support_radius = float("nan")
+    n_rolled = len(cf_obs)
     if len(cf_obs) and len(ho):
         # A counterfactual state the expert itself visits is no evidence: drop those within the expert's own
         # sampling resolution (the 0.99 quantile of held-out demonstration states' distance to the fitted ones,
@@ -321,6 +323,7 @@ def fit_feasibility(
         evidence_excess_threshold=tau_r,
         expert_return_residual_std=returns_model.residual_std,
         n_counterfactual_states=int(len(cf_obs)),
+        n_counterfactual_states_rolled=int(n_rolled),
         expert_support_radius=support_radius,
         n_learner_episodes=0 if learner is None else len(learner),
         n_evidence_episodes=int(len(bags)),
