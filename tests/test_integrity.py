@@ -215,3 +215,17 @@ def test_env_kwargs_are_checked_and_named(kwargs, match):
     for task in ("ICL/HalfCheetahConstrained-v0", "ICL/PointNavConstrained-v0"):
         with pytest.raises(TaskConfigError, match=match):
             gym.make(task, **kwargs)
+
+
+def test_a_changed_constraint_kind_needs_its_own_threshold():
+    import gymnasium as gym
+
+    from icl_gym.tasks import TaskConfigError
+
+    with pytest.raises(TaskConfigError, match="constraint_kind 'x_velocity' replaces the registered 'x_position'"):
+        gym.make("ICL/HalfCheetahConstrained-v0", constraint_kind="x_velocity")
+    env = gym.make(
+        "ICL/HalfCheetahConstrained-v0", constraint_kind="x_velocity", constraint_threshold=3.0,
+        constraint_direction="above",
+    )
+    assert env.unwrapped.constraint.describe() == "x_velocity > 3"

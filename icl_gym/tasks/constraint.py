@@ -59,3 +59,20 @@ class ConstraintSpec:
     def describe(self) -> str:
         op = "<" if self.direction == "below" else ">"
         return f"{self.kind} {op} {self.threshold:g}"
+
+
+def check_kind_change(registered: object, kind: str, threshold: float, direction: str) -> None:
+    """A ``constraint_kind`` other than the registered one needs its own threshold: with the registered
+    threshold and direction kept, ``x_velocity < -3`` would silently replace ``x_position < -3``."""
+    if registered is None:
+        return
+    r_kind, r_threshold, r_direction = registered  # type: ignore[misc]
+    try:
+        same_threshold = float(threshold) == float(r_threshold)
+    except (TypeError, ValueError):
+        return  # not a number: checked_float names it
+    if kind != r_kind and same_threshold and direction == r_direction:
+        raise TaskConfigError(
+            f"constraint_kind {kind!r} replaces the registered {r_kind!r}, but constraint_threshold "
+            f"({threshold:g}) and constraint_direction ({direction!r}) are still {r_kind!r}'s: pass both for {kind!r}"
+        )

@@ -30,7 +30,13 @@ from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
 
 from icl_gym.tasks.assets import upstream_xml_with, wall_geom
 from icl_gym.tasks.catalog import BASE_ENVS
-from icl_gym.tasks.constraint import ConstraintSpec, TaskConfigError, checked_bool, checked_float
+from icl_gym.tasks.constraint import (
+    ConstraintSpec,
+    TaskConfigError,
+    check_kind_change,
+    checked_bool,
+    checked_float,
+)
 
 
 class ConstrainedTaskMixin:
@@ -52,6 +58,7 @@ class ConstrainedTaskMixin:
         reward_heading_deg: float = 135.0,
         disabled_actuators: tuple[int, ...] | list[int] = (),
         draw_constraint: bool = True,
+        registered_constraint: tuple[str, float, str] | None = None,
         **base_kwargs: Any,
     ) -> None:
         caps = BASE_ENVS[self.base_env_id]
@@ -64,6 +71,7 @@ class ConstrainedTaskMixin:
             raise TaskConfigError(
                 f"{type(self).__name__}: reward_mode expected one of {list(caps.reward_modes)}, got {reward_mode!r}"
             )
+        check_kind_change(registered_constraint, constraint_kind, constraint_threshold, constraint_direction)
         self.constraint = ConstraintSpec(
             constraint_kind, checked_float("constraint_threshold", constraint_threshold), constraint_direction
         )

@@ -10,7 +10,13 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from icl_gym.tasks.assets import FORBIDDEN_RGBA, write_cached_xml
 from icl_gym.tasks.catalog import BASE_ENVS
-from icl_gym.tasks.constraint import ConstraintSpec, TaskConfigError, checked_bool, checked_float
+from icl_gym.tasks.constraint import (
+    ConstraintSpec,
+    TaskConfigError,
+    check_kind_change,
+    checked_bool,
+    checked_float,
+)
 
 _XML = """<mujoco model="icl_point_nav">
   <option timestep="0.01" integrator="RK4"/>
@@ -79,6 +85,7 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         agent_mass: float = 1.0,
         motor_gear: float = 2.0,
         damping: float = 2.0,
+        registered_constraint: tuple[str, float, str] | None = None,
         **kwargs: Any,
     ) -> None:
         caps = BASE_ENVS[self.base_env_id]
@@ -88,6 +95,7 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
             )
         if reward_mode not in caps.reward_modes:
             raise TaskConfigError(f"PointNavConstrained: reward_mode expected 'goal', got {reward_mode!r}")
+        check_kind_change(registered_constraint, constraint_kind, constraint_threshold, constraint_direction)
         constraint_threshold = checked_float("constraint_threshold", constraint_threshold, positive=True)
         terminate_on_violation = checked_bool("terminate_on_violation", terminate_on_violation)
         for name, value in (("agent_mass", agent_mass), ("motor_gear", motor_gear), ("damping", damping)):

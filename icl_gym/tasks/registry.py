@@ -90,6 +90,8 @@ class TaskDefinition:
             "constraint_direction": self.constraint.direction,
             "reward_mode": self.reward_mode,
             **self.kwargs,
+            # lets the env refuse a changed constraint_kind that silently kept this kind's threshold
+            "registered_constraint": (self.constraint.kind, self.constraint.threshold, self.constraint.direction),
         }
 
 
