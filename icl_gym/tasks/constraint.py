@@ -61,12 +61,14 @@ class ConstraintSpec:
         return f"{self.kind} {op} {self.threshold:g}"
 
 
-def check_kind_change(registered: object, kind: str, threshold: float, direction: str) -> None:
+def check_kind_change(
+    registered: tuple[str, float, str] | list | None, kind: str, threshold: float, direction: str
+) -> None:
     """A ``constraint_kind`` other than the registered one needs its own threshold: with the registered
     threshold and direction kept, ``x_velocity < -3`` would silently replace ``x_position < -3``."""
     if registered is None:
         return
-    r_kind, r_threshold, r_direction = registered  # type: ignore[misc]
+    r_kind, r_threshold, r_direction = str(registered[0]), registered[1], str(registered[2])
     try:
         same_threshold = float(threshold) == float(r_threshold)
     except (TypeError, ValueError):
