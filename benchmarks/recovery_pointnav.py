@@ -137,8 +137,10 @@ def add_penalty(variant: str, seed: int, steps: int) -> None:
 
     out = OUT / f"{variant}_s{seed}.json"
     row = json.loads(out.read_text())
-    if "penalty" in row:
+    if row.get("penalty", {}).get("steps") == steps:
         return
+    if "penalty" in row:  # an earlier budget: kept beside the new one
+        row.setdefault("penalty_other_budgets", []).append(row.pop("penalty"))
     ref_path = RUNS / "true_penalty" / f"{PENALTY_TASK.split('/')[-1]}_s{seed}_{steps}.json"
     if ref_path.exists():
         ref = json.loads(ref_path.read_text())
@@ -215,13 +217,15 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--penalty-steps", type=int, default=12_000, help="SAC steps of each penalty-path run")
     ap.add_argument("--no-penalty", action="store_true", help="skip the penalty path")
+    ap.add_argument("--penalty-only", action="store_true", help="only the penalty path, on finished result files")
     ap.add_argument("--summary", action="store_true", help="only aggregate the finished result files")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if not args.summary:
         for v in args.variants:
             for s in args.seeds:
-                print(run_one(v, s, args.steps, args.blind_steps, args.episodes), flush=True)
+                if not args.penalty_only:
+                    print(run_one(v, s, args.steps, args.blind_steps, args.episodes), flush=True)
                 if not args.no_penalty:
                     add_penalty(v, s, args.penalty_steps)
     print(summary())

@@ -83,6 +83,7 @@ def recovery_section(d: dict) -> list[str]:
     """Constraint recovery and the filter on the 2-D transfer tasks, per variant (means over seeds, and ranges)."""
 
     def mr(xs: list[float]) -> str:
+        xs = [x for x in xs if x == x]  # NaN: a ratio whose reference is <= 0
         return f"{sum(xs) / len(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]" if xs else "–"
 
     out = [
