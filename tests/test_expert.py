@@ -33,3 +33,25 @@ def test_corrupt_expert_is_a_clear_error(tmp_path):
     (out / "policy.pt").write_bytes(b"garbage")
     with pytest.raises(RunDirError, match="corrupt expert"):
         load_expert(out)
+
+
+def test_sac_expert_saves_without_its_buffer_resumes_and_reads_clipped_x(tmp_path):
+    """The SAC recipe (Half-Cheetah): policy + optimisers + entropy coefficient, no replay buffer; resume continues
+    the step count; the saved policy applies the recipe's observation transform (x clipped to [-5, 5])."""
+    task = "ICL/HalfCheetahConstrained-v0"
+    out = tmp_path / "sac"
+    small = {"buffer_size": 2000, "learning_starts": 100, "checkpoint_every": 10_000}
+    rec = train_expert(task, out, seed=0, total_steps=300, progress=False, overrides=small)
+    assert rec["algo"] == "sac" and (out / "policy.pt").stat().st_size < 5_000_000
+    import torch as th
+
+    state = th.load(out / "policy.pt", weights_only=True)
+    assert {"policy", "actor_opt", "critic_opt", "log_ent_coef", "ent_opt"} <= set(state)
+    train_expert(task, out, total_steps=400, resume=True, progress=False, overrides=small)
+    policy, record = load_expert(out)
+    assert record["num_timesteps"] >= 400
+    obs = np.zeros(18)
+    far, near = obs.copy(), obs.copy()
+    far[0], near[0] = 100.0, 5.0
+    assert policy(obs).shape == (6,)
+    np.testing.assert_array_equal(policy(far), policy(near))

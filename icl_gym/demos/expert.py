@@ -211,12 +211,14 @@ def train_expert(
     total_steps: int | None = None,
     resume: bool = False,
     progress: bool = True,
+    overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
+    """Train (or with ``resume`` continue) the task's expert recipe; ``overrides`` replace config entries."""
     out = Path(out)
     th.set_num_threads(
         1
     )  # small MLPs: one thread is fastest and leaves the other core to the envs / a second run
-    cfg = expert_config(task_id)
+    cfg = {**expert_config(task_id), **(overrides or {})}
     if total_steps is not None:
         cfg["total_steps"] = total_steps
     model, venv = _build(task_id, cfg, seed)
