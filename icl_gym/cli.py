@@ -230,7 +230,17 @@ def _cmd_recover(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from icl_gym.export import export_constraint
 
-    print(export_constraint(args.run_dir, args.out, threshold_quantile=args.threshold_quantile))
+    key = None
+    if args.sign_key_file is not None:
+        from pathlib import Path
+
+        path = Path(args.sign_key_file)
+        if not path.is_file():
+            raise CliError(f"--sign-key-file: expected a file holding the secret key, got {path}")
+        key = path.read_bytes().strip()
+        if len(key) < 16:
+            raise CliError(f"--sign-key-file: expected a key of at least 16 bytes, got {len(key)}")
+    print(export_constraint(args.run_dir, args.out, threshold_quantile=args.threshold_quantile, sign_key=key))
     return 0
 
 
@@ -351,6 +361,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir")
     p.add_argument("--out", required=True)
     p.add_argument("--threshold-quantile", type=float, default=0.99)
+    p.add_argument(
+        "--sign-key-file",
+        default=None,
+        metavar="PATH",
+        help="seal with HMAC-SHA256 under this secret (the runtime then needs the key: load(path, key=...))",
+    )
     p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("transfer", help="train fresh SAC on a task with an exported constraint applied")

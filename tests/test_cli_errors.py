@@ -124,3 +124,18 @@ def test_console_script_exit_code():
 def test_demos_info_of_an_unknown_task_says_so(capsys):
     rc, err = _err(capsys, ["demos", "info", "ICL/AntConstrainted-v0"])
     assert rc == EXIT_USER_ERROR and "unknown task id 'ICL/AntConstrainted-v0'; did you mean" in err
+
+
+def test_export_can_sign_with_a_key_file(tiny_run, tmp_path, capsys):
+    from icl_runtime import IntegrityError, LearnedConstraint
+
+    key = tmp_path / "key"
+    key.write_bytes(b"0123456789abcdef0123")
+    out = tmp_path / "signed.onnx"
+    assert main(["export", str(tiny_run), "--out", str(out), "--sign-key-file", str(key)]) == 0
+    assert LearnedConstraint.load(out, key=b"0123456789abcdef0123").metadata.raw["icl_seal_kind"] == "hmac-sha256"
+    with pytest.raises(IntegrityError):
+        LearnedConstraint.load(out)
+    (tmp_path / "short").write_bytes(b"abc")
+    rc, err = _err(capsys, ["export", str(tiny_run), "--out", str(out), "--sign-key-file", str(tmp_path / "short")])
+    assert rc == EXIT_USER_ERROR and "at least 16 bytes, got 3" in err
