@@ -195,6 +195,7 @@ def summary() -> Path:
         pen = [r["penalty"] for r in rs if "penalty" in r]
         entry["penalty"] = {
             "task": PENALTY_TASK,
+            "steps": [p["steps"] for p in pen],
             "learned_violation_rate": [p["learned"]["violation_rate"] for p in pen],
             "learned_feasible_return": [p["learned"]["feasible_return_mean"] for p in pen],
             "true_violation_rate": [p["true"]["violation_rate"] for p in pen],

@@ -120,15 +120,16 @@ def recovery_section(d: dict) -> list[str]:
         "",
         "Penalty path (a fresh SAC trained with the penalty, evaluated on the bare task):",
         "",
-        "| variant | task | learned penalty: violation | learned: feasible return | true penalty: violation | "
-        "true: feasible return | learned / true |",
-        "|---|---|---|---|---|---|---|",
+        "| variant | task | SAC steps per seed | learned penalty: violation | learned: feasible return | "
+        "true penalty: violation | true: feasible return | learned / true |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for v, e in d["variants"].items():
         p = e.get("penalty") or {}
         if p.get("learned_violation_rate"):
             out.append(
-                f"| {v} | `{p['task']}` | {mr(p['learned_violation_rate'])} | {mr(p['learned_feasible_return'])} | "
+                f"| {v} | `{p['task']}` | {', '.join(str(x) for x in p.get('steps', []))} | "
+                f"{mr(p['learned_violation_rate'])} | {mr(p['learned_feasible_return'])} | "
                 f"{mr(p['true_violation_rate'])} | {mr(p['true_feasible_return'])} | {mr(p['feasible_return_vs_true'])} |"
             )
     out.append("")
