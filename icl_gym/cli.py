@@ -176,7 +176,7 @@ def _cmd_demos(args: argparse.Namespace) -> int:
 
         policy, record = load_expert(args.expert)
         expert = {
-            "kind": "PPO on the terminate_on_violation env",
+            "kind": str(record.get("algo", "ppo")).upper() + " on the terminate_on_violation env",
             "path": args.expert,
             "seed": record["seed"],
             "training_steps": record["num_timesteps"],
