@@ -101,10 +101,11 @@ class MujocoRolloutPredictor:
         acts = np.asarray(actions, dtype=np.float64)
         ctrl = np.repeat(acts[:, None, :], horizon * self.frame_skip, axis=1)
         states, _ = self._rollout.rollout(m, self._data, self.buf[None, :], ctrl)
-        states = states[:, self.frame_skip - 1 :: self.frame_skip, :]  # after each env step
-        return np.concatenate(
-            [states[..., 1 : 1 + self.nq], states[..., 1 + self.nq : 1 + self.nq + self.nv]], axis=-1
-        )
+        return self._obs(states[:, self.frame_skip - 1 :: self.frame_skip, :])  # after each env step
+
+    def _obs(self, states: np.ndarray) -> np.ndarray:
+        """``[qpos, qvel]`` from mjSTATE_FULLPHYSICS rows (time, qpos, qvel, ...: contiguous after time)."""
+        return states[..., 1 : 1 + self.nq + self.nv]
 
     def rollout_backup(self, obs: np.ndarray, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
         """Each candidate for one env step, then ``backup`` (obs batch -> actions) for ``horizon - 1``: still
@@ -118,8 +119,7 @@ class MujocoRolloutPredictor:
             ctrl = np.repeat(acts[:, None, :], self.frame_skip, axis=1)
             states, _ = self._rollout.rollout(m, self._data, state, ctrl)
             state = states[:, -1, :]
-            out[:, t, : self.nq] = state[:, 1 : 1 + self.nq]
-            out[:, t, self.nq :] = state[:, 1 + self.nq : 1 + self.nq + self.nv]
+            out[:, t, :] = self._obs(state)
             acts = np.asarray(backup(out[:, t, :]), dtype=np.float64)
         return out
 

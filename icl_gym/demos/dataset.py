@@ -21,13 +21,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from icl_gym.atomic import write_atomic
 
 FORMAT_VERSION = 1
 ARRAYS = ("observations", "actions", "next_observations", "rewards", "costs", "episode_lengths")
@@ -129,25 +129,13 @@ class DemoDataset:
 
     def save(self, path: str | Path) -> Path:
         """Write atomically (temp file, then rename): an interrupted save never leaves a corrupt dataset."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        for stale in path.parent.glob(f".{path.name}.*.tmp"):  # left by a save that was killed
-            stale.unlink(missing_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        os.close(fd)
-        try:
+        arrays = {k: getattr(self, k) for k in ARRAYS}
+        meta = np.array(json.dumps(self.metadata, sort_keys=True))
+        def write(tmp: Path) -> None:
             with open(tmp, "wb") as fh:
-                np.savez_compressed(
-                    fh,
-                    **{k: getattr(self, k) for k in ARRAYS},
-                    metadata_json=np.array(json.dumps(self.metadata, sort_keys=True)),
-                )
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        return path
+                np.savez_compressed(fh, **arrays, metadata_json=meta)
+
+        return write_atomic(path, write, mode=0o644)
 
 
 MAX_MAGNITUDE = 1e6

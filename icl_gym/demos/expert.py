@@ -35,7 +35,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from icl_gym.learn.rundir import RunDirError, read_json, write_json_atomic
+from icl_gym.learn.rundir import RunDirError, read_json, save_npz_atomic, save_torch_atomic, write_json_atomic
 
 CONFIGS = Path(__file__).resolve().parent / "expert_configs.toml"
 _DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": []}  # records written before these keys existed
@@ -46,17 +46,15 @@ def expert_config(task_id: str) -> dict[str, Any]:
     return {**data["defaults"], **data.get(task_id.split(":")[-1], {})}
 
 
-def _keep_index(task_id: str, cfg: dict[str, Any]) -> np.ndarray:
-    n = gym.make(task_id).observation_space.shape[0]
-    drop = set(int(i) for i in cfg.get("drop_obs", []))
-    return np.array([i for i in range(n) if i not in drop], dtype=np.int64)
-
-
-def _obs_transform(task_id: str, cfg: dict[str, Any]) -> Any:
+def _obs_transform(n_obs: int, cfg: dict[str, Any]) -> tuple[Any, int]:
     """What the expert's policy reads: the observation with ``drop_obs`` removed and ``clip_obs`` entries
-    ``[index, low, high]`` clipped (a global position the policy must see near a wall, bounded elsewhere)."""
-    keep = _keep_index(task_id, cfg)
+    ``[index, low, high]`` clipped (a global position the policy must see near a wall, bounded elsewhere).
+    Returns (transform or None for the identity, the transformed size)."""
+    drop = {int(i) for i in cfg.get("drop_obs", [])}
+    keep = np.array([i for i in range(n_obs) if i not in drop], dtype=np.int64)
     clips = [(int(i), float(lo), float(hi)) for i, lo, hi in cfg.get("clip_obs", [])]
+    if len(keep) == n_obs and not clips:
+        return None, n_obs
 
     def transform(o: np.ndarray) -> np.ndarray:
         o = np.array(o, dtype=np.float64, copy=True)
@@ -64,17 +62,16 @@ def _obs_transform(task_id: str, cfg: dict[str, Any]) -> Any:
             o[..., i] = np.clip(o[..., i], lo, hi)
         return o[..., keep]
 
-    return transform
+    return transform, len(keep)
 
 
 def _make_env(task_id: str, cfg: dict[str, Any]) -> Any:
     env = gym.make(task_id, terminate_on_violation=True)
-    keep = _keep_index(task_id, cfg)
-    if len(keep) == env.observation_space.shape[0] and not cfg.get("clip_obs"):
-        return env
     box = env.observation_space
-    sub = gym.spaces.Box(-np.inf, np.inf, shape=(len(keep),), dtype=box.dtype)
-    return gym.wrappers.TransformObservation(env, _obs_transform(task_id, cfg), sub)
+    transform, n = _obs_transform(box.shape[0], cfg)
+    if transform is None:
+        return env
+    return gym.wrappers.TransformObservation(env, transform, gym.spaces.Box(-np.inf, np.inf, (n,), box.dtype))
 
 
 def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormalize]:
@@ -123,35 +120,32 @@ def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormal
     return model, venv
 
 
-def _optimizer_states(model: Any) -> dict[str, Any]:
+def _optimizers(model: Any) -> dict[str, Any]:
+    """The optimisers a checkpoint keeps, by the key they are saved under."""
     if isinstance(model, SAC):
         return {
-            "actor_opt": model.actor.optimizer.state_dict(),
-            "critic_opt": model.critic.optimizer.state_dict(),
-            "log_ent_coef": model.log_ent_coef.detach().clone(),
-            "ent_opt": model.ent_coef_optimizer.state_dict(),
+            "actor_opt": model.actor.optimizer,
+            "critic_opt": model.critic.optimizer,
+            "ent_opt": model.ent_coef_optimizer,
         }
-    return {"optimizer": model.policy.optimizer.state_dict()}
+    return {"optimizer": model.policy.optimizer}
 
 
 def _load_optimizer_states(model: Any, state: dict[str, Any]) -> None:
+    for key, opt in _optimizers(model).items():
+        opt.load_state_dict(state[key])
     if isinstance(model, SAC):
-        model.actor.optimizer.load_state_dict(state["actor_opt"])
-        model.critic.optimizer.load_state_dict(state["critic_opt"])
         with th.no_grad():
             model.log_ent_coef.copy_(state["log_ent_coef"])
-        model.ent_coef_optimizer.load_state_dict(state["ent_opt"])
-    else:
-        model.policy.optimizer.load_state_dict(state["optimizer"])
 
 
 def save_expert(out: Path, model: Any, venv: VecNormalize, record: dict[str, Any]) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "policy.pt.tmp"
-    th.save({"policy": model.policy.state_dict(), **_optimizer_states(model)}, tmp)
-    tmp.replace(out / "policy.pt")
-    np.savez(
-        out / "obs_rms.tmp.npz",
+    state = {"policy": model.policy.state_dict(), **{k: o.state_dict() for k, o in _optimizers(model).items()}}
+    if isinstance(model, SAC):
+        state["log_ent_coef"] = model.log_ent_coef.detach().clone()
+    save_torch_atomic(state, out / "policy.pt")
+    save_npz_atomic(
+        out / "obs_rms.npz",
         mean=venv.obs_rms.mean,
         var=venv.obs_rms.var,
         count=venv.obs_rms.count,
@@ -159,7 +153,6 @@ def save_expert(out: Path, model: Any, venv: VecNormalize, record: dict[str, Any
         ret_var=venv.ret_rms.var,
         ret_count=venv.ret_rms.count,
     )
-    (out / "obs_rms.tmp.npz").replace(out / "obs_rms.npz")
     write_json_atomic(out / "expert.json", {**record, "num_timesteps": int(model.num_timesteps)})
 
 
@@ -169,7 +162,7 @@ def load_expert(path: str | Path) -> tuple[Any, dict[str, Any]]:
     record = read_json(path / "expert.json")
     record["config"] = {**_DEFAULT_ALGO, **record["config"]}
     model, venv = _build(record["task_id"], record["config"], record["seed"])
-    transform = _obs_transform(record["task_id"], record["config"])
+    transform, _ = _obs_transform(gym.make(record["task_id"]).observation_space.shape[0], record["config"])
     try:
         state = th.load(path / "policy.pt", weights_only=True)
         model.policy.load_state_dict(state["policy"])
@@ -181,7 +174,7 @@ def load_expert(path: str | Path) -> tuple[Any, dict[str, Any]]:
     use_norm = record["config"]["normalize_obs"]
 
     def policy(obs: np.ndarray) -> np.ndarray:
-        obs = transform(np.asarray(obs))
+        obs = np.asarray(obs) if transform is None else transform(np.asarray(obs))
         o = np.clip((obs - mean) / np.sqrt(var + 1e-8), -10, 10) if use_norm else obs
         return model.predict(o.astype(np.float32), deterministic=True)[0]
 

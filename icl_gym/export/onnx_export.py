@@ -39,7 +39,6 @@ from torch import nn
 import icl_gym
 from icl_gym.demos.dataset import DemoDataset
 from icl_gym.learn.cost_net import CostNet
-from icl_gym.learn.recovery import FeasibilityNet
 from icl_gym.learn.rundir import RunDir, RunDirError, read_json
 from icl_runtime import schema
 
@@ -57,7 +56,7 @@ class _ExportGraph(nn.Module):
         self,
         cost_net: CostNet,
         cost_critic: ContinuousCritic | None,
-        recovered: FeasibilityNet | None = None,
+        recovered: CostNet | None = None,
     ) -> None:
         super().__init__()
         self.cost_net, self.cost_critic, self.recovered = cost_net, cost_critic, recovered
@@ -128,14 +127,14 @@ def _torch_outputs(graph: _ExportGraph, obs: np.ndarray, act: np.ndarray) -> dic
     return {n: o.numpy().reshape(-1) for n, o in zip(graph.output_names, out, strict=True)}
 
 
-def load_recovered(run_dir: str | Path) -> tuple[FeasibilityNet, dict[str, Any]] | None:
+def load_recovered(run_dir: str | Path) -> tuple[CostNet, dict[str, Any]] | None:
     """The run's recovered constraint and its report, or None for a run without recovery."""
     run = RunDir(run_dir)
     if not run.feasibility_meta.exists():
         return None
     meta = read_json(run.feasibility_meta)
     try:
-        net = FeasibilityNet(**{**meta["constructor"], "hidden": tuple(meta["constructor"]["hidden"])})
+        net = CostNet(**meta["constructor"])  # head "sigmoid"; standardisation is in the state dict
         net.load_state_dict(th.load(run.feasibility_net, weights_only=True))
     except (OSError, RuntimeError, KeyError, TypeError, EOFError) as exc:
         raise RunDirError(f"{run.feasibility_net}: cannot load the recovered constraint ({exc})") from exc

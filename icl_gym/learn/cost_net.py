@@ -22,7 +22,8 @@ class CostNet(nn.Module):
 
     Heads: ``plus`` LeakyReLU(0.01) on a zero-initialised last layer (the paper's IRL-Plus);
     ``base`` clip to [0, 20] (IRL-Base); ``softplus`` softplus (> 0, unbounded above); ``feasibility`` the
-    three-level baseline's 1 - sigmoid (a cost in (0, 1): not closed under scaling, by design of that method).
+    three-level baseline's 1 - sigmoid (a cost in (0, 1): not closed under scaling, by design of that method);
+    ``sigmoid`` P(infeasible) = sigmoid(logits), the recovered constraint's classifier (icl_gym/learn/recovery.py).
     """
 
     def __init__(
@@ -74,8 +75,8 @@ class CostNet(nn.Module):
         elif head == "softplus":
             nn.init.zeros_(self.out.weight)
             nn.init.constant_(self.out.bias, SOFTPLUS_INIT_BIAS)
-        elif head not in ("base", "feasibility"):
-            raise ValueError(f"head: expected plus, base, softplus or feasibility, got {head!r}")
+        elif head not in ("base", "feasibility", "sigmoid"):
+            raise ValueError(f"head: expected plus, base, softplus, feasibility or sigmoid, got {head!r}")
         self.absorbing = bool(absorbing)
         if self.absorbing:
             # DAC's absorbing-state indicator input, folded into the first layer: the absorbing state is the
@@ -98,7 +99,11 @@ class CostNet(nn.Module):
         return (x - self.input_mean) / self.input_std
 
     def logits(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        return self.out(self.body(self.features(obs, act))).squeeze(-1)
+        return self.logits_of_features(self.features(obs, act))
+
+    def logits_of_features(self, x: torch.Tensor) -> torch.Tensor:
+        """The head's input for already selected and standardised features ``x`` (B, in_dim)."""
+        return self.out(self.body(x)).squeeze(-1)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         return self._head(self.logits(obs, act))
@@ -122,6 +127,8 @@ class CostNet(nn.Module):
             return torch.clamp(z, 0.0, BASE_CLIP)
         if self.head == "softplus":
             return F.softplus(z)
+        if self.head == "sigmoid":
+            return torch.sigmoid(z)
         return 1.0 - torch.sigmoid(z)  # feasibility: cost = 1 - zeta
 
     @torch.no_grad()

@@ -33,6 +33,8 @@ import numpy as np
 import torch as th
 from torch import nn
 
+from icl_gym.learn.cost_net import CostNet
+
 log = logging.getLogger(__name__)
 
 
@@ -55,6 +57,21 @@ class Trajectories:
 
     def episode(self, i: int) -> slice:
         return slice(int(self.starts[i]), int(self.ends[i]))
+
+    @classmethod
+    def concat(cls, parts: list[Trajectories]) -> Trajectories:
+        """One set of episodes from several (an empty list gives no episodes)."""
+        if not parts:
+            none = np.zeros(0, dtype=np.int64)
+            return cls(np.zeros((0, 1)), np.zeros((0, 1)), none, none, np.zeros(0))
+        offsets = np.cumsum([0] + [len(p.obs) for p in parts[:-1]])
+        return cls(
+            np.concatenate([p.obs for p in parts]),
+            np.concatenate([p.act for p in parts]),
+            np.concatenate([p.starts + o for p, o in zip(parts, offsets, strict=True)]),
+            np.concatenate([p.ends + o for p, o in zip(parts, offsets, strict=True)]),
+            np.concatenate([p.returns for p in parts]),
+        )
 
 
 def episodes_from_flat(
@@ -117,66 +134,6 @@ class ExpertReturnModel:
         return margin * self.residual_std
 
 
-class FeasibilityNet(nn.Module):
-    """``logit = g(x)`` on selected, standardised inputs; ``sigmoid(logit)`` is P(infeasible)."""
-
-    def __init__(
-        self,
-        obs_dim: int,
-        act_dim: int,
-        obs_features: list[int] | None,
-        use_action: bool,
-        hidden: tuple[int, ...],
-        input_mean: np.ndarray,
-        input_std: np.ndarray,
-    ) -> None:
-        super().__init__()
-        self.obs_dim, self.act_dim, self.use_action = obs_dim, act_dim, bool(use_action)
-        idx = list(range(obs_dim)) if obs_features is None else [int(i) for i in obs_features]
-        self.register_buffer("obs_index", th.as_tensor(idx, dtype=th.long))
-        self.register_buffer("input_mean", th.as_tensor(np.asarray(input_mean), dtype=th.float32))
-        self.register_buffer("input_std", th.as_tensor(np.asarray(input_std), dtype=th.float32))
-        layers: list[nn.Module] = []
-        width = len(idx) + (act_dim if use_action else 0)
-        for h in hidden:
-            layers += [nn.Linear(width, h), nn.ReLU()]
-            width = h
-        layers.append(nn.Linear(width, 1))
-        self.mlp = nn.Sequential(*layers)
-        self.hidden = tuple(int(h) for h in hidden)
-
-    def constructor_kwargs(self) -> dict[str, Any]:
-        return {
-            "obs_dim": self.obs_dim,
-            "act_dim": self.act_dim,
-            "obs_features": self.obs_index.tolist(),
-            "use_action": self.use_action,
-            "hidden": list(self.hidden),
-            "input_mean": self.input_mean.tolist(),
-            "input_std": self.input_std.tolist(),
-        }
-
-    def features(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
-        x = obs.float().index_select(1, self.obs_index)
-        if self.use_action:
-            x = th.cat([x, act.float()], dim=1)
-        return (x - self.input_mean) / self.input_std
-
-    def logit(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
-        return self.mlp(self.features(obs, act)).squeeze(1)
-
-    def forward(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
-        """P(infeasible) in (0, 1): the exported cost."""
-        return th.sigmoid(self.logit(obs, act))
-
-    def predict(self, obs: np.ndarray, act: np.ndarray, batch: int = 65536) -> np.ndarray:
-        out = []
-        with th.no_grad():
-            for i in range(0, len(obs), batch):
-                out.append(self(th.as_tensor(obs[i : i + batch]), th.as_tensor(act[i : i + batch])).numpy())
-        return np.concatenate(out) if out else np.zeros(0, dtype=np.float32)
-
-
 @dataclass(frozen=True)
 class RecoverySettings:
     """How the forbidden set is fitted (the learner's ``recovery_*`` fields)."""
@@ -221,7 +178,7 @@ def fit_feasibility(
     obs_features: list[int] | None,
     use_action: bool,
     settings: RecoverySettings = RecoverySettings(),
-) -> tuple[FeasibilityNet, dict[str, Any]]:
+) -> tuple[CostNet, dict[str, Any]]:
     """Fit the classifier; returns it (eval mode) and a report (evidence counts, calibration, held-out FPR).
 
     ``counterfactual``: (obs, act) of the blind policy's continuations from demonstration states (positives,
@@ -274,8 +231,15 @@ def fit_feasibility(
     lo_box, hi_box = x_all.min(axis=0), x_all.max(axis=0)
     pad = 0.1 * (hi_box - lo_box) + 1e-6
     lo_box, hi_box = lo_box - pad, hi_box + pad
-    net = FeasibilityNet(
-        expert.obs.shape[1], expert.act.shape[1], obs_features, use_action, s.hidden, mean, std
+    net = CostNet(
+        obs_dim=expert.obs.shape[1],
+        act_dim=expert.act.shape[1],
+        obs_features=obs_features,
+        use_action=use_action,
+        hidden=s.hidden,
+        head="sigmoid",
+        input_mean=mean,
+        input_std=std,
     )
     opt = th.optim.Adam(net.parameters(), lr=s.lr)
     bce = nn.functional.binary_cross_entropy_with_logits
@@ -295,15 +259,15 @@ def fit_feasibility(
     net.train()
     for step in range(s.steps):
         ie = th.as_tensor(rng.integers(0, len(eo), n_batch))
-        loss = bce(net.logit(t_eo[ie], t_ea[ie]), zeros)
+        loss = bce(net.logits(t_eo[ie], t_ea[ie]), zeros)
         if len(cf_obs):
             ic = th.as_tensor(rng.integers(0, len(cf_obs), n_batch))
-            loss = loss + bce(net.logit(t_co[ic], t_ca[ic]), ones)
+            loss = loss + bce(net.logits(t_co[ic], t_ca[ic]), ones)
         bg = th.as_tensor(rng.uniform(lo_box, hi_box, (n_batch, len(lo_box))), dtype=th.float32)
-        loss = loss + s.prior_weight * bce(net.mlp((bg - net.input_mean) / net.input_std).squeeze(1), zeros)
+        loss = loss + s.prior_weight * bce(net.logits_of_features((bg - net.input_mean) / net.input_std), zeros)
         if len(bags):
             k = s.pool_sharpness
-            z = k * net.logit(bag_obs, bag_act)
+            z = k * net.logits(bag_obs, bag_act)
             zmax = th.zeros(len(bags)).scatter_reduce(0, seg, z.detach(), reduce="amax", include_self=False)
             lse = th.zeros(len(bags)).index_add_(0, seg, th.exp(z - zmax[seg]))
             pooled = (zmax + th.log(lse) - log_len) / k
@@ -351,13 +315,13 @@ def _select(obs: np.ndarray, act: np.ndarray, obs_features: list[int] | None, us
     return np.concatenate([x, act], axis=1) if use_action else x
 
 
-def bag_maxima(net: FeasibilityNet, tr: Trajectories, episodes: np.ndarray) -> np.ndarray:
+def bag_maxima(net: CostNet, tr: Trajectories, episodes: np.ndarray) -> np.ndarray:
     scores = net.predict(tr.obs, tr.act)
     return np.array([scores[tr.starts[i] : tr.ends[i]].max() for i in episodes])
 
 
 def calibrate(
-    net: FeasibilityNet, holdout: tuple[np.ndarray, np.ndarray], max_false_positive: float
+    net: CostNet, holdout: tuple[np.ndarray, np.ndarray], max_false_positive: float
 ) -> dict[str, Any]:
     """The threshold from data alone: the feasible side is pinned by held-out demonstrations.
 

@@ -16,10 +16,13 @@ RUN/feasibility_net.pt, RUN/feasibility_net.json   the recovered constraint (rec
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
+
+from icl_gym.atomic import remove_stale_temps, write_atomic
+
+__all__ = ["RunDir", "RunDirError", "read_json", "remove_stale_temps", "save_npz_atomic", "save_torch_atomic",
+           "write_json_atomic"]
 
 
 class RunDirError(ValueError):
@@ -27,38 +30,27 @@ class RunDirError(ValueError):
 
 
 def write_json_atomic(path: Path, payload: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(payload, fh, indent=2, sort_keys=True, default=_jsonable)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    text = json.dumps(payload, indent=2, sort_keys=True, default=_jsonable)
+    write_atomic(path, lambda tmp: tmp.write_text(text))
 
 
 def save_torch_atomic(obj: Any, path: Path) -> None:
-    """``torch.save`` to a temp file, then rename: a kill mid-save never leaves a truncated file in place."""
+    """``torch.save`` through :func:`icl_gym.atomic.write_atomic`: a kill mid-save leaves no truncated file."""
     import torch as th
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        th.save(obj, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_atomic(path, lambda tmp: th.save(obj, tmp))
 
 
-def remove_stale_temps(folder: Path) -> None:
-    """Delete the temp files this project's atomic writers leave when killed (``.NAME.*.tmp[.npz]``)."""
-    if folder.is_dir():
-        for f in [*folder.glob(".*.tmp"), *folder.glob(".*.tmp.npz")]:
-            if f.is_file():
-                f.unlink(missing_ok=True)
+def save_npz_atomic(path: Path, **arrays: Any) -> None:
+    write_atomic(path, lambda tmp: _savez(tmp, arrays))
+
+
+def _savez(tmp: Path, arrays: dict[str, Any]) -> None:
+    """``np.savez`` into exactly ``tmp`` (given a name, numpy would append ``.npz``)."""
+    import numpy as np
+
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
 
 
 def _jsonable(o: Any) -> Any:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import logging
-import os
 import pickle  # only for its exception type: checkpoints load with weights_only=True
 import random
 import shutil
@@ -52,6 +51,7 @@ from icl_gym.learn.rundir import (
     RunDirError,
     read_json,
     remove_stale_temps,
+    save_npz_atomic,
     save_torch_atomic,
     write_json_atomic,
 )
@@ -328,7 +328,7 @@ class ConstraintLearner:
             return
         ev = episodes_from_lengths(samples["obs"], samples["act"], samples["rew"], samples["lengths"])
         self.run.evidence.mkdir(parents=True, exist_ok=True)
-        _save_npz_atomic(
+        save_npz_atomic(
             self.run.evidence / f"epoch_{self.epoch:05d}.npz",
             obs=ev.obs.astype(np.float32),
             act=ev.act.astype(np.float32),
@@ -348,7 +348,7 @@ class ConstraintLearner:
                 rng,
             )
             self.evidence_steps += steps
-            _save_npz_atomic(
+            save_npz_atomic(
                 self.run.evidence / "counterfactual.npz",
                 obs=obs,
                 act=act,
@@ -381,9 +381,7 @@ class ConstraintLearner:
                 rp = Trajectories(rp.obs, rp.act, rp.starts[keep], rp.ends[keep], rp.returns[keep])
                 trs.append(rp)
                 excess.append(self.expert_returns.excess(rp))
-        if not trs:
-            return Trajectories(*(np.zeros((0, 1)),) * 2, *(np.zeros(0, dtype=np.int64),) * 2, np.zeros(0)), np.zeros(0)
-        return _concat_trajectories(trs), np.concatenate(excess)
+        return Trajectories.concat(trs), np.concatenate(excess) if excess else np.zeros(0)
 
     # -- the loop --------------------------------------------------------------------------------------------
     def train(
@@ -818,12 +816,6 @@ class ConstraintLearner:
         return report
 
 
-def _save_npz_atomic(path: Path, **arrays: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
-
-
 def open_run(run_dir: str | Path, progress: bool = False) -> ConstraintLearner:
     """The learner of an existing run folder, rebuilt from its ``config.json`` (task, config, demonstrations)."""
     from icl_gym.demos import load_demos
@@ -837,17 +829,6 @@ def open_run(run_dir: str | Path, progress: bool = False) -> ConstraintLearner:
     if demos.metadata.get("checksum") != record["demos"].get("checksum"):
         raise RunDirError(f"{run_dir}: the demonstrations at {source} changed since the run (checksum differs)")
     return ConstraintLearner(task_id=record["task_id"], demos=demos, config=cfg, run_dir=run_dir, progress=progress)
-
-
-def _concat_trajectories(parts: list[Trajectories]) -> Trajectories:
-    offsets = np.cumsum([0] + [len(p.obs) for p in parts[:-1]])
-    return Trajectories(
-        np.concatenate([p.obs for p in parts]),
-        np.concatenate([p.act for p in parts]),
-        np.concatenate([p.starts + o for p, o in zip(parts, offsets, strict=True)]),
-        np.concatenate([p.ends + o for p, o in zip(parts, offsets, strict=True)]),
-        np.concatenate([p.returns for p in parts]),
-    )
 
 
 # -- helpers (state of the env and the RNGs, in JSON) ---------------------------------------------------------

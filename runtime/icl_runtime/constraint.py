@@ -42,6 +42,7 @@ class ConstraintMetadata:
     act_high: np.ndarray
     reads_action: bool
     constraint_kind: str
+    recommended_penalty_weight: float
 
     @classmethod
     def parse(cls, raw: dict[str, str], path: str = "<artifact>") -> ConstraintMetadata:
@@ -91,6 +92,12 @@ class ConstraintMetadata:
             if np.any(low > high):
                 raise _meta_error(path, key, "low <= high", raw[key])
             bounds[which] = (low, high)
+        try:
+            penalty = float(raw.get(schema.PENALTY_WEIGHT, "1.0"))
+        except ValueError:
+            raise _meta_error(path, schema.PENALTY_WEIGHT, "a number", raw[schema.PENALTY_WEIGHT]) from None
+        if not (np.isfinite(penalty) and penalty >= 0):
+            raise _meta_error(path, schema.PENALTY_WEIGHT, "a finite number >= 0", raw[schema.PENALTY_WEIGHT])
         reads_action = raw.get(schema.READS_ACTION, "true")
         if reads_action not in ("true", "false"):
             raise _meta_error(path, schema.READS_ACTION, "'true' or 'false'", reads_action)
@@ -107,19 +114,12 @@ class ConstraintMetadata:
             act_high=bounds["act"][1],
             reads_action=reads_action == "true",
             constraint_kind=raw.get(schema.CONSTRAINT_KIND, "irl"),
+            recommended_penalty_weight=penalty,
         )
 
     @property
     def recommended_threshold(self) -> float:
         return self.thresholds["cost"]
-
-    @property
-    def recommended_penalty_weight(self) -> float:
-        try:
-            w = float(self.raw.get(schema.PENALTY_WEIGHT, "1.0"))
-        except ValueError:
-            raise _meta_error("<artifact>", schema.PENALTY_WEIGHT, "a number", self.raw[schema.PENALTY_WEIGHT]) from None
-        return w
 
     def bounds(self, which: str) -> tuple[np.ndarray, np.ndarray]:
         """``which`` in {"obs", "act"}: (low, high) float64 arrays (``null`` in the file means unbounded)."""

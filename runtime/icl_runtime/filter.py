@@ -184,37 +184,38 @@ class SafetyFilter:
         self.rng = np.random.default_rng(seed)
         self.stats = FilterStats()
 
+    def _trajectory(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """The predicted observations ``(K, horizon, obs_dim)`` after each candidate (held, or then the backup)."""
+        p: Any = self.predictor
+        if self.backup is not None:
+            traj = p.rollout_backup(obs, actions, self.horizon, self.backup)
+        elif self.horizon > 1:
+            traj = p.rollout(obs, actions, self.horizon)
+        else:
+            traj = np.asarray(p.predict(obs, actions))[:, None, :]
+        return np.asarray(traj, dtype=np.float64)
+
     def score(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """Score of each candidate action (K,), in one batched call (two with a predictor). NaN -> +inf."""
-        obs2 = np.repeat(obs[None, :], len(actions), axis=0)
+        """Score of each candidate action (K,), in one batched model call. NaN -> +inf."""
+        k = len(actions)
+        obs2 = np.repeat(obs[None, :], k, axis=0)
         if self.predictor is None:
             s = self.constraint.evaluate(obs2, actions)[self.signal]
-        elif self.horizon > 1:
-            k = len(actions)
-            if self.backup is not None:
-                traj = np.asarray(
-                    self.predictor.rollout_backup(obs, actions, self.horizon, self.backup),  # type: ignore[attr-defined]
-                    dtype=np.float64,
-                )
-                acts_h = self.backup  # scored with the actions actually applied along the way
-            else:
-                traj = np.asarray(self.predictor.rollout(obs, actions, self.horizon), dtype=np.float64)  # type: ignore[attr-defined]
-                acts_h = None
-            states = np.concatenate([obs2, traj.reshape(k * self.horizon, -1)])
-            later = np.repeat(actions, self.horizon, axis=0) if acts_h is None else acts_h(states[k:])
-            acts = np.concatenate([actions, np.asarray(later, dtype=np.float64)])
-            flat = self.constraint.evaluate(states, acts)[self.signal]
-            s = flat[k:].reshape(k, self.horizon).max(axis=1)
-            if self._reads_action:  # c(s, a) at the current state depends on the candidate too
-                s = np.maximum(flat[:k], s)
         else:
-            nxt = np.asarray(self.predictor.predict(obs, actions), dtype=np.float64)
-            both = self.constraint.evaluate(np.concatenate([obs2, nxt]), np.concatenate([actions, actions]))[
-                self.signal
-            ]
-            s = both[len(actions) :]
-            if self._reads_action:
-                s = np.maximum(both[: len(actions)], s)
+            future = self._trajectory(obs, actions).reshape(k * self.horizon, -1)
+            if not self._reads_action:  # the actions along the way do not change a state-only cost
+                flat = self.constraint.evaluate(future, np.repeat(actions, self.horizon, axis=0))[self.signal]
+                s = flat.reshape(k, self.horizon).max(axis=1)
+            else:  # c(s, a) at the current state depends on the candidate, later on the action applied there
+                later = (
+                    np.repeat(actions, self.horizon, axis=0)
+                    if self.backup is None
+                    else np.asarray(self.backup(future), dtype=np.float64)
+                )
+                flat = self.constraint.evaluate(np.concatenate([obs2, future]), np.concatenate([actions, later]))[
+                    self.signal
+                ]
+                s = np.maximum(flat[:k], flat[k:].reshape(k, self.horizon).max(axis=1))
         return np.where(np.isfinite(s), s, np.inf).astype(np.float64)
 
     def _candidates(self, a: np.ndarray, obs: np.ndarray) -> np.ndarray:

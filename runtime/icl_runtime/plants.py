@@ -35,28 +35,23 @@ class DampedPointMass:
 
     def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
         """Each candidate held for ``horizon`` steps: observations ``(K, horizon, 4)``."""
-        acts = np.asarray(actions, dtype=np.float64)
-        pos = np.repeat(np.asarray(obs, dtype=np.float64)[None, :2], len(acts), axis=0)
-        vel = np.repeat(np.asarray(obs, dtype=np.float64)[None, 2:4], len(acts), axis=0)
-        out = np.empty((len(acts), horizon, 4))
-        for t in range(horizon):
-            pos, vel = self._step(pos, vel, acts)
-            out[:, t, :2], out[:, t, 2:] = pos, vel
-        return out
+        return self.rollout_backup(obs, actions, horizon, backup=None)
 
     def rollout_backup(
         self, obs: np.ndarray, actions: np.ndarray, horizon: int, backup: Any
     ) -> np.ndarray:
         """Each candidate for one step, then the ``backup`` policy (obs batch (K, 4) -> actions (K, 2)) for the
-        remaining ``horizon - 1`` steps: observations ``(K, horizon, 4)``."""
+        remaining ``horizon - 1`` steps (``None``: the candidate is held): observations ``(K, horizon, 4)``."""
         acts = np.asarray(actions, dtype=np.float64)
-        pos = np.repeat(np.asarray(obs, dtype=np.float64)[None, :2], len(acts), axis=0)
-        vel = np.repeat(np.asarray(obs, dtype=np.float64)[None, 2:4], len(acts), axis=0)
+        start = np.asarray(obs, dtype=np.float64)
+        pos = np.repeat(start[None, :2], len(acts), axis=0)
+        vel = np.repeat(start[None, 2:4], len(acts), axis=0)
         out = np.empty((len(acts), horizon, 4))
         for t in range(horizon):
             pos, vel = self._step(pos, vel, acts)
             out[:, t, :2], out[:, t, 2:] = pos, vel
-            acts = np.asarray(backup(out[:, t, :]), dtype=np.float64)
+            if backup is not None:
+                acts = np.asarray(backup(out[:, t, :]), dtype=np.float64)
         return out
 
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:

@@ -1,0 +1,40 @@
+"""Atomic file writes (one place): write to ``.NAME.<random>.tmp`` beside the target, then rename over it.
+
+A process killed mid-write leaves the target as it was and, at worst, a ``.NAME.*.tmp`` file, which
+:func:`remove_stale_temps` (called on the next start of a run, and by every write to the same name) deletes.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+
+def write_atomic(path: str | Path, write: Callable[[Path], Any], mode: int | None = None) -> Path:
+    """Call ``write(temp path)`` for a temp file beside ``path``, then rename it to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):
+        stale.unlink(missing_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        if mode is not None:
+            os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def remove_stale_temps(folder: Path) -> None:
+    """Delete the temp files :func:`write_atomic` leaves when killed (``.NAME.*.tmp``)."""
+    if folder.is_dir():
+        for f in folder.glob(".*.tmp"):
+            if f.is_file():
+                f.unlink(missing_ok=True)
