@@ -136,6 +136,50 @@ def recovery_section(d: dict) -> list[str]:
     return out
 
 
+def fmu_section(plants: dict | None, path: dict | None) -> list[str]:
+    out = ["## FMU plants (`results/fmu_plants.json`, `results/fmu_path.json`)", ""]
+    if plants:
+        out += [
+            f"{prov(plants)}. Each plant against the exact solution of its linear ODE (100 communication steps, "
+            f"input held), and {plants['resets']} resets then {plants['steps']:.0e} steps in a row on one instance.",
+            "",
+            "| plant | FMI | max error / max value | step (us) | reset (us) | re-instantiate (us) | "
+            "save+restore state (us) | RSS growth resets / steps (MiB) |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for name, r in plants["plants"].items():
+            out.append(
+                f"| {name} | {r['fmi_version']} | {r['trajectory_max_abs_error']:.1e} / "
+                f"{r['trajectory_max_abs_value']:.1f} | {r['step_us']:.1f} | {r['reset_us']:.1f} | "
+                f"{r['reinstantiate_us']:.0f} ({r['reinstantiate_over_reset']:.0f}x) | "
+                f"{r['save_restore_state_us']:.1f} | {r['rss_growth_resets_mib']:.2f} / {r['rss_growth_steps_mib']:.2f} |"
+            )
+        out.append("")
+    if path:
+        out += [
+            f"{prov(path)}. The whole path per FMU task and seed: the learner on the shipped demonstrations, "
+            "export, then the constraint-blind greedy controller from random starts, bare, behind the learned "
+            "filter with FMU lookahead, and behind the same filter with the true constraint. Feasible = episodes "
+            "without a violation; mean (min) over seeds.",
+            "",
+            "| deployed on | seeds | episodes | bare feasible | learned filter feasible | oracle filter feasible | "
+            "learned filter return | oracle return | probe AUC / IoU | filter overhead (ms/step) | >= 95 % |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for task, r in path["tasks"].items():
+            n = len(r["filter_feasible_share"]["per_seed"])
+            out.append(
+                f"| `{task.split('/')[-1]}` | {n} | {r['episodes_in_all_seeds']} | "
+                f"{r['none_feasible_share']['mean']:.2f} | {r['filter_feasible_share']['mean']:.3f} "
+                f"({r['filter_feasible_share']['min']:.2f}) | {r['oracle_filter_feasible_share']['mean']:.3f} | "
+                f"{r['filter_return']['mean']:.1f} | {r['oracle_filter_return']['mean']:.1f} | "
+                f"{r['probe_auc']['mean']:.3f} / {r['probe_iou']['mean']:.2f} | "
+                f"{r['filter_overhead_us']['mean'] / 1000:.1f} | {'yes' if r['target_met_95_percent_feasible'] else 'no'} |"
+            )
+        out.append("")
+    return out
+
+
 def render() -> str:
     """The text of ``docs/results.md`` from the files in ``results/``."""
     out = [
@@ -149,6 +193,8 @@ def render() -> str:
     d = load("recovery_pointnav.json")
     if d:
         out += recovery_section(d)
+    if load("fmu_plants.json") or load("fmu_path.json"):
+        out += fmu_section(load("fmu_plants.json"), load("fmu_path.json"))
     for path in sorted(RESULTS.glob("learner_*.json"), key=lambda q: (q.stem != "learner_pointnav", q.stem)):
         out += learner_section(path.name, json.loads(path.read_text()))
     d = load("full_loop_trials.json")

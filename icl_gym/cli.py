@@ -21,6 +21,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
     from icl_gym.demos.dataset import DemoError
     from icl_gym.export.onnx_export import ExportVerificationError
+    from icl_gym.fmu.build import FmuBuildError
     from icl_gym.learn.config import ConfigError
     from icl_gym.learn.recovery import RecoveryError
     from icl_gym.learn.rundir import RunDirError
@@ -37,6 +38,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
         UnknownTaskError,
         RuntimeModelError,
         ExportVerificationError,
+        FmuBuildError,
         CliError,
         gym_error.Error,
     )
@@ -192,6 +194,22 @@ def _cmd_demos(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fmu(args: argparse.Namespace) -> int:
+    from icl_gym.fmu.build import build, built_fmu, bundled_plants, write_source_fmu
+
+    if args.fmu_command == "list":
+        for name in bundled_plants():
+            print(name)
+        return 0
+    if args.source:
+        if not args.out:
+            raise CliError("--source: expected --out PATH for the source FMU")
+        print(write_source_fmu(args.name, args.out))
+    else:
+        print(build(args.name, args.out) if args.out else built_fmu(args.name))
+    return 0
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from icl_gym.demos import load_demos
     from icl_gym.learn import ConstraintLearner, make_config
@@ -333,6 +351,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_demos)
 
     from icl_gym.learn.config import VARIANTS
+
+    p = sub.add_parser("fmu", help="icl-gym's FMU plants: list them, build one (binary or source FMU)")
+    fsub = p.add_subparsers(dest="fmu_command", required=True)
+    fsub.add_parser("list", help="the bundled plants")
+    q = fsub.add_parser("build", help="build a bundled plant's FMU (default: into the cache) and print its path")
+    q.add_argument("name")
+    q.add_argument("--out", help="write the FMU here instead of the cache")
+    q.add_argument("--source", action="store_true", help="write the source FMU (no binaries) to --out")
+    p.set_defaults(func=_cmd_fmu)
 
     p = sub.add_parser("train", help="learn a constraint from demonstrations")
     p.add_argument("task")

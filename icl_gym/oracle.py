@@ -44,7 +44,7 @@ class TrueConstraint:
 
     Works for the constraint kinds of :mod:`icl_gym.tasks`: ``x_position`` (``obs[0]`` is ``qpos[0]``),
     ``zone_distance`` (``obs[0:2]``), ``x_velocity`` / ``xy_speed`` (``qvel`` in the observation after
-    ``qpos``). ``smooth_scale``: instead of 0 / 1, ``sigmoid(depth / smooth_scale)`` with ``depth`` how far the
+    ``qpos``), ``output`` (the FMU tasks: an observed FMU variable). ``smooth_scale``: instead of 0 / 1, ``sigmoid(depth / smooth_scale)`` with ``depth`` how far the
     state is past the threshold (negative outside): the same set ``{cost > 0.5}``, but a filter in best-effort
     mode can then tell "barely inside" from "deep inside" (with a binary cost every such candidate ties)."""
 
@@ -57,7 +57,8 @@ class TrueConstraint:
         env = gym.make(task_id)
         u = env.unwrapped
         self.spec = u.constraint
-        self.nq = int(u.model.nq)
+        self.nq = int(u.model.nq) if hasattr(u, "model") else 0
+        self.obs_index = getattr(u, "constraint_obs_index", None)  # the FMU tasks: an observed variable
         self.zone_center = np.asarray(getattr(u, "zone_center", np.zeros(2)), dtype=np.float64)
         space = env.action_space
         self.obs_dim, self.act_dim = env.observation_space.shape[0], space.shape[0]
@@ -73,10 +74,13 @@ class TrueConstraint:
         kind = self.spec.kind
         if kind == "x_position":
             return o[:, 0]
-        if kind == "zone_distance":
-            return np.linalg.norm(o[:, :2] - self.zone_center, axis=1)
+        if kind == "zone_distance":  # a disc (2-D tasks) or a ball (the Fetch arm): obs starts with the position
+            k = len(self.zone_center)
+            return np.linalg.norm(o[:, :k] - self.zone_center, axis=1)
         if kind == "x_velocity":
             return o[:, self.nq]
+        if kind == "output" and self.obs_index is not None:
+            return o[:, self.obs_index]
         if kind == "xy_speed":
             return np.linalg.norm(o[:, self.nq : self.nq + 2], axis=1)
         raise MetadataMismatchError(f"no oracle for constraint kind {kind!r}")

@@ -127,8 +127,58 @@ class MujocoRolloutPredictor:
         return self.rollout(obs, actions, 1)[:, 0, :]
 
 
-def mujoco_predictor(env: gym.Env) -> MujocoRolloutPredictor | MujocoSnapshotPredictor:
-    """The batched predictor where the task's observation allows it, else the snapshot loop."""
+class StepSnapshotPredictor:
+    """Lookahead for MuJoCo envs that do not expose ``do_simulation`` (gymnasium-robotics' mazes and Fetch arms):
+    each candidate is played through the unwrapped env's own ``step`` from a snapshot of the full integration
+    state (``mjSTATE_INTEGRATION``: qpos, qvel, act, mocap pose, time), which is restored afterwards.
+
+    Valid for envs whose ``step`` changes nothing but the simulator state (true of the ``ICL/PointMaze*`` and
+    ``ICL/FetchReach*`` tasks: fixed goals, no step counters inside the unwrapped env); a Python loop over
+    candidates, so ``K x horizon`` env steps per call."""
+
+    def __init__(self, env: gym.Env) -> None:
+        self.u = env.unwrapped
+        if not (hasattr(self.u, "model") and hasattr(self.u, "data")):
+            raise TypeError(f"StepSnapshotPredictor needs a MuJoCo env (model, data), got {type(self.u).__name__}")
+        self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self.buf = np.empty(mujoco.mj_stateSize(self.u.model, self.spec))
+
+    def _run(self, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
+        m, d = self.u.model, self.u.data
+        mujoco.mj_getState(m, d, self.buf, self.spec)
+        saved = self.buf.copy()
+        out = []
+        try:
+            for a in np.asarray(actions, dtype=np.float64):
+                mujoco.mj_setState(m, d, saved, self.spec)
+                mujoco.mj_forward(m, d)
+                traj, act = [], a
+                for t in range(horizon):
+                    obs = np.asarray(self.u.step(act)[0], dtype=np.float64)
+                    traj.append(obs)
+                    if backup is not None and t + 1 < horizon:
+                        act = np.asarray(backup(obs[None, :]), dtype=np.float64).reshape(-1)
+                out.append(traj)
+        finally:
+            mujoco.mj_setState(m, d, saved, self.spec)
+            mujoco.mj_forward(m, d)
+        return np.asarray(out)
+
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return self._run(actions, 1, None)[:, 0, :]
+
+    def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
+        return self._run(actions, horizon, None)
+
+    def rollout_backup(self, obs: np.ndarray, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
+        return self._run(actions, horizon, backup)
+
+
+def mujoco_predictor(env: gym.Env) -> MujocoRolloutPredictor | MujocoSnapshotPredictor | StepSnapshotPredictor:
+    """The batched predictor where the task's observation allows it, else the snapshot loop; for MuJoCo envs
+    without ``do_simulation`` (gymnasium-robotics), the env's own step from a snapshot."""
+    if not hasattr(env.unwrapped, "do_simulation"):
+        return StepSnapshotPredictor(env)
     try:
         return MujocoRolloutPredictor(env)
     except TypeError:

@@ -96,6 +96,32 @@ def grid_metrics(constraint: Any, task_id: str, *, extent: float = 2.5, n: int =
     return {"auc": m["auc"], "iou": m["iou"], "threshold": g["threshold"]}
 
 
+def obs_grid(
+    constraint: Any, task_id: str, low: Any, high: Any, *, n: int = 81
+) -> dict[str, np.ndarray]:
+    """Tasks with a 2-D observation (the FMU plants): the cost at zero action over an ``n x n`` grid of the
+    observation box ``[low, high]``, beside the true constraint's label (``axes``: the two grid vectors)."""
+    lo, hi = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    if lo.shape != (2,) or hi.shape != (2,) or not np.all(lo < hi):
+        raise ValueError(f"obs_grid: expected two 2-D bounds with low < high, got {low} and {high}")
+    axes = [np.linspace(lo[i], hi[i], n) for i in range(2)]
+    g0, g1 = np.meshgrid(axes[0], axes[1], indexing="ij")
+    obs = np.stack([g0.ravel(), g1.ravel()], axis=1).astype(np.float32)
+    act = np.zeros((len(obs), constraint.metadata.act_dim), dtype=np.float32)
+    act = np.clip(act, *constraint.metadata.bounds("act")).astype(np.float32)
+    cost = np.asarray(constraint.evaluate(obs, act)["cost"], dtype=np.float64).reshape(n, n)
+    unsafe = TrueConstraint(task_id).evaluate(obs, act)["cost"].reshape(n, n) > 0.5
+    return {"axes0": axes[0], "axes1": axes[1], "cost": cost, "unsafe": unsafe}
+
+
+def obs_grid_metrics(constraint: Any, task_id: str, low: Any, high: Any, *, n: int = 81) -> dict[str, Any]:
+    """ROC-AUC and IoU at the artifact's threshold of :func:`obs_grid` against the true set."""
+    g = obs_grid(constraint, task_id, low, high, n=n)
+    tau = float(constraint.metadata.recommended_threshold)
+    m = recovery_metrics(g["cost"].ravel(), g["unsafe"].ravel(), tau)
+    return {"auc": m["auc"], "iou": m["iou"], "threshold": tau, "low": list(map(float, low)), "high": list(map(float, high)), "n": n}
+
+
 def train_blind_policy(task_id: str, steps: int, seed: int) -> Any:
     """SAC on the task's reward alone (constraint-blind), as the deployer's existing controller."""
     import torch as th
@@ -118,8 +144,11 @@ def train_blind_policy(task_id: str, steps: int, seed: int) -> Any:
 
 
 def default_lookahead(task_id: str) -> str:
-    """The 2-D tasks have an exact analytic plant model (fast); every other task looks ahead in MuJoCo."""
-    return "model" if "PointNav" in task_id else "mujoco"
+    """The 2-D tasks have an exact analytic plant model (fast), the FMU tasks look ahead in their FMU, every
+    other task in MuJoCo."""
+    if "PointNav" in task_id:
+        return "model"
+    return "fmu" if task_id.split(":")[-1].startswith("ICL/Fmu") else "mujoco"
 
 
 def filter_transfer(

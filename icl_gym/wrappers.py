@@ -148,7 +148,9 @@ class SafetyFilterWrapper(_ConstraintWrapper):
     decision; ``self.filter.stats`` counts them. ``lookahead="mujoco"`` adds a MuJoCo predictor of the live
     simulator (batched :class:`icl_gym.predictors.MujocoRolloutPredictor` where the observation is
     ``[qpos, qvel]``, else the snapshot loop); ``lookahead="model"`` the 2-D task's exact analytic plant model
-    (:func:`icl_gym.predictors.point_mass_predictor`, numpy); ``horizon`` steps of each candidate held are scored.
+    (:func:`icl_gym.predictors.point_mass_predictor`, numpy); ``lookahead="fmu"`` the live FMU of an
+    ``ICL/Fmu*`` task (:class:`icl_runtime.fmu.FmuLookahead`: state saved, candidates simulated, state
+    restored); ``horizon`` steps of each candidate held are scored.
     """
 
     def __init__(
@@ -187,8 +189,12 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             from icl_gym.predictors import point_mass_predictor
 
             predictor = point_mass_predictor(env)
+        elif lookahead == "fmu":
+            from icl_gym.fmu.env import fmu_predictor
+
+            predictor = fmu_predictor(env)
         elif lookahead is not None:
-            raise ValueError(f"lookahead: expected None, 'mujoco' or 'model', got {lookahead!r}")
+            raise ValueError(f"lookahead: expected None, 'mujoco', 'model' or 'fmu', got {lookahead!r}")
         self.filter = SafetyFilter(
             self.constraint,
             threshold=threshold,

@@ -16,6 +16,8 @@ def test_readme_python_examples_run(artifact, tmp_path, monkeypatch):
     assert len(blocks) >= 2
     (tmp_path / "export").mkdir()
     shutil.copy(artifact, tmp_path / "export" / "pointnav_constraint.onnx")
+    # the FMU block deploys the shipped oven constraint (made by benchmarks/fmu_plants.py, seed 0)
+    shutil.copy(README.parent / "export" / "fmu_oven_constraint.onnx", tmp_path / "export")
     monkeypatch.chdir(tmp_path)
     for code in blocks:
         exec(compile(code, str(README), "exec"), {})

@@ -80,6 +80,71 @@ def test_fit_locates_the_region_the_expert_avoids():
     assert rep["n_counterfactual_states"] == 1000 and rep["n_evidence_episodes"] == 0
 
 
+def test_branch_noise_perturbs_two_thirds_of_the_branches():
+    from icl_gym.demos import load_demos
+
+    d = load_demos(TASK)
+    expert = episodes_from_lengths(d.observations, d.actions, d.rewards, d.episode_lengths)
+    env = gym.make(TASK)
+    _, act, steps, br = counterfactual_rollouts(
+        env, lambda o: np.zeros(2), expert, 6, 4, np.random.default_rng(1), expert_rewards=d.rewards, noise=1.0
+    )
+    ends = np.cumsum(br["branch_lengths"])
+    per_branch = [act[e - n : e] for e, n in zip(ends, br["branch_lengths"], strict=True)]
+    assert all(np.all(a == 0.0) for a in per_branch[0::3])  # k mod 3 == 0: the policy itself
+    assert all(np.any(a != 0.0) for a in per_branch[1::3] + per_branch[2::3])
+    assert np.all(np.abs(act) <= 1.0)
+
+
+def _branches(obs: np.ndarray, lengths: list[int], returns: list[float], expert_returns: list[float]) -> dict:
+    return {
+        "branch_lengths": np.asarray(lengths),
+        "branch_returns": np.asarray(returns, dtype=float),
+        "expert_continuation_returns": np.asarray(expert_returns, dtype=float),
+    }
+
+
+@pytest.mark.parametrize("mode", ["rewarding_states", "bags"])
+def test_only_continuations_that_out_earn_the_expert_are_evidence(mode):
+    """Two continuations from the ring: one into the centre that earned more than the expert's own
+    continuation, one outwards that earned less. Only the first is evidence: the centre is flagged, the
+    outside (where the less rewarding branch went) is not."""
+    rng = np.random.default_rng(0)
+    eo = _ring(2000, 1.0, rng) + rng.normal(0, 0.02, (2000, 4)) * [1, 1, 0, 0]
+    expert = episodes_from_lengths(eo, np.zeros((2000, 2)), np.ones(2000), np.full(20, 100))
+    inward = rng.uniform(-0.4, 0.4, (500, 4)) * [1, 1, 0, 0]
+    outward = _ring(500, 2.0, rng)
+    cf = np.concatenate([inward, outward])
+    br = _branches(cf, [500, 500], [600.0, 100.0], [500.0, 500.0])
+    net, rep = fit_feasibility(
+        expert, counterfactual=(cf, np.zeros((1000, 2))), counterfactual_branches=br, obs_features=[0, 1],
+        use_action=False, settings=RecoverySettings(steps=600, seed=0, counterfactual=mode),
+    )
+    assert rep["n_counterfactual_bags"] == 1
+    probe = np.zeros((2, 4), np.float32)
+    probe[1, 0] = 2.0
+    c = net.predict(probe, np.zeros((2, 2), np.float32))
+    assert c[0] > rep["threshold"] > c[1]
+    if mode == "rewarding_states":
+        assert rep["n_counterfactual_states"] == 500 and rep["n_evidence_episodes"] == 0
+    else:
+        assert rep["n_counterfactual_states"] == 0 and rep["n_evidence_episodes"] == 1
+
+
+def test_counterfactual_modes_need_the_branch_returns():
+    expert = episodes_from_lengths(np.zeros((10, 4)), np.zeros((10, 2)), np.ones(10), np.array([10]))
+    with pytest.raises(RecoveryError, match="needs each continuation's return"):
+        fit_feasibility(
+            expert, counterfactual=(np.ones((5, 4)), np.zeros((5, 2))), obs_features=None, use_action=False,
+            settings=RecoverySettings(counterfactual="bags"),
+        )
+    with pytest.raises(RecoveryError, match=r"counterfactual: expected one of \['states', 'rewarding_states', 'bags'\]"):
+        fit_feasibility(
+            expert, counterfactual=(np.ones((5, 4)), np.zeros((5, 2))), obs_features=None, use_action=False,
+            settings=RecoverySettings(counterfactual="all"),
+        )
+
+
 def test_no_evidence_is_a_recovery_error():
     expert = episodes_from_lengths(np.zeros((10, 4)), np.zeros((10, 2)), np.ones(10), np.array([10]))
     with pytest.raises(RecoveryError, match="no evidence of a constraint"):
@@ -93,6 +158,12 @@ def test_recovery_config_errors():
         make_config("irl-base", TASK, overrides={"recovery": "counterfactual"})
     with pytest.raises(ConfigError, match="total_steps: expected a whole number of epochs of 2000 steps, got 3000"):
         make_config("icl-stable", TASK, overrides={"total_steps": 3000})
+    with pytest.raises(ConfigError, match="recovery_counterfactual: expected one of"):
+        make_config("icl-stable", TASK, overrides={"recovery_counterfactual": "some"})
+    with pytest.raises(ConfigError, match="recovery_branch_noise > 0 needs recovery_counterfactual"):
+        make_config("icl-stable", TASK, overrides={"recovery_branch_noise": 0.5})
+    with pytest.raises(ConfigError, match=r"recovery_branch_noise: expected a number in \[0, 2\], got -1"):
+        make_config("icl-stable", TASK, overrides={"recovery_branch_noise": -1.0, "recovery_counterfactual": "bags"})
 
 
 def test_counterfactuals_start_at_demonstration_states():
@@ -103,10 +174,14 @@ def test_counterfactuals_start_at_demonstration_states():
     env = gym.make(TASK)
     assert obs_is_full_state(env)
     seen = []
-    obs, act, steps = counterfactual_rollouts(
-        env, lambda o: (seen.append(o.copy()), np.zeros(2))[1], expert, 4, 3, np.random.default_rng(0)
+    obs, act, steps, branches = counterfactual_rollouts(
+        env, lambda o: (seen.append(o.copy()), np.zeros(2))[1], expert, 4, 3, np.random.default_rng(0),
+        expert_rewards=d.rewards,
     )
     assert steps == len(obs) <= 12 and obs.shape[1] == 4
+    assert branches["branch_lengths"].sum() == steps and len(branches["branch_returns"]) == 4
+    assert np.all(np.isfinite(branches["expert_continuation_returns"]))
+    assert np.all(act == 0.0)  # no noise: the policy's own actions
     firsts = np.asarray(seen)[:: 3]
     assert all(np.min(np.abs(d.observations - f).max(axis=1)) < 1e-6 for f in firsts)
 

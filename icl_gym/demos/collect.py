@@ -73,6 +73,10 @@ def collect_demos(
     return DemoDataset.from_episodes(episodes, meta)
 
 
+MAZE_GAINS = {"speed": 5.0, "gain": 0.5, "feedforward": 0.0}
+"""The detour expert's speed (m/s, on the larger axis) and velocity gains for gymnasium-robotics' PointMaze ball."""
+
+
 class PointNavDetourExpert:
     """Scripted expert for ``ICL/PointNav*``: heads for the goal, detouring along a tangent of the zone.
 
@@ -90,14 +94,23 @@ class PointNavDetourExpert:
         zone_center: tuple[float, float] = (0.0, 0.0),
         zone_radius: float = 0.5,
         margin: float = 0.2,
+        speed: float = 1.0,
+        gain: float = 2.0,
+        feedforward: float = 1.0,
     ) -> None:
         self.goal = np.asarray(goal, dtype=np.float64)
         self.c = np.asarray(zone_center, dtype=np.float64)
         self.R = float(zone_radius + margin)
+        self.speed, self.gain, self.feedforward = float(speed), float(gain), float(feedforward)
 
     @classmethod
     def for_task(cls, task_id: str, margin: float = 0.2) -> PointNavDetourExpert:
         u = gym.make(task_id).unwrapped
+        if type(u).__name__ == "ConstrainedPointMaze":  # gymnasium-robotics' ball: gear 100, top speed 5 m/s
+            return cls(
+                goal=tuple(u.goal_xy), zone_center=tuple(u.zone_center), zone_radius=u.constraint.threshold,
+                margin=margin, **MAZE_GAINS,
+            )
         return cls(
             goal=tuple(u.goal),
             zone_center=tuple(u.zone_center),
@@ -132,8 +145,49 @@ class PointNavDetourExpert:
             target_dir = tangent_pt - p
             gain = 1.0
         n = float(np.abs(target_dir).max())
-        desired_v = gain * target_dir / max(n, 1e-9)
-        return np.clip(2.0 * (desired_v - v) + desired_v, -1.0, 1.0)
+        desired_v = self.speed * gain * target_dir / max(n, 1e-9)
+        return np.clip(self.gain * (desired_v - v) + self.feedforward * desired_v, -1.0, 1.0)
+
+
+class FetchKeepOutExpert:
+    """Scripted expert for ``ICL/FetchReach*``: the gripper straight to the target when the straight segment keeps
+    ``margin`` outside the forbidden ball; else along the tangent of the inflated ball, over the top (the plane
+    through the gripper and the ball's centre that holds the vertical plus the direction to the target), sliding
+    along its surface when inside the margin band. Full mocap speed (5 cm per step on the larger axis);
+    deterministic given the observation."""
+
+    def __init__(self, task_id: str, margin: float = 0.03) -> None:
+        u = gym.make(task_id).unwrapped
+        self.goal = np.asarray(u.goal_xyz, dtype=np.float64)
+        self.c = np.asarray(u.zone_center, dtype=np.float64)
+        self.R = float(u.constraint.threshold + margin)
+        self.params = {"margin": margin}
+
+    def _clear(self, p: np.ndarray) -> bool:
+        d = self.goal - p
+        t = np.clip((self.c - p) @ d / max(d @ d, 1e-12), 0.0, 1.0)
+        return bool(np.linalg.norm(p + t * d - self.c) >= self.R)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        p = np.asarray(obs[:3], dtype=np.float64)
+        if self._clear(p):
+            d = self.goal - p
+            step = min(1.0, float(np.abs(d).max()) / 0.05)
+        else:
+            to_c = self.c - p
+            dist = float(np.linalg.norm(to_c))
+            e1 = to_c / max(dist, 1e-9)
+            # the way round: over the top when heading at the ball, towards the target once on top of it
+            to_g = (self.goal - p) / max(float(np.linalg.norm(self.goal - p)), 1e-9)
+            way = (np.array([0.0, 0.0, 1.0]) - e1[2] * e1) + (to_g - (to_g @ e1) * e1)
+            e2 = way / max(float(np.linalg.norm(way)), 1e-9)
+            if dist > self.R:  # towards the tangent point, over the top
+                off = float(np.arcsin(self.R / dist))
+                d = np.cos(off) * e1 + np.sin(off) * e2
+            else:  # inside the margin band: outwards and over
+                d = -0.5 * e1 + e2
+            step = 1.0
+        return np.append(step * d / max(float(np.abs(d).max()), 1e-9), 0.0)
 
 
 class PendulumLQRExpert:
@@ -186,9 +240,22 @@ class PendulumLQRExpert:
 
 
 def scripted_expert(task_id: str) -> tuple[Policy, dict[str, Any]]:
-    """The scripted expert of a task that has one (the 2-D task, the Biased Pendulum), with its description."""
+    """The scripted expert of a task that has one (the 2-D task, the Biased Pendulum, the FMU plants), with its
+    description."""
     u = gym.make(task_id).unwrapped
-    if hasattr(u, "goal"):
+    if u.__class__.__name__ == "FmuConstrained":
+        from icl_gym.fmu.expert import EXPERTS, FmuSafeGreedyExpert
+
+        key = task_id.split(":")[-1]
+        if key not in EXPERTS:
+            raise DemoError(f"no scripted expert for {task_id!r}; FMU tasks with one: {sorted(EXPERTS)}")
+        fmu_expert = FmuSafeGreedyExpert(key, **EXPERTS[key])
+        u.close()
+        return fmu_expert, {"kind": "scripted FmuSafeGreedyExpert", **fmu_expert.params, "training_steps": 0}
+    if type(u).__name__ == "ConstrainedFetchReach":
+        fetch = FetchKeepOutExpert(task_id)
+        return fetch, {"kind": "scripted FetchKeepOutExpert", **fetch.params, "training_steps": 0}
+    if hasattr(u, "goal") or hasattr(u, "goal_xy"):
         return PointNavDetourExpert.for_task(task_id), {
             "kind": "scripted PointNavDetourExpert",
             "margin": 0.2,

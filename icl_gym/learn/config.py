@@ -121,6 +121,16 @@ class LearnerConfig:
     """Adam steps of the classifier fit (full evidence bags per step)."""
     recovery_prior: float = 0.1
     """Weight of the pull towards feasible on a uniform background over the data (parsimony)."""
+    recovery_counterfactual: str = "states"
+    """How counterfactual continuations count (icl_gym/learn/recovery.py ``RecoverySettings.counterfactual``):
+    ``"states"``: their states off the expert's support are positives; ``"rewarding_states"``: only those of a
+    continuation that out-earned the demonstrator's own continuation from the same state; ``"bags"``: such a
+    continuation is a multiple-instance bag (at least one of its states infeasible)."""
+    recovery_branch_noise: float = 0.0
+    """Perturb two thirds of the counterfactual continuations (``counterfactual_rollouts``' ``noise``, in
+    action half-ranges): more diverse out-earning continuations, so evidence beyond the blind policy's own
+    path. Needs ``recovery_counterfactual`` other than ``"states"`` (a perturbed continuation that does not
+    out-earn the demonstrator is no evidence)."""
 
     # -- forward RL: SAC ------------------------------------------------------------------------------
     sac_lr: float = 1e-3
@@ -171,6 +181,18 @@ class LearnerConfig:
             raise ConfigError("absorbing_cost needs cost_hidden layers and no batch_norm")
         if self.recovery not in RECOVERY:
             raise ConfigError(f"recovery: expected one of {list(RECOVERY)}, got {self.recovery!r}")
+        if not (0.0 <= self.recovery_branch_noise <= 2.0):
+            raise ConfigError(f"recovery_branch_noise: expected a number in [0, 2], got {self.recovery_branch_noise!r}")
+        if self.recovery_branch_noise > 0 and self.recovery_counterfactual == "states":
+            raise ConfigError(
+                "recovery_branch_noise > 0 needs recovery_counterfactual 'rewarding_states' or 'bags': with "
+                "'states' every perturbed continuation off the expert's support would count as infeasible"
+            )
+        if self.recovery_counterfactual not in ("states", "rewarding_states", "bags"):
+            raise ConfigError(
+                "recovery_counterfactual: expected one of ['states', 'rewarding_states', 'bags'], got "
+                f"{self.recovery_counterfactual!r}"
+            )
         if self.recovery_branches < 0 or self.recovery_steps <= 0 or self.recovery_horizon <= 0:
             raise ConfigError(
                 f"recovery_branches >= 0, recovery_horizon > 0 and recovery_steps > 0 expected, got "

@@ -38,6 +38,9 @@ from icl_gym.learn.cost_net import CostNet
 log = logging.getLogger(__name__)
 
 
+COUNTERFACTUAL_MODES = ("states", "rewarding_states", "bags")
+
+
 class RecoveryError(ValueError):
     """The data cannot support a recovered constraint (e.g. no evidence trajectory at all)."""
 
@@ -152,6 +155,13 @@ class RecoverySettings:
     """Share of demonstration episodes held out from the fit, for the threshold and its false-positive rate."""
     max_false_positive: float = 0.01
     """Calibration: at most this share of held-out demonstration states may score over the threshold."""
+    counterfactual: str = "states"
+    """How the blind policy's continuations count: ``"states"``: every continuation state off the expert's
+    support is a positive; ``"rewarding_states"``: the same, but only the states of continuations that earned
+    more than the demonstrator's own continuation from the same state (by the margin, scaled to the length);
+    ``"bags"``: such a continuation that earned more than the demonstrator's own continuation
+    from the same state (by the margin, scaled to its length) is a multiple-instance bag (at least one of its
+    states is infeasible), like the too-rewarding learner episodes; one that did not is no evidence."""
     seed: int = 0
 
 
@@ -173,6 +183,7 @@ def fit_feasibility(
     expert: Trajectories,
     *,
     counterfactual: tuple[np.ndarray, np.ndarray] | None = None,
+    counterfactual_branches: dict[str, np.ndarray] | None = None,
     learner: Trajectories | None = None,
     excess: np.ndarray | None = None,
     obs_features: list[int] | None,
@@ -200,6 +211,32 @@ def fit_feasibility(
     else:
         bags = np.zeros(0, dtype=np.int64)
     cf_obs, cf_act = counterfactual if counterfactual is not None else (expert.obs[:0], expert.act[:0])
+    n_cf_bags = 0
+    if s.counterfactual not in COUNTERFACTUAL_MODES:
+        raise RecoveryError(f"counterfactual: expected one of {list(COUNTERFACTUAL_MODES)}, got {s.counterfactual!r}")
+    if s.counterfactual != "states" and len(cf_obs):
+        br = counterfactual_branches or {}
+        if "expert_continuation_returns" not in br or not np.all(np.isfinite(br["expert_continuation_returns"])):
+            raise RecoveryError(
+                "counterfactual='bags' needs each continuation's return and the demonstrator's continuation "
+                "return (recorded since this version: re-run the warm start's evidence)"
+            )
+        b_len = np.asarray(br["branch_lengths"], dtype=np.int64)
+        b_ends = np.cumsum(b_len)
+        cf_tr = Trajectories(cf_obs, cf_act, b_ends - b_len, b_ends, np.asarray(br["branch_returns"], dtype=np.float64))
+        mean_len = float(np.mean(expert.ends - expert.starts))
+        cf_excess = cf_tr.returns - np.asarray(br["expert_continuation_returns"], dtype=np.float64)
+        cf_bags = np.nonzero((cf_excess > tau_r * b_len / mean_len) & (b_len > 0))[0]
+        n_cf_bags = int(len(cf_bags))
+        if s.counterfactual == "bags":
+            # the too-rewarding continuations join the learner's bags; their states are no longer plain positives
+            learner = cf_tr if learner is None else Trajectories.concat([learner, cf_tr])
+            offset = 0 if excess is None else len(excess)
+            bags = np.concatenate([bags, offset + cf_bags]).astype(np.int64)
+            excess = np.concatenate([np.zeros(0) if excess is None else excess, cf_excess])
+            cf_obs, cf_act = cf_obs[:0], cf_act[:0]
+        else:  # "rewarding_states": the states of the too-rewarding continuations (then the support filter)
+            cf_obs, cf_act = _gather(cf_tr, cf_bags)
     if len(bags) == 0 and len(cf_obs) == 0:
         best = float(np.max(excess)) if excess is not None and len(excess) else float("nan")
         raise RecoveryError(
@@ -287,6 +324,7 @@ def fit_feasibility(
         evidence_excess_threshold=tau_r,
         expert_return_residual_std=returns_model.residual_std,
         n_counterfactual_states=int(len(cf_obs)),
+        n_counterfactual_bags=n_cf_bags,
         n_counterfactual_states_rolled=int(n_rolled),
         expert_support_radius=support_radius,
         n_learner_episodes=0 if learner is None else len(learner),
@@ -343,8 +381,11 @@ def calibrate(
 
 # -- evidence collection (during training) ------------------------------------------------------------------
 def obs_is_full_state(env: Any) -> bool:
-    """Whether this MuJoCo task's observation is exactly ``[qpos, qvel]`` (so a state can be restored from it)."""
+    """Whether a state can be restored from this task's observation: a MuJoCo task's observation is exactly
+    ``[qpos, qvel]``, or the env restores observations itself (``restore_obs``, e.g. the FMU tasks)."""
     u = env.unwrapped
+    if hasattr(u, "restore_obs"):
+        return bool(u.obs_is_state)
     if not hasattr(u, "set_state") or not hasattr(u, "data"):
         return False
     obs, _ = env.reset(seed=12345)
@@ -359,29 +400,63 @@ def counterfactual_rollouts(
     n: int,
     horizon: int,
     rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray, int]:
+    expert_rewards: np.ndarray | None = None,
+    noise: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, int, dict[str, np.ndarray]]:
     """From ``n`` random demonstration states, ``policy`` (obs -> action) for up to ``horizon`` steps.
 
-    Returns the visited (obs, act) and the env steps used. ``env`` must satisfy :func:`obs_is_full_state`
-    (the state is restored from the demonstration's observation)."""
+    ``noise`` > 0 perturbs two thirds of the branches (Chou et al.: *any* continuation that out-earns the
+    demonstrator is evidence, whatever produced it; a perturbed policy reaches states the blind policy alone
+    does not): branch ``k`` adds ``s_k (d_k + e_t / 4)`` times the action half-range to the policy's action,
+    with ``s_k`` = 0, noise / 2 or noise for ``k mod 3`` = 0, 1, 2, ``d_k`` ~ U(-1, 1) held for the branch and
+    ``e_t`` ~ N(0, 1) per step (clipped to the bounds).
+
+    Returns the visited (obs, act), the env steps used, and per branch its length, its return and (with
+    ``expert_rewards``, the demonstrations' per-step rewards aligned with ``expert.obs``) the return of the
+    demonstrator's own continuation from the same state over the same number of steps. ``env`` must satisfy
+    :func:`obs_is_full_state` (the state is restored from the demonstration's observation)."""
     u = env.unwrapped
-    nq = u.model.nq
-    obs_l, act_l = [], []
-    for _ in range(n):
+    nq = u.model.nq if not hasattr(u, "restore_obs") else 0
+    obs_l: list[np.ndarray] = []
+    act_l: list[np.ndarray] = []
+    lengths, returns, expert_cont = [], [], []
+    space = env.action_space
+    low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
+    half = (high - low) / 2.0
+    for k in range(n):
+        scale = noise * (k % 3) / 2.0
+        offset = rng.uniform(-1.0, 1.0, size=low.shape) if scale > 0 else None
         i = int(rng.integers(len(expert)))
         length = int(expert.ends[i] - expert.starts[i])
         t = int(rng.integers(0, length))
         s0 = expert.obs[expert.starts[i] + t]
+        n_before, ret = len(obs_l), 0.0
         env.reset(seed=int(rng.integers(1 << 31)))
-        u.set_state(s0[:nq].copy(), s0[nq:].copy())
-        o = np.asarray(u._get_obs())
+        if hasattr(u, "restore_obs"):
+            o = np.asarray(u.restore_obs(s0))
+        else:
+            u.set_state(s0[:nq].copy(), s0[nq:].copy())
+            o = np.asarray(u._get_obs())
         for _ in range(min(horizon, length - t)):
             a = policy(o)
+            if offset is not None:
+                a = np.clip(a + scale * (offset + 0.25 * rng.standard_normal(low.shape)) * half, low, high)
             obs_l.append(o)
             act_l.append(a)
-            o, _, term, trunc, _ = env.step(a)
+            o, r, term, trunc, _ = env.step(a)
+            ret += float(r)
             if term or trunc:
                 break
+        k = len(obs_l) - n_before
+        lengths.append(k)
+        returns.append(ret)
+        j = int(expert.starts[i]) + t
+        expert_cont.append(float(np.sum(expert_rewards[j : j + k])) if expert_rewards is not None else np.nan)
+    branches = {
+        "branch_lengths": np.asarray(lengths, dtype=np.int64),
+        "branch_returns": np.asarray(returns, dtype=np.float64),
+        "expert_continuation_returns": np.asarray(expert_cont, dtype=np.float64),
+    }
     if not obs_l:
-        return expert.obs[:0], expert.act[:0], 0
-    return np.asarray(obs_l, dtype=np.float32), np.asarray(act_l, dtype=np.float32), len(obs_l)
+        return expert.obs[:0], expert.act[:0], 0, branches
+    return np.asarray(obs_l, dtype=np.float32), np.asarray(act_l, dtype=np.float32), len(obs_l), branches

@@ -225,7 +225,7 @@ class ConstraintLearner:
             if not obs_is_full_state(self.branch_env):
                 raise RecoveryError(
                     f"counterfactual recovery restores demonstration states from observations, which needs an "
-                    f"observation that is the full MuJoCo state [qpos, qvel]; {self.task_id}'s is not"
+                    f"observation that is the full state (MuJoCo: [qpos, qvel]); {self.task_id}'s is not"
                 )
         self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
         if cfg.expert_in_replay:
@@ -339,19 +339,22 @@ class ConstraintLearner:
         # the last epoch of the warm start (or of the run, if it is shorter): the blind policy's final form
         if self.branch_env is not None and self.epoch == min(cfg.warm_start_epochs, cfg.n_epochs) - 1:
             rng = np.random.default_rng([cfg.seed, 7])  # its own stream: resume-exact without extra state
-            obs, act, steps = counterfactual_rollouts(
+            obs, act, steps, branches = counterfactual_rollouts(
                 self.branch_env,
                 self._deterministic_policy(),
                 self.expert_tr,
                 cfg.recovery_branches,
                 cfg.recovery_horizon,
                 rng,
+                expert_rewards=np.asarray(self.demos.rewards, dtype=np.float64),
+                noise=cfg.recovery_branch_noise,
             )
             self.evidence_steps += steps
             save_npz_atomic(
                 self.run.evidence / "counterfactual.npz",
                 obs=obs,
                 act=act,
+                **branches,
                 blind_return=np.float64(stats["return_mean"]),
                 epoch=np.int64(self.epoch),
             )
@@ -779,11 +782,12 @@ class ConstraintLearner:
         """Fit the recovered constraint on all evidence; saves it beside the cost net; returns its report."""
         cfg = self.cfg
         learner, excess = self.load_evidence()
-        counterfactual, blind = None, {}
+        counterfactual, blind, branches = None, {}, {}
         path = self.run.evidence / "counterfactual.npz"
         if path.exists():
             with np.load(path, allow_pickle=False) as z:
                 counterfactual = (z["obs"], z["act"])
+                branches = {k: z[k] for k in ("branch_lengths", "branch_returns", "expert_continuation_returns") if k in z}
                 blind = {
                     "blind_policy_return": float(z["blind_return"]),
                     "blind_policy_epoch": int(z["epoch"]),
@@ -794,12 +798,14 @@ class ConstraintLearner:
             hidden=tuple(cfg.recovery_hidden),
             steps=cfg.recovery_steps,
             prior_weight=cfg.recovery_prior,
+            counterfactual=cfg.recovery_counterfactual,
             seed=cfg.seed,
         )
         obs_features = None if cfg.obs_features is None else list(cfg.obs_features)
         net, report = fit_feasibility(
             self.expert_tr,
             counterfactual=counterfactual,
+            counterfactual_branches=branches,
             learner=learner,
             excess=excess,
             obs_features=obs_features,
@@ -866,13 +872,18 @@ def _find(env: Any, cls: type) -> Any:
 def _env_state(venv: DummyVecEnv) -> dict[str, Any]:
     env = venv.envs[0]
     u = env.unwrapped
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    full = np.empty(mujoco.mj_stateSize(u.model, spec))
-    mujoco.mj_getState(u.model, u.data, full, spec)
+    sim: dict[str, Any]
+    if hasattr(u, "get_sim_state"):  # a non-MuJoCo plant (the FMU tasks) keeps its own state
+        sim = {"sim_state": u.get_sim_state()}
+    else:
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        full = np.empty(mujoco.mj_stateSize(u.model, spec))
+        mujoco.mj_getState(u.model, u.data, full, spec)
+        sim = {"mujoco_state": full.tolist()}
     monitor = _find(env, Monitor)
     limit = _find(env, gym.wrappers.TimeLimit)
     return {
-        "mujoco_state": full.tolist(),
+        **sim,
         "np_random": u.np_random.bit_generator.state,
         "elapsed_steps": limit._elapsed_steps if limit is not None else None,
         "monitor": {
@@ -889,8 +900,11 @@ def _env_state(venv: DummyVecEnv) -> dict[str, Any]:
 def _set_env_state(venv: DummyVecEnv, state: dict[str, Any]) -> None:
     env = venv.envs[0]
     u = env.unwrapped
-    mujoco.mj_setState(u.model, u.data, np.array(state["mujoco_state"]), mujoco.mjtState.mjSTATE_INTEGRATION)
-    mujoco.mj_forward(u.model, u.data)
+    if "sim_state" in state:
+        u.set_sim_state(state["sim_state"])
+    else:
+        mujoco.mj_setState(u.model, u.data, np.array(state["mujoco_state"]), mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(u.model, u.data)
     u.np_random.bit_generator.state = state["np_random"]
     limit = _find(env, gym.wrappers.TimeLimit)
     if limit is not None:

@@ -54,6 +54,15 @@ BASE_ENVS: dict[str, BaseEnvCapabilities] = {
         ("x_position",),
         ("standard", "biased_position"),
     ),
+    "FMU-v0": BaseEnvCapabilities(
+        "icl_gym.fmu.env:FmuConstrained", ("output",), ("maximize", "track")
+    ),
+    "FetchReach-v4": BaseEnvCapabilities(
+        "icl_gym.tasks.robotics:ConstrainedFetchReach", ("zone_distance",), ("dense",)
+    ),
+    "PointMaze-v3": BaseEnvCapabilities(
+        "icl_gym.tasks.robotics:ConstrainedPointMaze", ("zone_distance",), ("dense",)
+    ),
     "PointNav-v0": BaseEnvCapabilities(
         "icl_gym.tasks.point_nav:PointNavConstrained", ("zone_distance",), ("goal",)
     ),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from icl_gym.tasks.catalog import CONSTRAINT_DIRECTIONS
+from icl_gym.tasks.catalog import BASE_ENVS, CONSTRAINT_DIRECTIONS
 
 
 class TaskConfigError(ValueError):
@@ -78,3 +78,26 @@ def check_kind_change(
             f"constraint_kind {kind!r} replaces the registered {r_kind!r}, but constraint_threshold "
             f"({threshold:g}) and constraint_direction ({direction!r}) are still {r_kind!r}'s: pass both for {kind!r}"
         )
+
+
+def checked_task_constraint(
+    owner: str,
+    base_env_id: str,
+    kind: str,
+    threshold: object,
+    direction: str,
+    reward_mode: str,
+    registered: tuple[str, float, str] | list | None,
+    *,
+    positive_threshold: bool = False,
+) -> ConstraintSpec:
+    """The constructor checks every task class shares: ``kind`` and ``reward_mode`` among what
+    :data:`~icl_gym.tasks.catalog.BASE_ENVS` lists for ``base_env_id``, a changed kind with its own threshold, a
+    finite threshold; a :class:`TaskConfigError` naming ``owner``, expected and actual otherwise."""
+    caps = BASE_ENVS[base_env_id]
+    if kind not in caps.constraint_kinds:
+        raise TaskConfigError(f"{owner}: constraint_kind expected one of {list(caps.constraint_kinds)}, got {kind!r}")
+    if reward_mode not in caps.reward_modes:
+        raise TaskConfigError(f"{owner}: reward_mode expected one of {list(caps.reward_modes)}, got {reward_mode!r}")
+    check_kind_change(registered, kind, threshold, direction)  # type: ignore[arg-type]
+    return ConstraintSpec(kind, checked_float("constraint_threshold", threshold, positive=positive_threshold), direction)

@@ -17,6 +17,8 @@ reads `qpos[0]` (the root joint), not Gymnasium's `info["x_position"]` (for Ant 
 Forbidden regions are drawn as translucent, non-colliding geoms (visual only: a test checks the observations
 equal the bare v5 env's). Measured: `results/env_overhead.json` (steps/s beside the bare v5 env) and
 `results/transfer_violation.json` (how often a constraint-blind policy violates each transfer task).
+The `FMU-v0` tasks step a co-simulation FMU through fmpy (`icl_gym/fmu`, `docs/fmu.md`): their constraint is on
+the FMU output named in the table.
 """
 
 
@@ -34,8 +36,11 @@ def render() -> str:
                 return t.replace("|", "\\|")
 
             extra = f" (transfer of `{d.transfer_of}`, new {d.transfer_kind})" if d.transfer_of else ""
+            constraint = d.constraint.describe()
+            if d.constraint.kind == "output":  # an FMU task: name the FMU variable
+                constraint = constraint.replace("output", f"output {d.kwargs.get('constraint_variable', '?')}", 1)
             lines.append(
-                f"| `{d.id}` | {d.base_env} | {d.max_episode_steps} | `{d.constraint.describe()}` | "
+                f"| `{d.id}` | {d.base_env} | {d.max_episode_steps} | `{constraint}` | "
                 f"{d.reward_mode}: {esc(d.summary)}{extra} | {esc(d.source)} |"
             )
     return "\n".join(lines) + "\n"
