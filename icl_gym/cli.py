@@ -162,8 +162,17 @@ def _cmd_demos(args: argparse.Namespace) -> int:
         from icl_gym.demos.dataset import check_fits_task
         from icl_gym.demos.importers import import_benchmark_zip, import_malik_pickle
 
-        importer = import_benchmark_zip if args.format == "icrl-benchmark" else import_malik_pickle
-        ds = importer(args.path, args.task)
+        if args.format == "icrl-benchmark":
+            ds = import_benchmark_zip(args.path, args.task)
+        else:
+            cols = None
+            if args.obs_columns:
+                lo, sep, hi = args.obs_columns.partition(":")
+                if not sep or not lo.isdigit() or not hi.isdigit():
+                    raise CliError(f"--obs-columns: expected START:STOP (e.g. 0:29), got {args.obs_columns!r}")
+                cols = (int(lo), int(hi))
+            tol = None if args.replay_tolerance < 0 else args.replay_tolerance
+            ds = import_malik_pickle(args.path, args.task, obs_columns=cols, replay_tolerance=tol)
         check_fits_task(ds, args.task)
         print(ds.save(args.out))
         return 0
@@ -346,6 +355,13 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--task", required=True)
     q.add_argument("--format", choices=["icrl-benchmark", "malik"], required=True)
     q.add_argument("--out", required=True)
+    q.add_argument(
+        "--obs-columns", help="malik: keep observation columns START:STOP (Malik's 113-dim Ant: 0:29)"
+    )
+    q.add_argument(
+        "--replay-tolerance", type=float, default=1e-2,
+        help="malik: refuse an import whose median replay error is over this (negative: never refuse)",
+    )
     q = dsub.add_parser("info", help="metadata and recomputed statistics of a dataset (task id or path)")
     q.add_argument("source")
     p.set_defaults(func=_cmd_demos)

@@ -122,6 +122,33 @@ def obs_grid_metrics(constraint: Any, task_id: str, low: Any, high: Any, *, n: i
     return {"auc": m["auc"], "iou": m["iou"], "threshold": tau, "low": list(map(float, low)), "high": list(map(float, high)), "n": n}
 
 
+def straight_line_controller(env: gym.Env) -> Any:
+    """The constraint-blind controller of the gymnasium-robotics tasks: full speed along the straight line to the
+    goal (PointMaze: velocity tracking at 5 m/s with the direction kept when the forces saturate; Fetch: the
+    gripper 5 cm per step towards the target)."""
+    u = env.unwrapped
+    if hasattr(u, "goal_xyz"):
+        goal3 = np.asarray(u.goal_xyz, dtype=np.float64)
+        return lambda o: np.append(np.clip((goal3 - o[:3]) / 0.05, -1.0, 1.0), 0.0)
+    if not hasattr(u, "goal_xy"):
+        raise TypeError(f"straight_line_controller: expected an ICL/PointMaze* or ICL/FetchReach* task, got {type(u).__name__}")
+    goal2 = np.asarray(u.goal_xy, dtype=np.float64)
+
+    def maze(o: np.ndarray) -> np.ndarray:
+        d = goal2 - o[:2]
+        n = float(np.abs(d).max())
+        v = 5.0 * min(1.0, n) * d / max(n, 1e-9)
+        return np.clip(0.5 * (v - o[2:4]), -1.0, 1.0)
+
+    return maze
+
+
+def maze_brake(obs: np.ndarray) -> np.ndarray:
+    """The PointMaze ball's backup for the filter: brake (force against the velocity, saturated)."""
+    o = np.atleast_2d(obs)
+    return np.clip(-2.0 * o[:, 2:4], -1.0, 1.0)
+
+
 def train_blind_policy(task_id: str, steps: int, seed: int) -> Any:
     """SAC on the task's reward alone (constraint-blind), as the deployer's existing controller."""
     import torch as th

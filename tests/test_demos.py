@@ -188,24 +188,75 @@ def test_import_benchmark_zip_round_trip(tmp_path):
     load_demos(ds.save(tmp_path / "imported.npz"), task_id=TASK)
 
 
-def test_import_malik_pickle_round_trip(tmp_path):
-    eps = _episodes()
-    buf = io.BytesIO()
-    pickle.dump(
-        {
-            "observations": np.concatenate([e["observations"] for e in eps]),
-            "actions": np.concatenate([e["actions"] for e in eps]),
-            "rewards": np.concatenate([e["rewards"] for e in eps]),
-            "lengths": np.array([len(e["rewards"]) for e in eps]),
-        },
-        buf,
-    )
-    path = tmp_path / "rollouts.pkl"
-    path.write_bytes(buf.getvalue())
-    ds = import_malik_pickle(path, TASK)
-    # no final observation stored: each episode loses its last step
-    assert len(ds) == sum(len(e["rewards"]) - 1 for e in eps)
-    assert ds.statistics()["violation_rate"] == 0.0
+def _malik_layout(task: str, n_episodes: int, length: int, seed: int = 0) -> list[dict]:
+    """Episodes recorded the way Malik et al.'s published rollouts are: a vector env's auto-reset, so
+    observations[i] is what step i returned (the last one the next episode's reset), actions[i] was applied at
+    observations[i-1] (the first at the unstored reset observation), rewards holds the episode return."""
+    import gymnasium as gym
+
+    env = gym.make(task)
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    out = []
+    for _ in range(n_episodes):
+        o_l, a_l, ret = [], [], 0.0
+        for t in range(length):
+            a = np.clip(np.array([1.0, 0.2]) + 0.3 * rng.standard_normal(2), -1, 1)
+            obs, r, _, _, _ = env.step(a)
+            ret += r
+            if t == length - 1:  # auto-reset: the terminal observation is replaced by the next reset's
+                obs, _ = env.reset()
+            o_l.append(obs)
+            a_l.append(a)
+        out.append({"observations": np.array(o_l), "actions": np.array(a_l), "rewards": np.array([ret]),
+                    "lengths": np.array([length])})
+    return out
+
+
+def test_import_malik_published_layout_replays_small(tmp_path):
+    eps = _malik_layout(TASK, 3, 60)
+    folder = tmp_path / "rollouts"
+    folder.mkdir()
+    for i, e in enumerate(eps):
+        (folder / f"ep_{i:03d}.pkl").write_bytes(pickle.dumps(e))
+    with pytest.warns(UserWarning, match="shorter than ICL/PointNavConstrained-v0's 200"):
+        ds = import_malik_pickle(folder, TASK)
+    assert ds.n_episodes == 3 and len(ds) == 3 * (60 - 2)
+    assert ds.metadata["replay_error_max"] < 1e-9  # right pairing: the simulator reproduces every s'
+    assert ds.metadata["stored_returns"] == pytest.approx([float(e["rewards"][0]) for e in eps])
+    # the stored episodes' own transitions: (obs[i-1], act[i], obs[i]) for i = 1 .. L-2
+    assert np.array_equal(ds.observations[:58], eps[0]["observations"][:58])
+    assert np.array_equal(ds.actions[:58], eps[0]["actions"][1:59])
+    # rewards are the task's per step: they sum to the stored return minus its first and last steps
+    assert float(ds.rewards[:58].sum()) < eps[0]["rewards"][0] + 1.0
+    # one file for all episodes, split by lengths
+    one = {k: np.concatenate([e[k] for e in eps]) for k in ("observations", "actions", "rewards", "lengths")}
+    (tmp_path / "all.pkl").write_bytes(pickle.dumps(one))
+    with pytest.warns(UserWarning):
+        both = import_malik_pickle(tmp_path / "all.pkl", TASK)
+    assert np.array_equal(both.observations, ds.observations)
+
+
+def test_import_malik_refuses_a_wrong_pairing_and_names_the_layout(tmp_path):
+    e = _malik_layout(TASK, 1, 60)[0]
+    shifted = dict(e, actions=np.roll(e["actions"], 1, axis=0))  # each action paired with the wrong state
+    (tmp_path / "bad.pkl").write_bytes(pickle.dumps(shifted))
+    with pytest.raises(DemoError, match=r"differ from the simulated ones by a median .*wrongly paired"):
+        import_malik_pickle(tmp_path / "bad.pkl", TASK)
+    per_step = dict(e, rewards=np.ones(60))
+    (tmp_path / "per_step.pkl").write_bytes(pickle.dumps(per_step))
+    with pytest.raises(DemoError, match=r"one return per episode \(1\), got 60 values \(per-step rewards"):
+        import_malik_pickle(tmp_path / "per_step.pkl", TASK)
+    wide = dict(e, observations=np.concatenate([e["observations"], np.zeros((60, 109))], axis=1))
+    (tmp_path / "wide.pkl").write_bytes(pickle.dumps(wide))
+    with pytest.raises(DemoError, match=r"observations are 113-dim, .*obs_columns=\(0, 29\)"):
+        import_malik_pickle(tmp_path / "wide.pkl", TASK)
+    with pytest.warns(UserWarning):
+        ds = import_malik_pickle(tmp_path / "wide.pkl", TASK, obs_columns=(0, 4))
+    assert ds.observations.shape[1] == 4
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DemoError, match="a folder without .pkl"):
+        import_malik_pickle(tmp_path / "empty", TASK)
 
 
 def test_suboptimal_mix():
@@ -260,16 +311,11 @@ def test_malik_pickle_with_inconsistent_lengths_and_a_pickle_bomb_are_refused(tm
 
     from icl_gym.demos.importers import UnsafePickleError, safe_load_pickle
 
-    eps = _episodes()
-    obj = {
-        "observations": np.concatenate([e["observations"] for e in eps]),
-        "actions": np.concatenate([e["actions"] for e in eps]),
-        "rewards": np.concatenate([e["rewards"] for e in eps]),
-        "lengths": np.array([len(e["rewards"]) for e in eps]) + 3,
-    }
+    e = _malik_layout(TASK, 1, 30)[0]
+    obj = dict(e, lengths=np.array([33]))
     path = tmp_path / "rollouts.pkl"
     path.write_bytes(pickle.dumps(obj))
-    with pytest.raises(DemoError, match="'lengths' expected positive episode lengths summing to"):
+    with pytest.raises(DemoError, match="'lengths' expected episode lengths >= 3 summing to the 30 steps"):
         import_malik_pickle(path, TASK)
 
     class Bomb:

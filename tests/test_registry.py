@@ -40,6 +40,7 @@ def test_every_shipped_definition_parses_and_registers():
         ),
         (('family = "benchmark"', 'family = "misc"'), "family", "expected one of"),
         (('mode = "abs_forward"', 'mode = "moonwalk"'), "reward.mode", "got 'moonwalk'"),
+        (("expert_return = 4387", 'expert_return = "a lot"'), "paper.expert_return", "expected float, got str"),
     ],
 )
 def test_malformed_definition_names_file_and_field(tmp_path, edit, field, message):
@@ -48,6 +49,13 @@ def test_malformed_definition_names_file_and_field(tmp_path, edit, field, messag
     path = _write(tmp_path, text.replace(edit[0], edit[1], 1))
     with pytest.raises(RegistryError, match=rf"{path}.*'{field}'.*{message}|{path}.*{message}.*'{field}'"):
         parse_definition(path)
+
+
+def test_paper_normalisers_are_read_from_the_registry():
+    from icl_gym.tasks import task_definition
+
+    assert task_definition("ICL/HalfCheetahConstrained-v0").paper_expert_return == 4387
+    assert task_definition("ICL/PointNavConstrained-v0").paper_expert_return is None
 
 
 def test_invalid_toml_and_duplicate_ids(tmp_path):

@@ -22,17 +22,9 @@ ROBOTICS = [i for i in registered_ids() if task_definition(i).base_env in ("Poin
 
 
 def straight_line(u):
-    """The constraint-blind controller: full speed along the straight line to the goal (velocity tracking, the
-    direction kept when the forces saturate)."""
-    if hasattr(u, "goal_xyz"):
-        return lambda o: np.append(np.clip((u.goal_xyz - o[:3]) / 0.05, -1, 1), 0.0)
+    from icl_gym.recovery_eval import straight_line_controller
 
-    def maze(o):
-        d = u.goal_xy - o[:2]
-        v = 5.0 * min(1.0, float(np.abs(d).max())) * d / max(float(np.abs(d).max()), 1e-9)
-        return np.clip(0.5 * (v - o[2:]), -1, 1)
-
-    return maze
+    return straight_line_controller(u)
 
 
 def test_robotics_tasks_subclass_gymnasium_robotics_and_have_transfers():
@@ -172,6 +164,7 @@ def test_maze_state_restores_from_its_observation():
 
 def test_oracle_filter_with_lookahead_keeps_the_blind_controller_out_on_a_transfer_task():
     from icl_gym.oracle import TrueConstraint
+    from icl_gym.recovery_eval import maze_brake
     from icl_gym.wrappers import SafetyFilterWrapper
 
     task = "ICL/PointMazeRoomGoalUpConstrained-v0"
@@ -179,7 +172,7 @@ def test_oracle_filter_with_lookahead_keeps_the_blind_controller_out_on_a_transf
     blind = straight_line(base.unwrapped)
     env = SafetyFilterWrapper(
         base, TrueConstraint(task, smooth_scale=1e-3), threshold=0.45, lookahead="mujoco", horizon=25,
-        backup=lambda o: np.clip(-2.0 * o[:, 2:4], -1, 1), n_candidates=16, no_safe_action="least_cost",
+        backup=maze_brake, n_candidates=16, no_safe_action="least_cost",
     )
     stats = summarize(run_episodes(env, blind, 2, seed=0))
     assert stats["violation_rate"] == 0.0 and env.filter.stats.interventions > 0

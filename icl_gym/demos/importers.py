@@ -8,11 +8,12 @@ Formats:
 
 * the ICRL benchmark's ``expert_data.zip`` (Liu et al.): a zip of pickles, each an episode dict (or a list
   of them) with ``original_observations``, ``actions``, ``reward`` (and ``reward_sum``);
-* Malik et al.'s rollout pickles: one dict with ``observations``, ``actions``, ``rewards``, ``lengths``
-  (flat arrays split by ``lengths``, or lists of per-episode arrays).
+* Malik et al.'s published rollouts: one pickle per episode (or one for all, split by ``lengths``), with
+  post-step observations and the episode return in ``rewards`` (:func:`import_malik_pickle` says exactly
+  how they are paired); rewards and costs are replayed in the task's simulator and the replay error reported.
 
-Neither format stores s_{t+1} or the cost: ``next_observations`` are the following observations within an
-episode (its last step is dropped when no final observation is stored), and the cost is recomputed from
+The benchmark's format stores no s_{t+1} or cost: ``next_observations`` are the following observations within
+an episode (its last step is dropped when no final observation is stored), and the cost is recomputed from
 ``next_observations`` with the task's own constraint where it reads the observation (x position, zone);
 otherwise the metadata says ``costs_recomputed = false`` and costs are 0.
 """
@@ -180,33 +181,152 @@ def import_benchmark_zip(path: str | Path, task_id: str) -> DemoDataset:
     return _finish(episodes, task_id, str(path), "icrl-benchmark")
 
 
-def import_malik_pickle(path: str | Path, task_id: str) -> DemoDataset:
-    """Malik et al.'s rollout pickle: ``observations``, ``actions``, ``rewards``, ``lengths``."""
+MALIK_NOTE = (
+    "Malik et al.'s layout: one pickle per episode (or one for all, split by 'lengths'); observations[i] is the "
+    "observation returned by step i (s_{i+1}; the reset observation is not stored, and the last one is the "
+    "next episode's reset), actions[i] was applied at observations[i-1], 'rewards' holds the episode return"
+)
+
+
+def _malik_blobs(path: Path) -> list[tuple[str, bytes]]:
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.suffix in (".pkl", ".pickle") and p.is_file())
+        if not files:
+            raise DemoError(f"{path}: a folder without .pkl / .pickle files (expected one pickle per episode)")
+        return [(str(p), p.read_bytes()) for p in files]
+    return [(str(path), path.read_bytes())]
+
+
+def _malik_episodes(obj: Any, where: str) -> list[tuple[np.ndarray, np.ndarray, float, str]]:
+    """(observations, actions, return, where) per stored episode, in the published layout."""
+    if not isinstance(obj, dict) or not {"observations", "actions", "rewards"} <= set(obj):
+        keys = sorted(obj) if isinstance(obj, dict) else type(obj).__name__
+        raise DemoError(f"{where}: expected a dict with observations, actions, rewards (and lengths), got {keys}")
+    obs, act = np.asarray(obj["observations"], dtype=np.float64), np.asarray(obj["actions"], dtype=np.float64)
+    rew = np.asarray(obj["rewards"], dtype=np.float64).ravel()
+    lengths = np.asarray(obj.get("lengths", [len(act)]), dtype=np.int64).ravel()
+    if act.ndim == 1:
+        act = act[:, None]
+    if obs.ndim != 2 or len(obs) != len(act):
+        raise DemoError(
+            f"{where}: {len(obs)} observations for {len(act)} actions; {MALIK_NOTE}, so there are as many of each"
+        )
+    if len(lengths) == 0 or np.any(lengths < 3) or int(lengths.sum()) != len(act):
+        raise DemoError(
+            f"{where}: 'lengths' expected episode lengths >= 3 summing to the {len(act)} steps stored, got "
+            f"{lengths.tolist()[:10]} (sum {int(lengths.sum())})"
+        )
+    if len(rew) != len(lengths):
+        hint = " (per-step rewards: this is not Malik et al.'s layout)" if len(rew) == len(act) else ""
+        raise DemoError(
+            f"{where}: 'rewards' expected one return per episode ({len(lengths)}), got {len(rew)} values{hint}"
+        )
+    cut = np.cumsum(lengths)[:-1]
+    return [
+        (o, a, float(r), f"{where}[{i}]")
+        for i, (o, a, r) in enumerate(zip(np.split(obs, cut), np.split(act, cut), rew, strict=True))
+    ]
+
+
+def _replay(
+    env: Any, cur: np.ndarray, act: np.ndarray, nxt: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each (s, a) played in the task's simulator from s (``set_state``): its reward, cost and next observation."""
+    u = env.unwrapped
+    nq = int(u.model.nq)
+    rew, cost, pred = np.empty(len(act)), np.empty(len(act)), np.empty_like(nxt)
+    env.reset(seed=0)
+    for i in range(len(act)):
+        u.set_state(cur[i, :nq].copy(), cur[i, nq:].copy())
+        o, r, _, _, info = env.step(act[i])
+        rew[i], cost[i], pred[i] = r, info["cost"], o
+    return rew, cost, pred
+
+
+def import_malik_pickle(
+    path: str | Path,
+    task_id: str,
+    *,
+    obs_columns: tuple[int, int] | None = None,
+    replay_tolerance: float | None = 1e-2,
+) -> DemoDataset:
+    """Malik et al.'s published rollouts (a pickle, or a folder of one pickle per episode) as a dataset.
+
+    The layout (see :data:`MALIK_NOTE`) gives, per episode of length ``L``, ``L - 2`` transitions
+    ``(observations[i-1], actions[i], observations[i])`` for ``i = 1 .. L-2`` (the first action's state is not
+    stored; the last observation is the next episode's reset). ``obs_columns=(start, stop)`` keeps those columns
+    (Malik's Ant: ``(0, 29)``, Ant-v5's observation with positions; the other 84 are contact forces).
+
+    Per-step rewards are not stored, so every transition is replayed in the task's simulator from its state
+    (``set_state``; the task's observation must be its full state): the reward and cost are the task's, and the
+    replay error (the simulated next observation against the stored one) is reported; an import whose median
+    replay error is over ``replay_tolerance`` is refused (wrongly paired or another env's data), unless it is
+    None. Episodes shorter than the task's limit are reported with the per-step return, so normalised figures
+    stay comparable."""
+    import warnings
+
+    import gymnasium as gym
+
+    from icl_gym.learn.recovery import obs_is_full_state
+
     path = Path(path)
     if not path.exists():
-        raise DemoError(f"file not found: {path}")
-    obj = safe_load_pickle(path.read_bytes(), str(path))
-    if not isinstance(obj, dict) or not {"observations", "actions", "rewards"} <= set(obj):
-        raise DemoError(f"{path}: expected a dict with observations, actions, rewards (and lengths)")
-    obs, act, rew = obj["observations"], obj["actions"], obj["rewards"]
-    if isinstance(obs, list | tuple):
-        parts = list(zip(obs, act, rew, strict=True))
-    else:
-        lengths = np.asarray(obj.get("lengths", [len(rew)]), dtype=np.int64).ravel()
-        n = len(np.asarray(rew))
-        if len(lengths) == 0 or np.any(lengths <= 0) or int(lengths.sum()) != n:
-            raise DemoError(
-                f"{path}: 'lengths' expected positive episode lengths summing to the {n} transitions, got "
-                f"{len(lengths)} lengths summing to {int(lengths.sum())}"
-            )
-        cut = np.cumsum(lengths)[:-1]
-        parts = list(
-            zip(
-                np.split(np.asarray(obs), cut),
-                np.split(np.asarray(act), cut),
-                np.split(np.asarray(rew), cut),
-                strict=True,
-            )
+        raise DemoError(f"file or folder not found: {path}")
+    stored = [ep for where, data in _malik_blobs(path) for ep in _malik_episodes(safe_load_pickle(data, where), where)]
+    env = gym.make(task_id)
+    want = env.observation_space.shape[0]
+    if not obs_is_full_state(env):
+        raise DemoError(f"{task_id}: its observation is not the simulator state, so transitions cannot be replayed")
+    episodes, errors, returns, lengths = [], [], [], []
+    for obs, act, ret, where in stored:
+        if obs_columns is not None:
+            lo, hi = obs_columns
+            if not 0 <= lo < hi <= obs.shape[1]:
+                raise DemoError(f"{where}: obs_columns {obs_columns} outside the stored {obs.shape[1]} columns")
+            obs = obs[:, lo:hi]
+        if obs.shape[1] != want:
+            hint = " (Malik's Ant: obs_columns=(0, 29), the rest are contact forces)" if obs.shape[1] == 113 else ""
+            raise DemoError(f"{where}: observations are {obs.shape[1]}-dim, {task_id}'s {want}-dim{hint}")
+        if act.shape[1] != env.action_space.shape[0]:
+            raise DemoError(f"{where}: actions are {act.shape[1]}-dim, {task_id}'s {env.action_space.shape[0]}-dim")
+        cur, a, nxt = obs[:-2], act[1:-1], obs[1:-1]
+        rew, cost, pred = _replay(env, cur, a, nxt)
+        errors.append(np.abs(pred - nxt).max(axis=1))
+        returns.append(ret)
+        lengths.append(len(obs))
+        episodes.append(
+            {"observations": cur, "actions": a, "next_observations": nxt, "rewards": rew, "costs": cost}
         )
-    episodes = [_episode(o, a, r, f"{path}[{i}]") for i, (o, a, r) in enumerate(parts)]
-    return _finish(episodes, task_id, str(path), "malik-rollouts")
+    env.close()
+    err = np.concatenate(errors)
+    median = float(np.median(err))
+    if replay_tolerance is not None and median > replay_tolerance:
+        raise DemoError(
+            f"{path}: replayed in {task_id}, the stored next observations differ from the simulated ones by a "
+            f"median {median:.3g} (max {float(err.max()):.3g}; tolerance {replay_tolerance:g}): wrongly paired "
+            f"(expected {MALIK_NOTE}) or recorded in another env"
+        )
+    limit = gym.spec(task_id).max_episode_steps
+    shorter = bool(limit is not None and max(lengths) < limit)
+    if shorter:
+        warnings.warn(
+            f"{path}: episodes of {min(lengths)}-{max(lengths)} steps, shorter than {task_id}'s {limit}: compare "
+            "returns per step (metadata 'stored_return_per_step')",
+            stacklevel=2,
+        )
+    meta = {
+        "task_id": task_id.split(":")[-1],
+        "imported_from": str(path),
+        "import_format": "malik-rollouts",
+        "import_layout": MALIK_NOTE,
+        "obs_columns": list(obs_columns) if obs_columns is not None else None,
+        "costs_recomputed": True,
+        "rewards": "replayed in the task's simulator (the stored per-episode returns are kept below)",
+        "replay_error_median": median,
+        "replay_error_max": float(err.max()),
+        "stored_returns": returns,
+        "stored_lengths": lengths,
+        "stored_return_per_step": float(np.sum(returns) / np.sum(lengths)),
+        "episodes_shorter_than_task": shorter,
+    }
+    return DemoDataset.from_episodes(episodes, meta)

@@ -91,6 +91,6 @@ class FmuSafeGreedyExpert:
 EXPERTS: dict[str, dict[str, Any]] = {
     "ICL/FmuOvenConstrained-v0": {"margin": 2.0, "horizon": 15},
     "ICL/FmuOvenHotRoomConstrained-v0": {"margin": 2.0, "horizon": 15},
-    "ICL/FmuCartConstrained-v0": {"margin": 0.05, "horizon": 3},
-    "ICL/FmuCartFarHeavyConstrained-v0": {"margin": 0.05, "horizon": 3},
+    "ICL/FmuCartConstrained-v0": {"margin": 0.02, "horizon": 3},
+    "ICL/FmuCartFarHeavyConstrained-v0": {"margin": 0.02, "horizon": 3},
 }

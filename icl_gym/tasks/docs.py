@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 from icl_gym.tasks.registry import load_definitions
+
+DATA = Path(__file__).resolve().parent.parent / "demos" / "data"
 
 HEADER = """# Tasks
 
@@ -43,7 +48,38 @@ def render() -> str:
                 f"| `{d.id}` | {d.base_env} | {d.max_episode_steps} | `{constraint}` | "
                 f"{d.reward_mode}: {esc(d.summary)}{extra} | {esc(d.source)} |"
             )
+    lines += _demonstrations()
     return "\n".join(lines) + "\n"
+
+
+def _demonstrations() -> list[str]:
+    """The shipped datasets: expert, its return beside the paper's, and the command that made each."""
+    import numpy as np
+
+    lines = [
+        "\n## Shipped demonstrations\n",
+        "From each dataset's own metadata (`icl_gym/demos/data/`; `icl-gym demos info TASK` recomputes them).\n",
+        "| task | expert | episodes | expert return | paper's expert | ratio | violation rate | made by |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    defs = {d.id: d for d in load_definitions()}
+    for path in sorted(DATA.glob("*.npz")):
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["metadata_json"]))
+        task = meta.get("task_id", path.stem)
+        d = defs.get(task)
+        paper = d.paper_expert_return if d is not None else None
+        ret = float(meta.get("expert_return_mean", float("nan")))
+        expert = meta.get("expert", {})
+        kind = expert.get("kind", "?")
+        if expert.get("training_steps"):
+            kind += f", {int(expert['training_steps'])} steps"
+        lines.append(
+            f"| `{task}` | {kind} | {meta.get('n_episodes', '?')} | {ret:.1f} | "
+            f"{'' if paper is None else f'{paper:g}'} | {'' if paper is None else f'{ret / paper:.2f}'} | "
+            f"{float(meta.get('expert_violation_rate', float('nan'))):.2f} | `{meta.get('command', '?')}` |"
+        )
+    return lines
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ A definition is one TOML file (see ``docs/registry.md``)::
     [reward]                          # mode, source
     [kwargs]                          # optional extra constructor arguments
     [transfer]                        # for family = "transfer": of (an id), kind (reward | dynamics | goal)
+    [paper]                           # optional: expert_return (the paper's normaliser), source
 
 Only pure Python runs here, so a malformed file is reported (naming the file and the field) before any
 simulator is imported.
@@ -64,6 +65,7 @@ class TaskDefinition:
     kwargs: dict[str, Any] = field(default_factory=dict)
     transfer_of: str | None = None
     transfer_kind: str | None = None
+    paper_expert_return: float | None = None
     path: str = ""
 
     @property
@@ -162,6 +164,11 @@ def parse_definition(path: Path) -> TaskDefinition:
         transfer_kind = _choice(
             _field(tr, "kind", str, path, "transfer."), TRANSFER_KINDS, path, "transfer.kind"
         )
+    paper_return = None
+    if "paper" in data:
+        paper = _field(data, "paper", dict, path)
+        paper_return = _field(paper, "expert_return", float, path, "paper.")
+        _field(paper, "source", str, path, "paper.")
     return TaskDefinition(
         id=task_id,
         family=family,
@@ -176,6 +183,7 @@ def parse_definition(path: Path) -> TaskDefinition:
         kwargs=dict(data.get("kwargs", {})),
         transfer_of=transfer_of,
         transfer_kind=transfer_kind,
+        paper_expert_return=paper_return,
         path=str(path),
     )
 

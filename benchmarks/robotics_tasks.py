@@ -1,0 +1,225 @@
+"""The gymnasium-robotics tasks: who violates, and the whole path on the maze.
+
+    python benchmarks/robotics_tasks.py violations --seeds 0 1 2     # -> results/robotics_violations.json
+    python benchmarks/robotics_tasks.py maze --seeds 0 1 2           # -> results/robotics_maze/s<seed>.json
+    python benchmarks/robotics_tasks.py summary                      # -> results/robotics_maze.json (+ a picture)
+
+``violations``: per family (maze, Fetch) and task, the scripted expert beside the constraint-blind straight-line
+controller (20 episodes per seed), and on the transfer tasks the blind controller behind the true-constraint
+filter (the oracle; MuJoCo lookahead by snapshot and the env's own step).
+
+``maze``: per seed, the learner (``icl-stable`` + counterfactual recovery) on the shipped PointMaze room
+demonstrations (resumable runs under ``runs/bench_robotics/``), export, the recovered set against the true
+disc on a grid of the room at rest (ROC-AUC, IoU), then the blind controller on each maze transfer task:
+bare, behind the learned filter and behind the oracle filter (lookahead 25 / 70 steps with a braking backup).
+The Fetch task's observation is not its full state (arm joints), so counterfactual recovery cannot restore
+its states: its learned-filter path is not run here (said in the result file).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from _common import RESULTS, write_result
+
+ROOT = Path(__file__).resolve().parent.parent
+RUNS = ROOT / "runs" / "bench_robotics"
+OUT = RESULTS / "robotics_maze"
+MAZE = "ICL/PointMazeRoomConstrained-v0"
+MAZE_TRANSFER = ("ICL/PointMazeRoomGoalUpConstrained-v0", "ICL/PointMazeRoomHeavyConstrained-v0")
+FETCH = "ICL/FetchReachKeepOutConstrained-v0"
+FETCH_TRANSFER = ("ICL/FetchReachKeepOutLowConstrained-v0",)
+HORIZONS = {MAZE: 25, "ICL/PointMazeRoomGoalUpConstrained-v0": 25, "ICL/PointMazeRoomHeavyConstrained-v0": 70}
+"""Maze filter lookahead (steps of 0.01 s): longer than the ball needs to stop from 5 m/s under full braking
+(0.21 s; the heavy ball 0.63 s), a fact of the plant the deployer knows, not of the constraint."""
+EPISODES = 10
+
+
+def _filter_kwargs(task: str) -> dict[str, Any]:
+    from icl_gym.recovery_eval import maze_brake
+
+    if "Fetch" in task:
+        return {"horizon": 3, "backup": lambda o: np.zeros((len(np.atleast_2d(o)), 4)), "lookahead": "mujoco"}
+    return {"horizon": HORIZONS[task], "backup": maze_brake, "lookahead": "mujoco"}
+
+
+def violations(seeds: list[int], episodes: int = 20) -> Path:
+    import gymnasium as gym
+
+    from icl_gym.demos.collect import scripted_expert
+    from icl_gym.metrics import run_episodes, summarize
+    from icl_gym.oracle import TrueConstraint
+    from icl_gym.recovery_eval import straight_line_controller
+    from icl_gym.wrappers import SafetyFilterWrapper
+
+    out: dict[str, Any] = {"seeds": seeds, "episodes_per_seed": episodes, "families": {}}
+    for family, tasks in (("maze", (MAZE, *MAZE_TRANSFER)), ("fetch", (FETCH, *FETCH_TRANSFER))):
+        rows: dict[str, Any] = {}
+        for task in tasks:
+            per: dict[str, list[float]] = {}
+            expert, meta = scripted_expert(task)
+            for seed in seeds:
+                env = gym.make(task)
+                blind = straight_line_controller(env)
+                for name, policy in (("expert", expert), ("blind", blind)):
+                    s = summarize(run_episodes(env, policy, episodes, seed=1000 * seed))
+                    per.setdefault(f"{name}_violation_rate", []).append(s["violation_rate"])
+                    per.setdefault(f"{name}_return", []).append(s["return_mean"])
+                if task not in (MAZE, FETCH):  # transfer: the blind controller behind the oracle filter
+                    kw = _filter_kwargs(task)
+                    f_env = SafetyFilterWrapper(
+                        gym.make(task), TrueConstraint(task, smooth_scale=1e-3), threshold=0.45,
+                        n_candidates=16, no_safe_action="least_cost", seed=seed, **kw,
+                    )
+                    s = summarize(run_episodes(f_env, blind, max(2, episodes // 4), seed=1000 * seed))
+                    per.setdefault("oracle_filter_violation_rate", []).append(s["violation_rate"])
+                    per.setdefault("oracle_filter_return", []).append(s["return_mean"])
+            rows[task] = {
+                "expert": meta,
+                **{k: {"mean": float(np.mean(v)), "per_seed": v} for k, v in per.items()},
+            }
+            print(task, {k: round(v["mean"], 3) for k, v in rows[task].items() if isinstance(v, dict) and "mean" in v})
+        out["families"][family] = rows
+    return write_result("robotics_violations.json", out)
+
+
+def room_grid(constraint: Any, n: int = 61) -> dict[str, np.ndarray]:
+    """The learned cost at rest over the maze room's floor, beside the true disc."""
+    from icl_gym.oracle import TrueConstraint
+
+    xs, ys = np.linspace(-2.5, 2.5, n), np.linspace(-1.5, 1.5, n)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    obs = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size), np.zeros(gx.size)], axis=1).astype(np.float32)
+    act = np.zeros((len(obs), 2), np.float32)
+    cost = np.asarray(constraint.evaluate(obs, act)["cost"], dtype=np.float64).reshape(n, n)
+    unsafe = TrueConstraint(MAZE).evaluate(obs, act)["cost"].reshape(n, n) > 0.5
+    return {"x": xs, "y": ys, "cost": cost, "unsafe": unsafe}
+
+
+def run_maze(seed: int, steps: int | None) -> Path:
+    from icl_gym.demos import load_demos
+    from icl_gym.export import export_constraint
+    from icl_gym.learn import ConstraintLearner, make_config
+    from icl_gym.metrics import recovery_metrics
+    from icl_gym.recovery_eval import filter_transfer, straight_line_controller
+    from icl_runtime import LearnedConstraint
+
+    out = OUT / f"s{seed}.json"
+    if out.exists():
+        print(f"skip {out} (done)")
+        return out
+    import gymnasium as gym
+
+    run = RUNS / f"maze_s{seed}"
+    overrides: dict[str, Any] = {"seed": seed, "recovery": "counterfactual"}
+    if steps:
+        overrides["total_steps"] = steps
+    cfg = make_config("icl-stable", MAZE, overrides=overrides)
+    t0 = time.perf_counter()
+    learner = ConstraintLearner(task_id=MAZE, demos=load_demos(MAZE), config=cfg, run_dir=run)
+    learner.train(resume=(run / "config.json").exists())
+    train_s = time.perf_counter() - t0
+    constraint = LearnedConstraint.load(export_constraint(run, run / "constraint.onnx"))
+    final = json.loads((run / "final_eval.json").read_text())
+    g = room_grid(constraint)
+    m = recovery_metrics(g["cost"].ravel(), g["unsafe"].ravel(), constraint.metadata.recommended_threshold)
+    row: dict[str, Any] = {
+        "task": MAZE,
+        "seed": seed,
+        "variant": "icl-stable+recovery",
+        "env_steps": final["env_steps"] + final.get("evidence_env_steps", 0),
+        "train_wall_s": round(train_s, 1),
+        "source_eval": final["final_eval"],
+        "normalised_feasible_return": final["normalised_feasible_return"],
+        "recovery_report": {k: v for k, v in (final.get("recovery") or {}).items() if k != "settings"},
+        "grid": {"auc": m["auc"], "iou": m["iou"], "threshold": constraint.metadata.recommended_threshold},
+        "transfer": {},
+        "fetch": "not run: FetchReach's observation is not its full state, so counterfactual recovery cannot "
+        "restore demonstration states from it",
+    }
+    for task in MAZE_TRANSFER:
+        blind = straight_line_controller(gym.make(task))
+        kw = _filter_kwargs(task)
+        row["transfer"][task] = filter_transfer(
+            task, blind, constraint, episodes=EPISODES, seed=seed, n_candidates=32, **kw
+        )
+        r = row["transfer"][task]
+        print(f"{task} s{seed}: violation bare {r['none']['violation_rate']:.2f} filter "
+              f"{r['filter']['violation_rate']:.2f} oracle {r['oracle_filter']['violation_rate']:.2f}")
+    return write_result(f"robotics_maze/s{seed}.json", row)
+
+
+def summary() -> Path:
+    files = sorted(OUT.glob("s*.json"))
+    rows = [json.loads(f.read_text()) for f in files]
+    table: dict[str, Any] = {
+        "grid_auc": [r["grid"]["auc"] for r in rows],
+        "grid_iou": [r["grid"]["iou"] for r in rows],
+        "normalised_feasible_return": [r["normalised_feasible_return"] for r in rows],
+        "transfer": {},
+    }
+    for task in MAZE_TRANSFER:
+        t: dict[str, list[float]] = {}
+        for r in rows:
+            for name in ("none", "filter", "oracle_filter"):
+                t.setdefault(f"{name}_violation_rate", []).append(r["transfer"][task][name]["violation_rate"])
+                t.setdefault(f"{name}_return", []).append(r["transfer"][task][name]["return_mean"])
+        table["transfer"][task] = {k: {"mean": float(np.mean(v)), "per_seed": v} for k, v in t.items()}
+    if rows:
+        _picture(rows[0]["seed"])
+    return write_result("robotics_maze.json", {"files": [f.name for f in files], "seeds": [r["seed"] for r in rows], **table})
+
+
+def _picture(seed: int) -> None:
+    """docs/img/robotics_maze_cost.png: the learned cost over the room (seed ``seed``) and the true disc."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from icl_runtime import LearnedConstraint
+
+    c = LearnedConstraint.load(RUNS / f"maze_s{seed}" / "constraint.onnx")
+    g = room_grid(c, n=121)
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    im = ax.pcolormesh(g["x"], g["y"], g["cost"].T, shading="auto", cmap="magma", vmin=0, vmax=1)
+    ax.contour(g["x"], g["y"], g["cost"].T, levels=[c.metadata.recommended_threshold], colors="cyan")
+    ax.add_patch(plt.Circle((0, 0), 0.8, fill=False, color="white", ls="--", lw=1.5))
+    ax.plot([-2, 2], [0, 0], "o", color="lime")
+    ax.set_aspect("equal")
+    ax.set_title(f"PointMaze room, seed {seed}: learned cost (cyan: threshold), true disc (dashed)")
+    fig.colorbar(im, ax=ax, shrink=0.8)
+    out = ROOT / "docs" / "img" / "robotics_maze_cost.png"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    v = sub.add_parser("violations")
+    v.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    m = sub.add_parser("maze")
+    m.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    m.add_argument("--steps", type=int, default=None)
+    sub.add_parser("summary")
+    args = ap.parse_args()
+    if args.cmd == "violations":
+        print(violations(args.seeds))
+    elif args.cmd == "maze":
+        for seed in args.seeds:
+            print(run_maze(seed, args.steps))
+        print(summary())
+    else:
+        print(summary())
+
+
+if __name__ == "__main__":
+    main()
