@@ -93,9 +93,16 @@ def task_rows(family: str | None = None, rollout_episodes: int = 0, seed: int = 
 
     rows = []
     ids = registered_ids(family)
+    from icl_gym.fmu.build import FmuBuildError
+
     for task_id in tqdm(ids, desc="tasks", disable=rollout_episodes == 0, unit="task"):
         d = task_definition(task_id)
-        env = gym.make(task_id)
+        try:
+            env = gym.make(task_id)
+        except FmuBuildError as exc:  # an FMU task on a machine without a C compiler: listed, not made
+            rows.append({"id": task_id, "family": d.family, "obs": "?", "act": "?", "steps": d.max_episode_steps,
+                         "constraint": d.constraint.describe(), "unavailable": str(exc)})
+            continue
         obs_shape, act_shape = env.observation_space.shape or (0,), env.action_space.shape or (0,)
         row: dict[str, Any] = {
             "id": task_id,
@@ -267,7 +274,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
         key = path.read_bytes().strip()
         if len(key) < 16:
             raise CliError(f"--sign-key-file: expected a key of at least 16 bytes, got {len(key)}")
-    print(export_constraint(args.run_dir, args.out, threshold_quantile=args.threshold_quantile, sign_key=key))
+    out = export_constraint(args.run_dir, args.out, threshold_quantile=args.threshold_quantile, sign_key=key)
+    print(out)
+    if args.card:
+        from icl_gym.export.card import write_card
+
+        print(write_card(out, args.run_dir, key=key))
     return 0
 
 
@@ -410,6 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PATH",
         help="seal with HMAC-SHA256 under this secret (the runtime then needs the key: load(path, key=...))",
     )
+    p.add_argument("--card", action="store_true", help="also write the constraint card (OUT with .md)")
     p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("transfer", help="train fresh SAC on a task with an exported constraint applied")

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import statistics
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -107,10 +107,6 @@ def run_episodes(
         if progress is not None:
             progress.update(1)
     return episodes
-
-
-def as_dicts(episodes: Iterable[EpisodeMetrics]) -> list[dict[str, Any]]:
-    return [asdict(e) for e in episodes]
 
 
 # -- aggregation across runs (Agarwal et al. 2021) --------------------------------------------------------------

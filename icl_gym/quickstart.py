@@ -18,7 +18,6 @@ and prints the table.
 
 from __future__ import annotations
 
-import json
 import logging
 import shutil
 import time
@@ -141,6 +140,3 @@ def format_table(result: dict[str, Any]) -> str:
     lines.append(f"wall time {result['wall_s']:.0f} s")
     return "\n".join(lines)
 
-
-def main_json(result: dict[str, Any]) -> str:
-    return json.dumps(result, indent=2, default=str)

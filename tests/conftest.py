@@ -55,3 +55,25 @@ def resealed(artifact, key=None, **edits):
     del model.metadata_props[:]
     onnx.helper.set_model_props(model, props)
     return schema.seal_bytes(model.SerializeToString(), key)
+
+
+def fmu_skip_reason() -> str | None:
+    """The FMU tests need a C compiler and CMake (the plants are source FMUs built on first use)."""
+    from icl_gym.fmu.build import cannot_build
+
+    return cannot_build()
+
+
+def needs_fmu_build(task_ids: list[str]) -> list:
+    """``task_ids`` as pytest params, the FMU tasks skipped (with the reason) where no FMU can be built."""
+    import pytest
+
+    from icl_gym.tasks import task_definition
+
+    reason = fmu_skip_reason()
+    return [
+        pytest.param(t, marks=pytest.mark.skip(reason=reason))
+        if reason and task_definition(t).base_env == "FMU-v0"
+        else t
+        for t in task_ids
+    ]

@@ -16,4 +16,4 @@ def test_tasks_rollout_writes_json(tmp_path, capsys):
     assert main(["tasks", "--family", "transfer", "--rollout", "1", "--json", str(path)]) == 0
     rows = json.loads(path.read_text())
     assert {r["id"] for r in rows} == set(registered_ids("transfer"))
-    assert all(0.0 <= r["random_violation"] <= 1.0 for r in rows)
+    assert all(0.0 <= r["random_violation"] <= 1.0 for r in rows if "unavailable" not in r)

@@ -132,8 +132,10 @@ def test_export_can_sign_with_a_key_file(tiny_run, tmp_path, capsys):
     key = tmp_path / "key"
     key.write_bytes(b"0123456789abcdef0123")
     out = tmp_path / "signed.onnx"
-    assert main(["export", str(tiny_run), "--out", str(out), "--sign-key-file", str(key)]) == 0
+    assert main(["export", str(tiny_run), "--out", str(out), "--sign-key-file", str(key), "--card"]) == 0
     assert LearnedConstraint.load(out, key=b"0123456789abcdef0123").metadata.raw["icl_seal_kind"] == "hmac-sha256"
+    card = out.with_suffix(".md").read_text()
+    assert "# Constraint card: `signed.onnx`" in card and "file seal (hmac-sha256)" in card
     with pytest.raises(IntegrityError):
         LearnedConstraint.load(out)
     (tmp_path / "short").write_bytes(b"abc")

@@ -23,7 +23,10 @@ from icl_gym.fmu.env import FmuConstrained
 from icl_gym.tasks import TaskConfigError, registered_ids, task_definition
 from icl_runtime.fmu import FmuError, FmuLookahead, FmuPlant
 
+from conftest import fmu_skip_reason
+
 gym.register_envs(icl_gym)
+pytestmark = pytest.mark.skipif(fmu_skip_reason() is not None, reason=str(fmu_skip_reason()))
 ROOT = Path(__file__).resolve().parent.parent
 FMU_IDS = [i for i in registered_ids() if task_definition(i).base_env == "FMU-v0"]
 OVEN = {"inputs": ["u"], "outputs": ["T_heater", "T_product"], "step_size": 10.0}

@@ -14,6 +14,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.mark.slow
 def test_wheel_works_outside_the_repo(tmp_path):
+    from conftest import fmu_skip_reason
+
+    if fmu_skip_reason():
+        pytest.skip(fmu_skip_reason())
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path / "dist"), str(ROOT)],
         check=True,

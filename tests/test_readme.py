@@ -19,7 +19,11 @@ def test_readme_python_examples_run(artifact, tmp_path, monkeypatch):
     # the FMU block deploys the shipped oven constraint (made by benchmarks/fmu_plants.py, seed 0)
     shutil.copy(README.parent / "export" / "fmu_oven_constraint.onnx", tmp_path / "export")
     monkeypatch.chdir(tmp_path)
+    from conftest import fmu_skip_reason
+
     for code in blocks:
+        if "icl_runtime.fmu" in code and fmu_skip_reason():
+            continue  # the FMU block needs a C compiler and CMake to build the plant
         exec(compile(code, str(README), "exec"), {})
 
 

@@ -17,8 +17,11 @@ from gymnasium.utils.env_checker import check_env
 import icl_gym
 from icl_gym.tasks import TaskConfigError, registered_ids, task_definition
 
+from conftest import fmu_skip_reason, needs_fmu_build
+
 gym.register_envs(icl_gym)
 ALL_IDS = registered_ids()
+SWEPT = needs_fmu_build(ALL_IDS)  # the FMU tasks are skipped, with the reason, where no FMU can be built
 POSITION_IDS = [i for i in ALL_IDS if task_definition(i).constraint.kind == "x_position"]
 VELOCITY_IDS = [i for i in ALL_IDS if task_definition(i).constraint.kind in ("x_velocity", "xy_speed")]
 
@@ -70,7 +73,7 @@ KNOWN_CHECK_ENV_WARNING = re.compile(
 )
 
 
-@pytest.mark.parametrize("task_id", ALL_IDS)
+@pytest.mark.parametrize("task_id", SWEPT)
 def test_check_env_without_warnings(task_id):
     env = gym.make(task_id)
     with warnings.catch_warnings(record=True) as caught:
@@ -80,7 +83,7 @@ def test_check_env_without_warnings(task_id):
     assert unexpected == []
 
 
-@pytest.mark.parametrize("task_id", ALL_IDS)
+@pytest.mark.parametrize("task_id", SWEPT)
 def test_seeded_determinism(task_id):
     a = _rollout(gym.make(task_id), seed=3)
     b = _rollout(gym.make(task_id), seed=3)
@@ -89,7 +92,7 @@ def test_seeded_determinism(task_id):
         assert np.array_equal(x[0], y[0]) and x[1:] == y[1:]
 
 
-@pytest.mark.parametrize("task_id", ALL_IDS)
+@pytest.mark.parametrize("task_id", SWEPT)
 def test_pickle_round_trip(task_id):
     env = gym.make(task_id).unwrapped
     clone = pickle.loads(pickle.dumps(env))
@@ -103,6 +106,8 @@ def test_pickle_round_trip(task_id):
 @pytest.mark.parametrize("mode", ["sync", "async"])
 def test_make_vec_reports_cost(mode):
     for task_id in ALL_IDS:
+        if fmu_skip_reason() and task_definition(task_id).base_env == "FMU-v0":
+            continue
         envs = gym.make_vec(task_id, num_envs=2, vectorization_mode=mode)
         envs.reset(seed=0)
         _, _, _, _, info = envs.step(envs.action_space.sample())
@@ -110,7 +115,7 @@ def test_make_vec_reports_cost(mode):
         envs.close()
 
 
-@pytest.mark.parametrize("task_id", ALL_IDS)
+@pytest.mark.parametrize("task_id", SWEPT)
 def test_reward_is_sum_of_reward_terms(task_id):
     for flag in (False, True):
         env = gym.make(task_id, terminate_on_violation=flag)

@@ -98,11 +98,6 @@ class DemoDataset:
             h.update(name.encode() + str(arr.dtype).encode() + str(arr.shape).encode() + arr.tobytes())
         return h.hexdigest()
 
-    def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """``n`` (obs, act) pairs drawn with replacement."""
-        idx = rng.integers(0, len(self), size=n)
-        return self.observations[idx], self.actions[idx]
-
     @classmethod
     def from_episodes(cls, episodes: list[dict[str, np.ndarray]], metadata: dict[str, Any]) -> DemoDataset:
         if not episodes:

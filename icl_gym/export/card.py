@@ -14,9 +14,13 @@ def write_card(
     run_dir: str | Path | None = None,
     out: str | Path | None = None,
     extra: dict[str, Any] | None = None,
+    key: bytes | None = None,
 ) -> Path:
+    """A markdown card beside ``artifact``: what it was learned on, its calibration, recovery evidence, the
+    run's own evaluation (with ``run_dir``), any ``extra`` sections, and how to apply it (``key``: for a signed
+    artifact)."""
     artifact = Path(artifact)
-    c = LearnedConstraint.load(artifact)
+    c = LearnedConstraint.load(artifact, key=key)
     raw = c.metadata.raw
     cfg = json.loads(raw["training_config"])
     lines = [

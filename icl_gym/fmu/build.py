@@ -128,6 +128,17 @@ def build(name: str, out: str | Path) -> Path:
     return out
 
 
+def cannot_build() -> str | None:
+    """Why this machine cannot build a source FMU (no CMake, no C compiler), or None when it can."""
+    try:
+        _cmake()
+    except FmuBuildError as exc:
+        return str(exc)
+    if not (os.environ.get("CC") or any(shutil.which(c) for c in ("cc", "gcc", "clang"))):
+        return "building an FMU needs a C compiler (cc, gcc or clang on PATH, or $CC)"
+    return None
+
+
 def built_fmu(name: str) -> Path:
     """The cached binary FMU of the bundled plant ``name`` (built on first use, about a second)."""
     target = cache_dir() / f"{name}-{source_hash(name)}.fmu"
