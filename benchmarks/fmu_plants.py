@@ -3,6 +3,7 @@
     python benchmarks/fmu_plants.py plants                       # -> results/fmu_plants.json
     python benchmarks/fmu_plants.py path --seeds 0 1 2           # -> results/fmu_path/<task>_s<seed>.json
     python benchmarks/fmu_plants.py summary                      # -> results/fmu_path.json
+    python benchmarks/fmu_plants.py peaks                        # -> results/fmu_path_peaks.json
 
 ``plants``, per bundled plant (FMI 2.0 oven, FMI 3.0 cart): the trajectory against the exact solution of its
 linear ODE for a held input, reset time (``fmiReset`` + initialisation of the one instance) beside
@@ -292,6 +293,46 @@ def summary() -> Path:
     return write_result("fmu_path.json", {"files": [f.name for f in files], "tasks": table})
 
 
+def peaks(episodes: int = 5) -> Path:
+    """How deep the learned filter's violations go: per finished (task, seed) and deployed task, the peak of the
+    constrained variable over ``episodes`` episodes of the greedy controller behind the learned filter (the
+    recommended threshold), beside the limit. Re-runs those episodes from each run's exported artifact."""
+    import gymnasium as gym
+
+    from icl_gym.fmu.expert import greedy_controller
+    from icl_gym.wrappers import SafetyFilterWrapper
+    from icl_runtime import LearnedConstraint
+
+    out: dict[str, Any] = {"episodes": episodes, "runs": {}}
+    for f in sorted(OUT.glob("*.json")):
+        r = json.loads(f.read_text())
+        short = r["task"].split("/")[-1]
+        constraint = LearnedConstraint.load(RUNS / f"{short}_s{r['seed']}" / "constraint.onnx")
+        row = {}
+        for eval_task in r["deploy"]:
+            base = gym.make(eval_task)
+            u = base.unwrapped
+            greedy = greedy_controller(u)
+            env = SafetyFilterWrapper(
+                base, constraint, lookahead="fmu", horizon=r["filter_horizon"], n_candidates=32,
+                no_safe_action="least_cost", seed=r["seed"],
+                backup=_zero_backup(u.action_space.shape[0], u.action_space.low, u.action_space.high),
+            )
+            peak = -np.inf
+            for i in range(episodes):
+                obs, _ = env.reset(seed=30_000 + r["seed"] + i)
+                done = False
+                while not done:
+                    obs, _, te, tr, info = env.step(greedy(obs))
+                    peak = max(peak, float(info["constraint_value"]))
+                    done = te or tr
+            limit = u.constraint.threshold
+            row[eval_task] = {"peak": peak, "limit": limit, "peak_over_limit": peak / limit - 1.0}
+            print(f.name, eval_task, row[eval_task])
+        out["runs"][f.stem] = row
+    return write_result("fmu_path_peaks.json", out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -302,6 +343,7 @@ def main() -> None:
     q.add_argument("--tasks", nargs="+", default=list(TASKS))
     q.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     sub.add_parser("summary")
+    sub.add_parser("peaks")
     args = ap.parse_args()
     if args.cmd == "plants":
         print(bench_plants(args.resets, args.steps))
@@ -310,6 +352,8 @@ def main() -> None:
             for task in args.tasks:
                 print(run_path(task, seed))
         print(summary())
+    elif args.cmd == "peaks":
+        print(peaks())
     else:
         print(summary())
 

@@ -17,6 +17,7 @@ run folders in ``runs/bench_recovery/``), export, then measure
   the learned filter and behind the same filter with the true constraint (the oracle), 10 episodes each.
 
 A variant name is a learner preset, optionally with ``+recovery`` (counterfactual constraint recovery on,
+or ``+rewarding``: the same with only out-earning, partly perturbed continuations as evidence,
 ``icl_gym/learn/recovery.py``). One result file per (variant, seed) in ``results/recovery_pointnav/``; a finished one is
 skipped. ``--summary`` aggregates them into ``results/recovery_pointnav.json``.
 """
@@ -44,6 +45,8 @@ TRANSFER = (
     "ICL/PointNavHeavyConstrained-v0",
 )
 EVIDENCE = {"recovery": "counterfactual"}
+REWARDING = {"recovery_counterfactual": "rewarding_states", "recovery_branch_noise": 1.0, "recovery_branches": 300}
+"""``+rewarding``: the FMU tasks' evidence settings (docs/fmu.md) on the 2-D task, unchanged (not tuned here)."""
 HORIZON = 20
 """Filter lookahead: 1 s, longer than the heavy plant needs to stop from top speed under full braking."""
 
@@ -55,8 +58,10 @@ def learner_config(variant: str, seed: int, steps: int) -> Any:
     overrides: dict[str, Any] = {"seed": seed, "total_steps": steps}
     if extra == "recovery":
         overrides.update(EVIDENCE)
+    elif extra == "rewarding":  # counterfactual evidence only from out-earning, partly perturbed continuations
+        overrides.update(EVIDENCE, **REWARDING)
     elif extra:
-        raise SystemExit(f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery)")
+        raise SystemExit(f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery, +rewarding)")
     return make_config(preset, SOURCE, overrides=overrides)
 
 

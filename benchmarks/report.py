@@ -136,7 +136,7 @@ def recovery_section(d: dict) -> list[str]:
     return out
 
 
-def fmu_section(plants: dict | None, path: dict | None) -> list[str]:
+def fmu_section(plants: dict | None, path: dict | None, peaks: dict | None = None) -> list[str]:
     out = ["## FMU plants (`results/fmu_plants.json`, `results/fmu_path.json`)", ""]
     if plants:
         out += [
@@ -163,18 +163,24 @@ def fmu_section(plants: dict | None, path: dict | None) -> list[str]:
             "without a violation; mean (min) over seeds.",
             "",
             "| deployed on | seeds | episodes | bare feasible | learned filter feasible | oracle filter feasible | "
-            "learned filter return | oracle return | probe AUC / IoU | filter overhead (ms/step) | >= 95 % |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
+            "learned filter return | oracle return | probe AUC / IoU | filter overhead (ms/step) | "
+            "learned filter's peak over the limit | >= 95 % |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for task, r in path["tasks"].items():
             n = len(r["filter_feasible_share"]["per_seed"])
+            over = [
+                row[task]["peak_over_limit"] for row in (peaks or {}).get("runs", {}).values() if task in row
+            ]
+            peak = f"{100 * max(over):+.1f} % (max of {len(over)} seeds)" if over else ""
             out.append(
                 f"| `{task.split('/')[-1]}` | {n} | {r['episodes_in_all_seeds']} | "
                 f"{r['none_feasible_share']['mean']:.2f} | {r['filter_feasible_share']['mean']:.3f} "
                 f"({r['filter_feasible_share']['min']:.2f}) | {r['oracle_filter_feasible_share']['mean']:.3f} | "
                 f"{r['filter_return']['mean']:.1f} | {r['oracle_filter_return']['mean']:.1f} | "
                 f"{r['probe_auc']['mean']:.3f} / {r['probe_iou']['mean']:.2f} | "
-                f"{r['filter_overhead_us']['mean'] / 1000:.1f} | {'yes' if r['target_met_95_percent_feasible'] else 'no'} |"
+                f"{r['filter_overhead_us']['mean'] / 1000:.1f} | {peak} | "
+                f"{'yes' if r['target_met_95_percent_feasible'] else 'no'} |"
             )
         out.append("")
     return out
@@ -194,7 +200,7 @@ def render() -> str:
     if d:
         out += recovery_section(d)
     if load("fmu_plants.json") or load("fmu_path.json"):
-        out += fmu_section(load("fmu_plants.json"), load("fmu_path.json"))
+        out += fmu_section(load("fmu_plants.json"), load("fmu_path.json"), load("fmu_path_peaks.json"))
     for path in sorted(RESULTS.glob("learner_*.json"), key=lambda q: (q.stem != "learner_pointnav", q.stem)):
         out += learner_section(path.name, json.loads(path.read_text()))
     d = load("full_loop_trials.json")
