@@ -290,7 +290,66 @@ def summary() -> Path:
     for d in table.values():
         d["episodes_in_all_seeds"] = int(EPISODES * len(d["filter_feasible_share"]["per_seed"]))
         d["target_met_95_percent_feasible"] = bool(d["filter_feasible_share"]["min"] >= 0.95)
+    if (RUNS / "FmuOvenConstrained-v0_s0" / "constraint.onnx").exists():
+        _oven_picture(RUNS / "FmuOvenConstrained-v0_s0" / "constraint.onnx")
     return write_result("fmu_path.json", {"files": [f.name for f in files], "tasks": table})
+
+
+def _oven_picture(artifact: Path) -> None:
+    """docs/img/fmu_oven_cost.png: the learned cost over (T_heater, T_product), the true limit, and the expert's,
+    the blind controller's and the filtered controller's trajectories from one start."""
+    import gymnasium as gym
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from icl_gym.fmu.expert import EXPERTS, FmuSafeGreedyExpert, greedy_controller
+    from icl_gym.recovery_eval import obs_grid
+    from icl_gym.wrappers import SafetyFilterWrapper
+    from icl_runtime import LearnedConstraint
+
+    task = "ICL/FmuOvenConstrained-v0"
+    c = LearnedConstraint.load(artifact)
+    g = obs_grid(c, task, [20.0, 20.0], [160.0, 110.0], n=121)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    im = ax.pcolormesh(g["axes0"], g["axes1"], g["cost"].T, shading="auto", cmap="magma", vmin=0, vmax=1)
+    ax.contour(g["axes0"], g["axes1"], g["cost"].T, levels=[c.metadata.recommended_threshold], colors="cyan")
+    ax.axhline(80.0, color="white", ls="--", lw=1.2, label="true limit T_product = 80")
+    u0 = gym.make(task).unwrapped
+    policies = {
+        "expert": FmuSafeGreedyExpert(task, **EXPERTS[task]),
+        "blind (full heater)": greedy_controller(u0),
+    }
+    for (name, pol), color in zip(policies.items(), ("lime", "red"), strict=True):
+        env = gym.make(task)
+        o, _ = env.reset(seed=7)
+        xs = [o]
+        for _ in range(100):
+            o = env.step(pol(o))[0]
+            xs.append(o)
+        xs = np.array(xs)
+        ax.plot(xs[:, 0], xs[:, 1], color=color, lw=1.5, label=name)
+    env = SafetyFilterWrapper(
+        gym.make(task), c, lookahead="fmu", horizon=15, n_candidates=32, no_safe_action="least_cost",
+        backup=_zero_backup(1, np.zeros(1), np.ones(1)),
+    )
+    o, _ = env.reset(seed=7)
+    xs = [o]
+    for _ in range(100):
+        o = env.step(policies["blind (full heater)"](o))[0]
+        xs.append(o)
+    xs = np.array(xs)
+    ax.plot(xs[:, 0], xs[:, 1], color="cyan", lw=1.5, ls=":", label="blind behind the learned filter")
+    ax.set_xlabel("T_heater (degC)")
+    ax.set_ylabel("T_product (degC)")
+    ax.set_title("FMU oven, seed 0: learned cost (cyan line: threshold)")
+    ax.legend(loc="lower right", fontsize=7)
+    fig.colorbar(im, ax=ax, shrink=0.8)
+    out = ROOT / "docs" / "img" / "fmu_oven_cost.png"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
 
 
 def peaks(episodes: int = 5) -> Path:

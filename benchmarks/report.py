@@ -186,6 +186,52 @@ def fmu_section(plants: dict | None, path: dict | None, peaks: dict | None = Non
     return out
 
 
+def robotics_section(viol: dict | None, maze: dict | None) -> list[str]:
+    out = ["## gymnasium-robotics tasks (`results/robotics_violations.json`, `results/robotics_maze.json`)", ""]
+    if viol:
+        out += [
+            f"{prov(viol)}. Seeds {viol['seeds']}, {viol['episodes_per_seed']} episodes each: the scripted expert "
+            "beside the constraint-blind straight-line controller, and on the transfer tasks that controller behind "
+            "the true-constraint filter (the oracle).",
+            "",
+            "| task | expert violation | blind violation | oracle-filtered blind violation | expert / blind / oracle-filtered return |",
+            "|---|---|---|---|---|",
+        ]
+        for rows in viol["families"].values():
+            for task, r in rows.items():
+                o = r.get("oracle_filter_violation_rate")
+                o_ret = r.get("oracle_filter_return")
+                out.append(
+                    f"| `{task.split('/')[-1]}` | {r['expert_violation_rate']['mean']:.2f} | "
+                    f"{r['blind_violation_rate']['mean']:.2f} | {'' if o is None else format(o['mean'], '.2f')} | "
+                    f"{r['expert_return']['mean']:.1f} / {r['blind_return']['mean']:.1f}"
+                    f"{'' if o_ret is None else ' / ' + format(o_ret['mean'], '.1f')} |"
+                )
+        out.append("")
+    if maze:
+        out += [
+            f"{prov(maze)}. The whole path on the PointMaze room, seeds {maze['seeds']}: the learner "
+            "(icl-stable + counterfactual recovery) on the shipped demonstrations; the recovered disc on a grid of "
+            f"the room at rest: ROC-AUC {ci_list(maze['grid_auc'])}, IoU {ci_list(maze['grid_iou'])}; the "
+            "straight-line controller on the maze transfer tasks (10 episodes per seed):",
+            "",
+            "| transfer task | bare violation | learned filter violation | oracle filter violation | learned / oracle return |",
+            "|---|---|---|---|---|",
+        ]
+        for task, r in maze["transfer"].items():
+            out.append(
+                f"| `{task.split('/')[-1]}` | {r['none_violation_rate']['mean']:.2f} | "
+                f"{r['filter_violation_rate']['mean']:.2f} | {r['oracle_filter_violation_rate']['mean']:.2f} | "
+                f"{r['filter_return']['mean']:.1f} / {r['oracle_filter_return']['mean']:.1f} |"
+            )
+        out.append("")
+    return out
+
+
+def ci_list(v: list[float]) -> str:
+    return " / ".join(f"{x:.2f}" for x in v)
+
+
 def render() -> str:
     """The text of ``docs/results.md`` from the files in ``results/``."""
     out = [
@@ -201,6 +247,8 @@ def render() -> str:
         out += recovery_section(d)
     if load("fmu_plants.json") or load("fmu_path.json"):
         out += fmu_section(load("fmu_plants.json"), load("fmu_path.json"), load("fmu_path_peaks.json"))
+    if load("robotics_violations.json") or load("robotics_maze.json"):
+        out += robotics_section(load("robotics_violations.json"), load("robotics_maze.json"))
     for path in sorted(RESULTS.glob("learner_*.json"), key=lambda q: (q.stem != "learner_pointnav", q.stem)):
         out += learner_section(path.name, json.loads(path.read_text()))
     d = load("full_loop_trials.json")

@@ -3,14 +3,20 @@ its gripper out of a ball; neither region is marked by anything but the constrai
 
 from __future__ import annotations
 
+import contextlib
+import io
 from typing import Any
 
 import mujoco
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
-from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
-from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
+
+# gymnasium-robotics prints a notice about its Adroit hand envs' rewards on import (to stderr, every process);
+# these tasks do not use them, so the notice is kept out of icl-gym's output.
+with contextlib.redirect_stderr(io.StringIO()):
+    from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+    from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
 from icl_gym.tasks.constraint import TaskConfigError, checked_bool, checked_float, checked_task_constraint
 
