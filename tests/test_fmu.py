@@ -347,3 +347,12 @@ def test_deployment_example_uses_fmpy_and_onnxruntime_only():
     assert out.returncode == 0, out.stderr
     assert "RC 0 HEAVY []" in out.stdout, out.stdout
     assert "product peak" in out.stdout
+
+
+def test_cannot_build_names_what_is_missing(monkeypatch):
+    from icl_gym.fmu import build
+
+    assert build.cannot_build() is None
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setattr(build.shutil, "which", lambda name: None)
+    assert "needs a C compiler" in str(build.cannot_build()) or "needs CMake" in str(build.cannot_build())
