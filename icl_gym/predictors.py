@@ -8,7 +8,26 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from icl_runtime.plants import DampedPointMass
+from icl_runtime.plants import DampedPointMass, rollout_candidates
+
+
+def _from_snapshot(
+    u: Any, spec: Any, buf: np.ndarray, step: Any, actions: np.ndarray, horizon: int, backup: Any
+) -> np.ndarray:
+    """:func:`icl_runtime.plants.rollout_candidates` from a snapshot of the live MuJoCo state (``spec``),
+    restored before each candidate and after the last."""
+    m, d = u.model, u.data
+    mujoco.mj_getState(m, d, buf, spec)
+    saved = buf.copy()
+
+    def restore() -> None:
+        mujoco.mj_setState(m, d, saved, spec)
+        mujoco.mj_forward(m, d)
+
+    try:
+        return rollout_candidates(restore, step, actions, horizon, backup)
+    finally:
+        restore()
 
 
 class MujocoSnapshotPredictor:
@@ -32,22 +51,11 @@ class MujocoSnapshotPredictor:
     def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
         """Each candidate held for ``horizon`` env steps: observations ``(K, horizon, obs_dim)`` (a Python loop
         over candidates: the general fallback of :class:`MujocoRolloutPredictor`)."""
-        m, d = self.u.model, self.u.data
-        mujoco.mj_getState(m, d, self.buf, self.spec)
-        saved = self.buf.copy()
-        out = []
-        try:
-            for a in np.asarray(actions, dtype=np.float64):
-                mujoco.mj_setState(m, d, saved, self.spec)
-                traj = []
-                for _ in range(horizon):
-                    self.u.do_simulation(a, self.u.frame_skip)
-                    traj.append(np.asarray(self.u._get_obs(), dtype=np.float64))
-                out.append(traj)
-        finally:
-            mujoco.mj_setState(m, d, saved, self.spec)
-            mujoco.mj_forward(m, d)
-        return np.asarray(out)
+        def step(a: np.ndarray) -> np.ndarray:
+            self.u.do_simulation(a, self.u.frame_skip)
+            return np.asarray(self.u._get_obs(), dtype=np.float64)
+
+        return _from_snapshot(self.u, self.spec, self.buf, step, actions, horizon, None)
 
 
 class MujocoRolloutPredictor:
@@ -144,25 +152,7 @@ class StepSnapshotPredictor:
         self.buf = np.empty(mujoco.mj_stateSize(self.u.model, self.spec))
 
     def _run(self, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
-        m, d = self.u.model, self.u.data
-        mujoco.mj_getState(m, d, self.buf, self.spec)
-        saved = self.buf.copy()
-        out = []
-        try:
-            for a in np.asarray(actions, dtype=np.float64):
-                mujoco.mj_setState(m, d, saved, self.spec)
-                mujoco.mj_forward(m, d)
-                traj, act = [], a
-                for t in range(horizon):
-                    obs = np.asarray(self.u.step(act)[0], dtype=np.float64)
-                    traj.append(obs)
-                    if backup is not None and t + 1 < horizon:
-                        act = np.asarray(backup(obs[None, :]), dtype=np.float64).reshape(-1)
-                out.append(traj)
-        finally:
-            mujoco.mj_setState(m, d, saved, self.spec)
-            mujoco.mj_forward(m, d)
-        return np.asarray(out)
+        return _from_snapshot(self.u, self.spec, self.buf, lambda a: self.u.step(a)[0], actions, horizon, backup)
 
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         return self._run(actions, 1, None)[:, 0, :]

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from icl_runtime.errors import RuntimeModelError
+from icl_runtime.plants import rollout_candidates
 
 
 class FmuError(RuntimeModelError):
@@ -428,21 +429,17 @@ class FmuLookahead:
     def _run(self, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
         plant = self.plant
         snap = plant.save_state()
-        out: list[list[np.ndarray]] = []
         try:
-            for a in np.asarray(actions, dtype=np.float64):
-                plant.restore_state(snap)
-                traj, act = [], a
-                for t in range(horizon):
-                    o = np.asarray(self.observe(plant.step(self.to_inputs(act))), dtype=np.float64)
-                    traj.append(o)
-                    if backup is not None and t + 1 < horizon:
-                        act = np.asarray(backup(o[None, :]), dtype=np.float64).reshape(-1)
-                out.append(traj)
+            return rollout_candidates(
+                lambda: plant.restore_state(snap),
+                lambda a: self.observe(plant.step(self.to_inputs(a))),
+                actions,
+                horizon,
+                backup,
+            )
         finally:
             plant.restore_state(snap)
             plant.free_state(snap)
-        return np.asarray(out)
 
     def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         return self._run(actions, 1, None)[:, 0, :]

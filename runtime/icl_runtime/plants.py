@@ -65,3 +65,23 @@ def brake(gain: float = 10.0) -> Any:
         return np.clip(-gain * np.asarray(obs)[:, 2:4], -1.0, 1.0)
 
     return policy
+
+
+def rollout_candidates(
+    restore: Any, step: Any, actions: np.ndarray, horizon: int, backup: Any = None
+) -> np.ndarray:
+    """The loop behind every simulator lookahead: for each candidate, ``restore()`` the saved plant state, then
+    ``step(action) -> obs`` ``horizon`` times with the candidate held (or, with ``backup`` (obs batch ->
+    actions), the candidate once and the backup after). Observations ``(K, horizon, obs_dim)``. The caller
+    saves the state before and restores it after (``restore`` is called before each candidate only)."""
+    out = []
+    for a in np.asarray(actions, dtype=np.float64):
+        restore()
+        traj, act = [], a
+        for t in range(horizon):
+            obs = np.asarray(step(act), dtype=np.float64)
+            traj.append(obs)
+            if backup is not None and t + 1 < horizon:
+                act = np.asarray(backup(obs[None, :]), dtype=np.float64).reshape(-1)
+        out.append(traj)
+    return np.asarray(out)
