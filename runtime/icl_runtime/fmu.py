@@ -156,7 +156,6 @@ class FmuPlant:
         return FmuError(f"{self.path}: {what} failed{detail}{said}")
 
     def _instantiate(self) -> None:
-        fmpy = _fmpy()
         md = self.model_description
         try:
             if self._v3:
@@ -197,18 +196,14 @@ class FmuPlant:
         except Exception as exc:
             fmu.freeLibrary()
             raise self._fail("instantiation", exc) from exc
-        del fmpy
         self._fmu = fmu
         self.instantiations += 1
-        self._initialised = False
         self._initialise({})
 
     def _initialise(self, start: Mapping[str, float]) -> None:
         fmu = self._fmu
         try:
-            if self._v3:
-                pass
-            else:
+            if not self._v3:
                 fmu.setupExperiment(startTime=0.0)
             self._set(self._vr_par, list(self.parameters.values()), "setting parameters")
             if start:
@@ -223,20 +218,21 @@ class FmuPlant:
             raise
         except Exception as exc:
             raise self._fail("initialisation", exc) from exc
-        self.time, self._initialised = 0.0, True
+        self.time = 0.0
+
+    def _values(self, setting: bool, refs: Any, buf: Any) -> int:
+        """``fmi3Get/SetFloat64`` or ``fmi2Get/SetReal`` of ``refs`` through the ctypes buffer ``buf``; the raw
+        FMI status (no exception: the callers name what failed)."""
+        n = len(buf)
+        if self._v3:
+            name = "fmi3SetFloat64" if setting else "fmi3GetFloat64"
+            return int(self._fmu._functions[name](self._fmu.component, refs, n, buf, n))
+        name = "fmi2SetReal" if setting else "fmi2GetReal"
+        return int(self._fmu._functions[name](self._fmu.component, refs, n, buf))
 
     def _set(self, refs: Any, values: Sequence[float], what: str) -> None:
-        n = len(values)
-        if n == 0:
-            return
-        arr = (ctypes.c_double * n)(*values)
-        try:
-            if self._v3:
-                self._fmu.fmi3SetFloat64(self._fmu.component, refs, n, arr, n)
-            else:
-                self._fmu.fmi2SetReal(self._fmu.component, refs, n, arr)
-        except Exception as exc:
-            raise self._fail(what, exc) from exc
+        if values and self._values(True, refs, (ctypes.c_double * len(values))(*values)) > 1:
+            raise self._fail(what)
 
     # ------------------------------------------------------------------ simulation
     def reset(self, start: Mapping[str, float] | None = None) -> np.ndarray:
@@ -267,12 +263,7 @@ class FmuPlant:
             )
         for i, x in enumerate(u.tolist()):
             self._in_c[i] = x
-        n = len(self.inputs)
-        if self._v3:
-            status = self._fmu._functions["fmi3SetFloat64"](self._fmu.component, self._vr_in, n, self._in_c, n)
-        else:
-            status = self._fmu._functions["fmi2SetReal"](self._fmu.component, self._vr_in, n, self._in_c)
-        if status > 1:
+        if self._values(True, self._vr_in, self._in_c) > 1:
             raise self._fail(f"setting inputs {self.inputs} = {u.tolist()}")
 
     def advance(self) -> None:
@@ -293,12 +284,7 @@ class FmuPlant:
 
     def read(self) -> np.ndarray:
         """The outputs now, as a new float64 vector."""
-        n = len(self.outputs)
-        if self._v3:
-            status = self._fmu._functions["fmi3GetFloat64"](self._fmu.component, self._vr_out, n, self._out_c, n)
-        else:
-            status = self._fmu._functions["fmi2GetReal"](self._fmu.component, self._vr_out, n, self._out_c)
-        if status > 1:
+        if self._values(False, self._vr_out, self._out_c) > 1:
             raise self._fail(f"reading outputs {self.outputs}")
         return np.array(self._out_c[:], dtype=np.float64)
 
@@ -310,14 +296,8 @@ class FmuPlant:
 
     def get(self, names: Sequence[str]) -> np.ndarray:
         """Any scalar Real/Float64 variables by name (slower than :meth:`read`: looks the names up)."""
-        refs = self._refs(list(names), "variable")
-        n = len(names)
-        out = (ctypes.c_double * n)()
-        if self._v3:
-            status = self._fmu._functions["fmi3GetFloat64"](self._fmu.component, refs, n, out, n)
-        else:
-            status = self._fmu._functions["fmi2GetReal"](self._fmu.component, refs, n, out)
-        if status > 1:
+        out = (ctypes.c_double * len(names))()
+        if self._values(False, self._refs(list(names), "variable"), out) > 1:
             raise self._fail(f"reading {list(names)}")
         return np.array(out[:], dtype=np.float64)
 
