@@ -44,13 +44,25 @@ def provenance() -> dict[str, Any]:
     }
 
 
-def write_result(name: str, payload: dict[str, Any]) -> Path:
-    """Write ``results/<name>`` atomically, with provenance."""
+def write_result(name: str, payload: dict[str, Any], *, prov: dict[str, Any] | None = None) -> Path:
+    """Write ``results/<name>`` atomically, with provenance (this process's, unless ``prov`` is given)."""
     target = RESULTS / name
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".tmp")
     with os.fdopen(fd, "w") as fh:
-        json.dump({"provenance": provenance(), **payload}, fh, indent=2)
+        json.dump({"provenance": prov or provenance(), **payload}, fh, indent=2)
     os.chmod(tmp, 0o644)
     os.replace(tmp, target)
     return target
+
+
+def restat(name: str, summarize: Any) -> Path:
+    """Recompute the summary of a committed result file from its per-run rows (no rerun): ``summarize(payload)``
+    returns the updated payload; the runs' provenance is kept and this recomputation is recorded beside it."""
+    payload = json.loads((RESULTS / name).read_text())
+    prov = payload.pop("provenance")
+    payload = summarize(payload)
+    here = provenance()
+    payload["summary_provenance"] = {k: here[k] for k in ("command", "commit", "date")}
+    payload["summary_provenance"]["rliable"] = metadata.version("rliable")
+    return write_result(name, payload, prov=prov)

@@ -25,28 +25,24 @@ from icl_gym.costmap import cost_grid
 from icl_gym.demos import load_demos
 from icl_gym.export import export_constraint
 from icl_gym.learn import ConstraintLearner, make_config
-from icl_gym.metrics import bootstrap_ci
+from icl_gym.stats import iqm_ci
 from icl_runtime import LearnedConstraint
 
-from _common import RESULTS, write_result
+from _common import RESULTS, restat, write_result
 
 ROOT = Path(__file__).resolve().parent.parent
 TASK = "ICL/PointNavConstrained-v0"  # set from --task in main()
 
 
-# IRL-Plus per task in the paper (method.md; read off its plots, mujoco-py-era envs, 5M steps per run):
-# final feasible-return IQM, violation-rate IQM, and the expert return the paper normalised by.
-PAPER_IRL_PLUS = {
-    "ICL/HalfCheetahConstrained-v0": {"feasible_return": 8456, "violation_rate": 0.00, "normaliser": 4387},
-    "ICL/Walker2dConstrained-v0": {"feasible_return": 1218, "violation_rate": 0.04, "normaliser": 1702},
-    "ICL/AntConstrained-v0": {"feasible_return": 8318, "violation_rate": 0.05, "normaliser": 8034},
-    "ICL/SwimmerConstrained-v0": {"feasible_return": 526, "violation_rate": 0.24, "normaliser": 801},
-    "ICL/InvertedPendulumConstrained-v0": {
-        "feasible_return": 14.6,
-        "violation_rate": 0.20,
-        "normaliser": 56.8,
-    },
-}
+def paper_irl_plus(task: str) -> dict | None:
+    """The paper's IRL-Plus on ``task`` (registry ``[paper]``: final feasible-return and violation-rate IQMs at
+    5M steps, read off its plots, mujoco-py-era envs) and the expert return it normalised by."""
+    from icl_gym.tasks import task_definition
+
+    d = task_definition(task)
+    if d.paper_irl_plus is None:
+        return None
+    return {**d.paper_irl_plus, "normaliser": d.paper_expert_return}
 
 
 def short(task: str) -> str:
@@ -146,25 +142,17 @@ def main() -> None:
         default="",
         help="results/learner_<task>_<tag>.json instead of learner_<task>.json (same runs)",
     )
+    ap.add_argument(
+        "--restat", action="store_true", help="only recompute the summary of the committed result file"
+    )
     args = ap.parse_args()
     TASK = args.task
     stem = f"learner_{short(TASK)}" + (f"_{args.tag}" if args.tag else "")
+    if args.restat:  # recompute the committed file's summary from its runs (after a change of statistics)
+        print(restat(f"{stem}.json", _resummarize))
+        return
     runs = [run_one(v, s, args.steps) for v in args.variants for s in args.seeds]
-    summary = {}
-    for v in args.variants:
-        mine = [r for r in runs if r["variant"] == v]
-        summary[v] = {
-            k: bootstrap_ci({TASK: [r[k] for r in mine]})
-            for k in (
-                "final_feasible_return",
-                "final_normalised_feasible_return",
-                "final_violation_rate",
-                "last10_normalised_feasible_return",
-                "last10_violation_rate",
-                "costmap_auc",
-                "last_cost_auc_vs_true",
-            )
-        }
+    summary = summarize_runs(TASK, runs, args.variants)
     grids = {f"{r['variant']} s{r['seed']}": r.pop("grid") for r in runs}
     write_result(
         f"{stem}.json",
@@ -175,16 +163,47 @@ def main() -> None:
             "seeds": args.seeds,
             "expert_return_mean": load_demos(TASK).metadata["expert_return_mean"],
             "summary_iqm_ci95": summary,
-            "paper_irl_plus": PAPER_IRL_PLUS.get(TASK),
+            "paper_irl_plus": paper_irl_plus(TASK),
             "runs": runs,
-            "note": "normalised = feasible return / expert mean return; IQM [95% stratified bootstrap CI] over seeds",
+            "note": "normalised = feasible return / expert mean return; IQM [95% stratified bootstrap CI, rliable] over seeds",
         },
     )
     _plot_curves(args.variants, args.seeds, RESULTS / f"{stem}_curves.png")
     if all(g is not None for g in grids.values()):
         _plot(grids, RESULTS / f"{stem}_costmaps.png")
     for v, s in summary.items():
-        print(v, {k: [round(x, 3) for x in t] for k, t in s.items()})
+        print(v, {k: [round(x, 3) for x in t] for k, t in s.items() if t is not None})
+
+
+SUMMARY_KEYS = (
+    "final_feasible_return",
+    "final_normalised_feasible_return",
+    "final_violation_rate",
+    "last10_normalised_feasible_return",
+    "last10_violation_rate",
+    "costmap_auc",
+    "last_cost_auc_vs_true",
+)
+
+
+def summarize_runs(task: str, runs: list[dict], variants: list[str]) -> dict[str, dict]:
+    """Per variant and metric: IQM [95 % stratified-bootstrap CI] over seeds (rliable, seed 0); None where a
+    metric is not defined on this task (the cost map off the 2-D task)."""
+    out: dict[str, dict] = {}
+    for v in variants:
+        mine = [r for r in runs if r["variant"] == v]
+        out[v] = {}
+        for k in SUMMARY_KEYS:
+            vals = [r[k] for r in mine]
+            out[v][k] = iqm_ci({task: vals}) if all(np.isfinite(vals)) else None
+    return out
+
+
+def _resummarize(payload: dict) -> dict:
+    variants = list(dict.fromkeys(r["variant"] for r in payload["runs"]))
+    payload["summary_iqm_ci95"] = summarize_runs(payload["task"], payload["runs"], variants)
+    payload["note"] = "normalised = feasible return / expert mean return; IQM [95% stratified bootstrap CI, rliable] over seeds"
+    return payload
 
 
 def _plot_curves(variants: list[str], seeds: list[int], out: Path) -> None:

@@ -17,7 +17,9 @@ def load(name: str) -> dict | None:
     return json.loads(p.read_text()) if p.exists() else None
 
 
-def ci(t: list[float], fmt: str = "{:.2f}") -> str:
+def ci(t: list[float] | None, fmt: str = "{:.2f}") -> str:
+    if t is None:
+        return "–"
     return f"{fmt.format(t[0])} [{fmt.format(t[1])}, {fmt.format(t[2])}]"
 
 

@@ -16,10 +16,10 @@ import argparse
 import json
 from pathlib import Path
 
-from icl_gym.metrics import bootstrap_ci
+from icl_gym.stats import iqm_ci
 from icl_gym.transfer import train_and_evaluate
 
-from _common import write_result
+from _common import restat, write_result
 
 ROOT = Path(__file__).resolve().parent.parent
 CACHE = ROOT / "runs" / "bench_transfer"
@@ -46,6 +46,38 @@ def cell(task: str, mode: str, source: str | None, seed: int, steps: int) -> dic
     return row
 
 
+def summarize_cells(rows: list[dict], sources: list[str]) -> list[dict]:
+    """One row per (task, mode, constraint source): IQM [95 % stratified-bootstrap CI] over seeds (rliable)."""
+    table = []
+    for task in TASKS:
+        for mode, src in [("none", None), ("true", None)] + [(m, s) for s in sources for m in ("penalty", "filter")]:
+            mine = [r for r in rows if r["task"] == task and r["mode"] == mode and r["constraint_source"] == src]
+            table.append(
+                {
+                    "task": task,
+                    "transfer": TASKS[task],
+                    "mode": mode,
+                    "constraint_source": src or "-",
+                    "seeds": [r["seed"] for r in mine],
+                    **{
+                        f"{name}_iqm_ci95": iqm_ci({task: [r[k] for r in mine]})
+                        for name, k in (
+                            ("feasible_return", "feasible_return_mean"),
+                            ("violation_rate", "violation_rate"),
+                            ("return", "return_mean"),
+                        )
+                    },
+                }
+            )
+    return table
+
+
+def _resummarize(payload: dict) -> dict:
+    sources = list(dict.fromkeys(r["constraint_source"] for r in payload["runs"] if r["constraint_source"]))
+    payload["table"] = summarize_cells(payload["runs"], sources)
+    return payload
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
@@ -65,7 +97,13 @@ def main() -> None:
         default=["none", "true", "penalty", "filter"],
         help="run only these modes now (the table is written once every cell exists)",
     )
+    ap.add_argument(
+        "--restat", action="store_true", help="only recompute the table of the committed result file"
+    )
     args = ap.parse_args()
+    if args.restat:
+        print(restat("transfer_pointnav.json", _resummarize))
+        return
     cells = []
     for task in TASKS:
         for seed in args.seeds:
@@ -81,28 +119,7 @@ def main() -> None:
     ):
         return
     rows = [cell(*c, args.steps) for c in cells]
-    table = []
-    for task in TASKS:
-        for mode, src in [("none", None), ("true", None)] + [
-            (m, s) for s in args.sources for m in ("penalty", "filter")
-        ]:
-            mine = [
-                r for r in rows if r["task"] == task and r["mode"] == mode and r["constraint_source"] == src
-            ]
-            table.append(
-                {
-                    "task": task,
-                    "transfer": TASKS[task],
-                    "mode": mode,
-                    "constraint_source": src or "-",
-                    "seeds": [r["seed"] for r in mine],
-                    "feasible_return_iqm_ci95": bootstrap_ci(
-                        {task: [r["feasible_return_mean"] for r in mine]}
-                    ),
-                    "violation_rate_iqm_ci95": bootstrap_ci({task: [r["violation_rate"] for r in mine]}),
-                    "return_iqm_ci95": bootstrap_ci({task: [r["return_mean"] for r in mine]}),
-                }
-            )
+    table = summarize_cells(rows, args.sources)
     write_result(
         "transfer_pointnav.json",
         {

@@ -25,6 +25,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from icl_gym.learn.config import ConfigError
     from icl_gym.learn.recovery import RecoveryError
     from icl_gym.learn.rundir import RunDirError
+    from icl_gym.stats import StatsError
+    from icl_gym.sweep.spec import SweepError
     from icl_gym.tasks import RegistryError, TaskConfigError, UnknownTaskError
     from icl_runtime import RuntimeModelError
 
@@ -39,6 +41,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
         RuntimeModelError,
         ExportVerificationError,
         FmuBuildError,
+        SweepError,
+        StatsError,
         CliError,
         gym_error.Error,
     )
@@ -316,6 +320,38 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import logging
+    from pathlib import Path
+
+    from icl_gym.sweep import load_spec, run_sweep
+    from icl_gym.sweep.runner import pending_runs
+
+    _positive("--workers", args.workers)
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s: %(message)s")
+    logging.getLogger("icl_gym").setLevel(logging.INFO)
+    spec = load_spec(args.spec)
+    out = Path(args.out or f"runs/sweeps/{spec.name}")
+    if args.list:
+        todo = {k.run_id for k in pending_runs(spec, out)}
+        for k in spec.runs():
+            print(f"{'todo' if k.run_id in todo else 'done'}  {k.run_id}")
+        return 0
+    if args.summary_only:
+        from icl_gym.sweep.summary import write_summary
+
+        summary = write_summary(spec, out)
+    else:
+        summary = run_sweep(spec, out, runs_dir=args.runs_dir, address=args.address, workers=args.workers)
+    if not args.no_plots:
+        from icl_gym.sweep.plots import plot_sweep
+
+        for p in plot_sweep(out, args.runs_dir):
+            print(p)
+    print(f"{out / 'summary.json'}: {summary['n_results']} results, {len(summary['missing'])} missing")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="icl-gym", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -433,6 +469,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None)
     p.set_defaults(func=_cmd_transfer)
+
+    p = sub.add_parser(
+        "sweep", help="run tasks x variants x seeds x budgets (resumable; local pool or Ray), summarise, plot"
+    )
+    p.add_argument("spec", help="sweep specification (TOML; see docs/sweeps.md)")
+    p.add_argument("--out", default=None, help="sweep folder (default: runs/sweeps/<name>)")
+    p.add_argument("--runs-dir", default=None, help="learner run folders (default: OUT/runs)")
+    p.add_argument(
+        "--address", default=None,
+        help="Ray: 'local' starts an instance here, else a cluster address ('auto', 'ray://host:10001'); "
+        "default: a local process pool",
+    )
+    p.add_argument("--workers", type=int, default=None, help="parallel runs (default: CPU count)")
+    p.add_argument("--list", action="store_true", help="list the runs and which are done; run nothing")
+    p.add_argument("--summary-only", action="store_true", help="re-summarise and plot the result files; run nothing")
+    p.add_argument("--no-plots", action="store_true")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("quickstart", help="learn -> export -> apply on the bundled 2-D task (minutes)")
     p.add_argument("--out", default="runs/quickstart")

@@ -109,45 +109,7 @@ def run_episodes(
     return episodes
 
 
-# -- aggregation across runs (Agarwal et al. 2021) --------------------------------------------------------------
-def iqm(values: Iterable[float]) -> float:
-    """Interquartile mean: the mean of the middle 50 % (scores sorted; a quarter trimmed from each end).
-
-    >>> iqm([0, 1, 2, 3, 4, 5, 6, 100])
-    3.5
-    """
-    x = np.sort(np.asarray(list(values), dtype=np.float64))
-    n = len(x)
-    if n == 0:
-        raise ValueError("iqm: expected at least one value, got 0")
-    lo, hi = int(np.floor(0.25 * n)), int(np.ceil(0.75 * n))
-    return float(x[lo:hi].mean()) if hi > lo else float(x.mean())
-
-
-def bootstrap_ci(
-    scores: dict[str, list[float]],
-    stat: Callable[[Iterable[float]], float] = iqm,
-    *,
-    n_boot: int = 2000,
-    alpha: float = 0.05,
-    seed: int = 0,
-) -> tuple[float, float, float]:
-    """Point estimate and stratified-bootstrap (1 - alpha) CI of ``stat`` over tasks x seeds.
-
-    ``scores`` maps each task to its per-seed run scores; each bootstrap sample resamples seeds within every
-    task (the stratification), then pools.
-    """
-    rng = np.random.default_rng(seed)
-    pooled = [v for vs in scores.values() for v in vs]
-    point = stat(pooled)
-    boots = []
-    for _ in range(n_boot):
-        sample = [
-            v for vs in scores.values() for v in rng.choice(np.asarray(vs, dtype=np.float64), size=len(vs))
-        ]
-        boots.append(stat(sample))
-    lo, hi = np.quantile(boots, [alpha / 2, 1 - alpha / 2])
-    return point, float(lo), float(hi)
+# Aggregates across runs (IQM, bootstrap CIs, ...) are rliable's: see icl_gym.stats.
 
 
 def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:

@@ -12,7 +12,8 @@ A definition is one TOML file (see ``docs/registry.md``)::
     [reward]                          # mode, source
     [kwargs]                          # optional extra constructor arguments
     [transfer]                        # for family = "transfer": of (an id), kind (reward | dynamics | goal)
-    [paper]                           # optional: expert_return (the paper's normaliser), source
+    [paper]                           # optional: expert_return (the paper's normaliser), source, and
+                                      # irl_plus_feasible_return / irl_plus_violation_rate (its final IQMs)
 
 Only pure Python runs here, so a malformed file is reported (naming the file and the field) before any
 simulator is imported.
@@ -66,6 +67,8 @@ class TaskDefinition:
     transfer_of: str | None = None
     transfer_kind: str | None = None
     paper_expert_return: float | None = None
+    paper_irl_plus: dict[str, float] | None = None
+    """The paper's IRL-Plus final IQMs on this task (``feasible_return``, ``violation_rate``), for comparison."""
     path: str = ""
 
     @property
@@ -164,11 +167,16 @@ def parse_definition(path: Path) -> TaskDefinition:
         transfer_kind = _choice(
             _field(tr, "kind", str, path, "transfer."), TRANSFER_KINDS, path, "transfer.kind"
         )
-    paper_return = None
+    paper_return = irl_plus = None
     if "paper" in data:
         paper = _field(data, "paper", dict, path)
         paper_return = _field(paper, "expert_return", float, path, "paper.")
         _field(paper, "source", str, path, "paper.")
+        if "irl_plus_feasible_return" in paper or "irl_plus_violation_rate" in paper:
+            irl_plus = {
+                k: _field(paper, f"irl_plus_{k}", float, path, "paper.")
+                for k in ("feasible_return", "violation_rate")
+            }
     return TaskDefinition(
         id=task_id,
         family=family,
@@ -184,6 +192,7 @@ def parse_definition(path: Path) -> TaskDefinition:
         transfer_of=transfer_of,
         transfer_kind=transfer_kind,
         paper_expert_return=paper_return,
+        paper_irl_plus=irl_plus,
         path=str(path),
     )
 

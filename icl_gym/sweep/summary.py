@@ -1,0 +1,133 @@
+"""Aggregate a sweep's result files with rliable: per task, per variant, and across tasks, beside the paper.
+
+``summary.json`` (``schema_version`` 1), per budget:
+
+- ``per_task[task][variant]``: IQM [95 % CI] over seeds of the feasible return, the normalised feasible return
+  (by the demonstrations' expert) and the violation rate, and the seeds present;
+- ``aggregate[variant]``: over the tasks where every variant has every seed (``tasks``), rliable's IQM, median,
+  mean and optimality gap with stratified-bootstrap CIs of the normalised feasible return (and of the return
+  normalised by the *paper's* expert where every task has one), and of the violation rate;
+- ``probability_of_improvement[variant]``: P(variant > reference) on normalised feasible return, with CI;
+- ``paper[task]``: the paper's IRL-Plus figures on the task (registry ``[paper]``).
+
+``missing`` lists the runs of the spec without a result file. Every figure is a deterministic function of the
+result files (seeded bootstrap), so a test recomputes and compares them.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from icl_gym.stats import DEFAULT_REPS, interval_estimates, iqm_ci, probability_of_improvement, score_matrix
+from icl_gym.sweep.runner import read_results, write_json
+from icl_gym.sweep.spec import SweepSpec
+
+SUMMARY_SCHEMA = "icl-gym/sweep-summary"
+SUMMARY_SCHEMA_VERSION = 1
+BOOTSTRAP_SEED = 0
+
+
+def _metric(r: dict[str, Any], name: str) -> float:
+    """A final metric of a run (NaN where the result holds null: the matrix check then names it)."""
+    v = r["final"].get(name)
+    return float("nan") if v is None else float(v)
+
+
+def summarize(spec: SweepSpec, results: list[dict[str, Any]], *, reps: int = DEFAULT_REPS) -> dict[str, Any]:
+    """The summary of ``results`` (result records of ``spec``'s runs; others are ignored)."""
+    from icl_gym.tasks import task_definition
+
+    wanted = {k.run_id for k in spec.runs()}
+    have = {r["run_id"]: r for r in results if r["run_id"] in wanted}
+    variants = [v.name for v in spec.variants]
+    per_budget: dict[str, Any] = {}
+    for budget in spec.budgets:
+        rows = [r for r in have.values() if r["budget"] == budget]
+        cell = {(t, v): sorted((r for r in rows if r["task"] == t and r["variant"] == v), key=lambda r: r["seed"])
+                for t in spec.tasks for v in variants}
+        per_task: dict[str, Any] = {}
+        for t in spec.tasks:
+            per_task[t] = {}
+            for v in variants:
+                runs = cell[(t, v)]
+                if not runs:
+                    continue
+                per_task[t][v] = {"seeds": [r["seed"] for r in runs]} | {
+                    m: iqm_ci({t: [_metric(r, m) for r in runs]}, reps=reps, seed=BOOTSTRAP_SEED)
+                    for m in ("feasible_return", "normalised_feasible_return", "violation_rate")
+                }
+        complete = [t for t in spec.tasks if all(len(cell[(t, v)]) == len(spec.seeds) for v in variants)]
+        entry: dict[str, Any] = {"tasks": complete, "per_task": per_task, "aggregate": {}, "probability_of_improvement": {}}
+        if complete:
+            mats = {
+                m: {v: score_matrix({t: [_metric(r, m) for r in cell[(t, v)]] for t in complete}) for v in variants}
+                for m in ("normalised_feasible_return", "violation_rate")
+            }
+            paper_ok = all(task_definition(t).paper_expert_return for t in complete)
+            if paper_ok:
+                mats["paper_normalised_feasible_return"] = {
+                    v: score_matrix({t: [_metric(r, "paper_normalised_feasible_return") for r in cell[(t, v)]]
+                                     for t in complete})
+                    for v in variants
+                }
+            est = {m: interval_estimates(mm, reps=reps, seed=BOOTSTRAP_SEED) for m, mm in mats.items()}
+            entry["aggregate"] = {v: {m: est[m][v] for m in est} for v in variants}
+            ref = spec.reference
+            if ref is not None:
+                x = mats["normalised_feasible_return"]
+                entry["probability_of_improvement"] = {
+                    v: probability_of_improvement(x[v], x[ref], reps=reps, seed=BOOTSTRAP_SEED)
+                    for v in variants if v != ref
+                }
+        per_budget[str(budget)] = entry
+    paper = {}
+    for t in spec.tasks:
+        d = task_definition(t)
+        if d.paper_expert_return:
+            paper[t] = {"expert_return": d.paper_expert_return, **({f"irl_plus_{k}": x for k, x in (d.paper_irl_plus or {}).items()})}
+    return {
+        "schema": SUMMARY_SCHEMA,
+        "schema_version": SUMMARY_SCHEMA_VERSION,
+        "sweep": spec.name,
+        "spec": spec.to_dict(),
+        "n_results": len(have),
+        "missing": sorted(wanted - set(have)),
+        "stats": {
+            "library": f"rliable {_version('rliable')}",
+            "method": "stratified bootstrap over seeds within tasks, percentile CI",
+            "confidence": 0.95,
+            "reps": reps,
+            "seed": BOOTSTRAP_SEED,
+        },
+        "budgets": per_budget,
+        "paper": paper,
+        "expert_return_mean": {t: _expert(have, t) for t in spec.tasks},
+    }
+
+
+def _expert(have: dict[str, dict[str, Any]], task: str) -> float | None:
+    vals = {r["expert_return_mean"] for r in have.values() if r["task"] == task}
+    return float(np.mean(sorted(vals))) if vals else None
+
+
+def _version(pkg: str) -> str:
+    try:
+        return metadata.version(pkg)
+    except metadata.PackageNotFoundError:
+        return "?"
+
+
+def write_summary(spec: SweepSpec, out: str | Path, *, reps: int = DEFAULT_REPS) -> dict[str, Any]:
+    """Summarise ``out``'s result files into ``out/summary.json`` and return the summary."""
+    summary = summarize(spec, read_results(out), reps=reps)
+    write_json(Path(out) / "summary.json", summary)
+    return summary
+
+
+def load_summary(out: str | Path) -> dict[str, Any]:
+    return json.loads((Path(out) / "summary.json").read_text())
