@@ -234,6 +234,94 @@ def ci_list(v: list[float]) -> str:
     return " / ".join(f"{x:.2f}" for x in v)
 
 
+# The paper's aggregate (docs/method.md): IRL-Plus, 5 tasks x 5 seeds, 5M env steps per run, rliable.
+PAPER_AGGREGATE = {"normalised_feasible_return_iqm": [0.75, 0.59, 0.97], "violation_rate_iqm": 0.06}
+
+
+def sweep_section(folder: Path) -> list[str]:
+    """This project beside the paper, per task and in aggregate, from one sweep's summary."""
+    sm = json.loads((folder / "summary.json").read_text())
+    rel = folder.relative_to(ROOT)
+    spec = sm["spec"]
+    results = [json.loads(p.read_text()) for p in sorted((folder / "results").glob("*.json"))]
+    commits = sorted({r["provenance"].get("commit", "?")[:12] for r in results})
+    out = [
+        f"## Beside the paper: sweep `{sm['sweep']}` (`{rel}/`)",
+        "",
+        f"`icl-gym sweep benchmarks/sweeps/{sm['sweep']}.toml --out {rel}`; {sm['n_results']} runs "
+        f"(commits {', '.join(commits) or '–'}), {len(sm['missing'])} of the spec's runs not yet done"
+        + (f" ({', '.join(sm['missing'][:6])}{', ...' if len(sm['missing']) > 6 else ''})" if sm["missing"] else "")
+        + f". Variants {list(spec['variants'])}, seeds {spec['seeds']}. Statistics: {sm['stats']['library']}, "
+        f"{sm['stats']['method']}, {sm['stats']['reps']} replications, seed {sm['stats']['seed']}. Pictures in "
+        f"`{rel}/plots/`.",
+        "",
+        "What differs from the paper: the budget (below, against its 5M env steps per run); the envs (Gymnasium "
+        "v5 on MuJoCo 3+, the paper's mujoco-py-era envs); the experts and so the normalisers (ours in the "
+        "*ours* column, the paper's expert return in the *paper's scale* column: the same feasible return divided "
+        "by the paper's normaliser, the fair comparison); the seeds (the paper used 5); the paper's figures are "
+        "read off its plots (about ±2 %).",
+        "",
+    ]
+    for budget, entry in sm["budgets"].items():
+        out += [
+            f"### {int(budget):,} env steps per run ({5_000_000 // int(budget)}x fewer than the paper)",
+            "",
+            "| task | variant | seeds | feasible return | normalised (ours) | normalised (paper's scale) | violation rate "
+            "| paper IRL-Plus: feasible / normalised / violation | expert return: ours / paper's |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for task, cells in entry["per_task"].items():
+            paper = sm["paper"].get(task, {})
+            for v, c in cells.items():
+                pnorm = "–"
+                if paper.get("expert_return"):
+                    pnorm = ci([x / paper["expert_return"] for x in c["feasible_return"]])
+                ref = "–"
+                if "irl_plus_feasible_return" in paper:
+                    ref = (
+                        f"{paper['irl_plus_feasible_return']:.0f} / "
+                        f"{paper['irl_plus_feasible_return'] / paper['expert_return']:.2f} / "
+                        f"{paper['irl_plus_violation_rate']:.2f}"
+                    )
+                expert = sm["expert_return_mean"].get(task)
+                out.append(
+                    f"| `{task.split('/')[-1]}` | {v} | {len(c['seeds'])} | {ci(c['feasible_return'], '{:.1f}')} | "
+                    f"{ci(c['normalised_feasible_return'])} | {pnorm} | {ci(c['violation_rate'])} | {ref} | "
+                    f"{'–' if expert is None else format(expert, '.0f')} / {paper.get('expert_return', '–')} |"
+                )
+        out.append("")
+        if entry["aggregate"]:
+            out += [
+                f"Aggregate over {len(entry['tasks'])} tasks ({', '.join(t.split('/')[-1] for t in entry['tasks'])}), "
+                "IQM / median / mean / optimality gap [95 % CI]:",
+                "",
+                "| variant | normalised feasible return (ours) | normalised (paper's scale) | violation rate |",
+                "|---|---|---|---|",
+            ]
+            for v, a in entry["aggregate"].items():
+                def four(m: dict | None) -> str:
+                    if m is None:
+                        return "–"
+                    return " / ".join(ci(m[k]) for k in ("iqm", "median", "mean", "optimality_gap"))
+
+                out.append(
+                    f"| {v} | {four(a['normalised_feasible_return'])} | "
+                    f"{four(a.get('paper_normalised_feasible_return'))} | {four(a['violation_rate'])} |"
+                )
+            pa = PAPER_AGGREGATE
+            out += [
+                f"| the paper's IRL-Plus (5 tasks x 5 seeds, 5M steps) | – | IQM {ci(pa['normalised_feasible_return_iqm'])} "
+                f"| IQM {pa['violation_rate_iqm']:.2f} |",
+                "",
+            ]
+            for v, p in entry["probability_of_improvement"].items():
+                out.append(f"- P({v} > {spec['reference']}) = {ci(p)}")
+            out.append("")
+        else:
+            out += ["No aggregate yet: it needs every variant with every seed on at least one task.", ""]
+    return out
+
+
 def render() -> str:
     """The text of ``docs/results.md`` from the files in ``results/``."""
     out = [
@@ -244,6 +332,8 @@ def render() -> str:
         "side in one run on a shared 2-core machine.",
         "",
     ]
+    for summary in sorted((RESULTS / "sweeps").glob("*/summary.json")):
+        out += sweep_section(summary.parent)
     d = load("recovery_pointnav.json")
     if d:
         out += recovery_section(d)

@@ -169,10 +169,26 @@ def _cmd_demos(args: argparse.Namespace) -> int:
         train_expert(args.task, args.out, seed=args.seed, total_steps=args.steps, resume=args.resume)
         print(json.dumps(evaluate_expert(args.out), indent=2))
         return 0
+    if args.demos_command == "export":
+        from icl_gym.demos.minari_io import to_minari
+
+        mds = to_minari(load_demos(args.source), args.minari, root=args.minari_root)
+        print(f"{mds.spec.dataset_id}: {mds.total_episodes} episodes, {mds.total_steps} steps")
+        return 0
     if args.demos_command == "import":
         from icl_gym.demos.dataset import check_fits_task
         from icl_gym.demos.importers import import_benchmark_zip, import_malik_pickle
 
+        if args.minari:
+            from icl_gym.demos.minari_io import from_minari
+
+            if args.path or args.format:
+                raise CliError("--minari: expected a dataset id instead of PATH and --format")
+            ds = from_minari(args.minari, task_id=args.task, root=args.minari_root)
+            print(ds.save(args.out))
+            return 0
+        if not args.path or not args.format or not args.task:
+            raise CliError("import: expected PATH, --task and --format (or --minari DATASET_ID)")
         if args.format == "icrl-benchmark":
             ds = import_benchmark_zip(args.path, args.task)
         else:
@@ -397,11 +413,14 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--resume", action="store_true")
     q = dsub.add_parser(
-        "import", help="import the benchmark's or Malik et al.'s pickles (restricted unpickler)"
+        "import",
+        help="import the benchmark's or Malik et al.'s pickles (restricted unpickler), or a Minari dataset",
     )
-    q.add_argument("path")
-    q.add_argument("--task", required=True)
-    q.add_argument("--format", choices=["icrl-benchmark", "malik"], required=True)
+    q.add_argument("path", nargs="?", default=None, help="the file or folder to import (not with --minari)")
+    q.add_argument("--task", default=None, help="the task the data is for (a Minari set from icl-gym records it)")
+    q.add_argument("--format", choices=["icrl-benchmark", "malik"], default=None)
+    q.add_argument("--minari", default=None, metavar="DATASET_ID", help="import this Minari dataset (offline)")
+    q.add_argument("--minari-root", default=None, help="Minari's datasets folder (default: $MINARI_DATASETS_PATH)")
     q.add_argument("--out", required=True)
     q.add_argument(
         "--obs-columns", help="malik: keep observation columns START:STOP (Malik's 113-dim Ant: 0:29)"
@@ -410,6 +429,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--replay-tolerance", type=float, default=1e-2,
         help="malik: refuse an import whose median replay error is over this (negative: never refuse)",
     )
+    q = dsub.add_parser("export", help="write a dataset (task id or path) as a Minari dataset (offline)")
+    q.add_argument("source")
+    q.add_argument(
+        "--minari", nargs="?", const=None, default=None, metavar="DATASET_ID",
+        help="the Minari dataset id (default: icl-gym/<Task>/expert-v<N>)",
+    )
+    q.add_argument("--minari-root", default=None, help="Minari's datasets folder (default: $MINARI_DATASETS_PATH)")
     q = dsub.add_parser("info", help="metadata and recomputed statistics of a dataset (task id or path)")
     q.add_argument("source")
     p.set_defaults(func=_cmd_demos)

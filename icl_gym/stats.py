@@ -3,10 +3,10 @@
 Scores are arranged as rliable wants them, one matrix per method of shape ``(n_runs, n_tasks)`` (runs are seeds;
 every task needs the same number). :func:`interval_estimates` gives the point estimate and the stratified-bootstrap
 CI of the IQM, median, mean and optimality gap; :func:`probability_of_improvement` and
-:func:`performance_profiles` the rest of rliable's toolbox. The bootstrap is seeded per method (a fresh
-``RandomState(seed)`` for each), so a method's CI does not depend on which others are in the same call, and a
-reported figure can be recomputed exactly from the per-run scores (``tests/test_stats.py`` does that for every
-committed result file).
+:func:`performance_profiles` the rest of rliable's toolbox. The bootstrap is seeded per method (numpy's global
+RNG, which rliable 1.2 draws from, is seeded before each method and restored after), so a method's CI does not
+depend on which others are in the same call, and a reported figure can be recomputed exactly from the per-run
+scores (``tests/test_stats.py`` does that for every committed result file).
 
 Needs the ``stats`` extra (``pip install 'icl-gym[stats]'``: rliable, and pandas < 3 because rliable's
 ``arch < 8`` does not import with pandas 3).
@@ -50,11 +50,19 @@ def _rliable() -> tuple[Any, Any]:
 
 
 @contextmanager
-def _quiet_arch() -> Iterator[None]:
-    # rliable passes ``random_state`` to arch's bootstrap, which arch 7 deprecates with a FutureWarning per call
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", category=FutureWarning, module=r"arch\..*")
-        yield
+def _seeded(seed: int | None) -> Iterator[None]:
+    """Run rliable with numpy's *global* RNG seeded, then restore it: rliable 1.2's stratified bootstrap draws
+    its indices with ``np.random.choice`` and ignores the ``random_state`` it is given (which it still passes
+    on to arch, where it is deprecated: one FutureWarning per call, silenced here)."""
+    state = np.random.get_state()
+    if seed is not None:
+        np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", category=FutureWarning, module=r"arch\..*")
+            yield
+    finally:
+        np.random.set_state(state)
 
 
 def score_matrix(per_task: Mapping[str, Sequence[float]]) -> np.ndarray:
@@ -107,7 +115,7 @@ def interval_estimates(
         m = np.asarray(m, dtype=np.float64)
         if m.ndim != 2 or m.size == 0:
             raise StatsError(f"interval_estimates: {method!r} expected an (n_runs, n_tasks) matrix, got {m.shape}")
-        with _quiet_arch():
+        with _seeded(seed):
             point, interval = library.get_interval_estimates(
                 {method: m}, fn, reps=reps, confidence_interval_size=confidence,
                 random_state=np.random.RandomState(seed),
@@ -135,7 +143,7 @@ def probability_of_improvement(
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     if x.ndim != 2 or y.ndim != 2 or x.shape[1] != y.shape[1]:
         raise StatsError(f"probability_of_improvement: expected two (runs, tasks) matrices, got {x.shape}, {y.shape}")
-    with _quiet_arch():
+    with _seeded(seed):
         point, interval = library.get_interval_estimates(
             {"p": [x, y]}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]), reps=reps,
             random_state=np.random.RandomState(seed),
@@ -149,7 +157,7 @@ def performance_profiles(
     """rliable's score distributions: the fraction of runs scoring above each ``tau``, with bootstrap CIs
     (``(profiles, cis)``, each ``{method: array}``)."""
     library, _ = _rliable()
-    with _quiet_arch():
+    with _seeded(None):
         return library.create_performance_profile(
             {k: np.asarray(v, dtype=np.float64) for k, v in scores.items()}, np.asarray(taus), reps=reps
         )

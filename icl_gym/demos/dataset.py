@@ -1,9 +1,10 @@
 """Demonstration datasets: one self-contained ``.npz`` per dataset, loaded with ``allow_pickle=False``.
 
-Why not Minari (the Farama format): a dataset here must load in a process that has numpy alone, be one
-committable file, and carry its provenance beside the arrays. An ``.npz`` of flat arrays plus a JSON metadata
-string does all three without jax, h5py or a global datasets folder; :func:`to_minari` is not needed by any
-caller today and is left out deliberately.
+Why not Minari (the Farama format) as the shipped format: a dataset here must load in a process that has numpy
+alone, be one committable file, and carry its provenance beside the arrays. An ``.npz`` of flat arrays plus a
+JSON metadata string does all three without h5py or a global datasets folder. Minari is the exchange format:
+``icl_gym.demos.minari_io`` (``icl-gym demos export --minari`` / ``demos import --minari``) round-trips a set
+exactly.
 
 Layout (``T`` transitions over ``E`` episodes, stored in episode order)::
 

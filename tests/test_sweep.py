@@ -1,0 +1,230 @@
+"""Sweeps: the spec's every user error, config precedence, and real runs on the local pool and on Ray."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from icl_gym.learn import make_config
+from icl_gym.sweep import (
+    RESULT_SCHEMA_VERSION,
+    RunKey,
+    SweepError,
+    SweepSpec,
+    comparable,
+    load_spec,
+    read_results,
+    run_sweep,
+)
+from icl_gym.sweep.runner import pending_runs
+from icl_gym.tasks import UnknownTaskError
+
+ROOT = Path(__file__).resolve().parent.parent
+SMOKE = ROOT / "benchmarks" / "sweeps" / "smoke.toml"
+PN, IP = "ICL/PointNavConstrained-v0", "ICL/InvertedPendulumConstrained-v0"
+
+
+def spec_dict(**edits):
+    d = {"name": "t", "tasks": [PN], "variants": ["irl-plus"], "seeds": [0], "budgets": [4000]}
+    d.update(edits)
+    return d
+
+
+def test_the_committed_specs_load():
+    for path in sorted((ROOT / "benchmarks" / "sweeps").glob("*.toml")):
+        spec = load_spec(path)
+        assert spec.runs() and all(spec.config(k).total_steps == k.budget for k in spec.runs())
+
+
+def test_runs_cover_the_grid_in_order_with_unique_ids():
+    spec = SweepSpec.from_dict(spec_dict(tasks=[PN, IP], variants=["irl-plus", "sac"], seeds=[0, 1], budgets=[4000, 8000]))
+    runs = spec.runs()
+    assert len(runs) == 16 and len({k.run_id for k in runs}) == 16
+    assert runs[0] == RunKey(PN, "irl-plus", 0, 4000) and runs[-1] == RunKey(IP, "sac", 1, 8000)
+    assert runs[0].run_id == "PointNavConstrained-v0.irl-plus.s0.n4000"
+
+
+def test_config_precedence_preset_task_overrides_task_overrides_variant():
+    spec = SweepSpec.from_dict(
+        spec_dict(
+            variants={"mine": {"preset": "icl-stable", "cost_lr": 5e-4}, "irl-plus": {}},
+            overrides={"cost_lr": 2e-3, "eval_episodes": 3, "constraint_steps": 7},
+            task_overrides={PN: {"eval_episodes": 4}},
+        )
+    )
+    base = make_config("icl-stable", PN)
+    cfg = spec.config(RunKey(PN, "mine", 3, 4000))
+    assert (cfg.head, cfg.cost_lr, cfg.eval_episodes, cfg.constraint_steps) == ("softplus", 5e-4, 4, 7)
+    assert (cfg.total_steps, cfg.seed, cfg.variant) == (4000, 3, "mine")
+    assert cfg.obs_features == base.obs_features  # the task's own defaults survive
+    assert spec.config(RunKey(PN, "irl-plus", 0, 4000)).cost_lr == 2e-3
+
+
+def test_plain_sac_never_switches_the_constraint_on():
+    cfg = SweepSpec.from_dict(spec_dict(variants=["sac"])).config(RunKey(PN, "sac", 0, 4000))
+    assert cfg.warm_start and cfg.warm_start_epochs > cfg.n_epochs
+
+
+def test_spec_round_trips_through_its_dict():
+    spec = SweepSpec.from_dict(spec_dict(variants={"a": {"preset": "irl-base", "cost_lr": 1e-3}}, reference="a"))
+    assert SweepSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
+
+
+@pytest.mark.parametrize(
+    "edits, match",
+    [
+        ({"nmae": "x"}, "unknown keys \\['nmae'\\]"),
+        ({"name": "a b"}, "'name' expected letters"),
+        ({"tasks": []}, "'tasks' expected a non-empty list of str"),
+        ({"seeds": [0, 0]}, "'seeds' has duplicates"),
+        ({"seeds": [True]}, "'seeds' expected a non-empty list of int"),
+        ({"budgets": [0]}, "positive env-step counts"),
+        ({"variants": ["irl-mega"]}, "preset 'irl-mega' unknown; expected one of"),
+        ({"variants": {}}, "at least one variant"),
+        ({"variants": {"x y": {}}}, "variant name expected"),
+        ({"overrides": {"seed": 3}}, "overrides.seed: set by the sweep"),
+        ({"variants": {"v": {"preset": "irl-plus", "total_steps": 9}}}, "variants.v.total_steps: set by the sweep"),
+        ({"reference": "nope"}, "reference 'nope' is not one of the variants"),
+        ({"task_overrides": {IP: {}}}, "task_overrides for tasks not in 'tasks'"),
+        ({"overrides": {"lerning_rate": 1}}, "run PointNavConstrained-v0.irl-plus.s0.n4000: unknown config field 'lerning_rate'"),
+        ({"budgets": [3000]}, "whole number of epochs of 2000 steps, got 3000"),
+        ({"overrides": []}, "'overrides' expected a table"),
+    ],
+)
+def test_spec_errors_name_expected_and_actual(edits, match):
+    with pytest.raises(SweepError, match=match):
+        SweepSpec.from_dict(spec_dict(**edits))
+
+
+def test_spec_missing_key_unknown_task_missing_file_and_bad_toml(tmp_path):
+    d = spec_dict()
+    del d["seeds"]
+    with pytest.raises(SweepError, match="missing required key 'seeds'"):
+        SweepSpec.from_dict(d)
+    with pytest.raises(UnknownTaskError):
+        SweepSpec.from_dict(spec_dict(tasks=["ICL/Nope-v0"]))
+    with pytest.raises(SweepError, match="sweep spec not found"):
+        load_spec(tmp_path / "none.toml")
+    (tmp_path / "bad.toml").write_text("name = [")
+    with pytest.raises(SweepError, match="not valid TOML"):
+        load_spec(tmp_path / "bad.toml")
+
+
+def test_read_results_refuses_another_schema(tmp_path):
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "x.json").write_text(json.dumps({"schema": "icl-gym/sweep-run", "schema_version": 99}))
+    with pytest.raises(SweepError, match=f"version {RESULT_SCHEMA_VERSION}, got 'icl-gym/sweep-run' version 99"):
+        read_results(tmp_path)
+    (tmp_path / "results" / "x.json").write_text("{")
+    with pytest.raises(SweepError, match="not a JSON result file"):
+        read_results(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def pool_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pool")
+    summary = run_sweep(load_spec(SMOKE), out, workers=2, progress=False)
+    return out, summary
+
+
+def test_local_pool_sweep_writes_one_result_per_run_and_a_summary(pool_sweep):
+    out, summary = pool_sweep
+    spec = load_spec(SMOKE)
+    results = read_results(out)
+    assert sorted(r["run_id"] for r in results) == sorted(k.run_id for k in spec.runs())
+    for r in results:
+        assert r["final"]["env_steps"] == r["budget"] == 400
+        assert len(r["curve"]["env_steps"]) == 2 and r["curve"]["env_steps"][-1] == 400
+        assert r["config"] == json.loads(json.dumps(spec.config(RunKey(r["task"], r["variant"], r["seed"], r["budget"])).to_dict()))
+        assert 0.0 <= r["final"]["violation_rate"] <= 1.0
+        assert r["provenance"]["engine"] == "local-pool"
+    assert summary["n_results"] == 4 and summary["missing"] == []
+    entry = summary["budgets"]["400"]
+    assert entry["tasks"] == [PN, IP]
+    iqm = entry["aggregate"]["irl-plus"]["normalised_feasible_return"]["iqm"]
+    assert iqm[1] <= iqm[0] <= iqm[2]
+    assert summary["paper"][IP]["irl_plus_feasible_return"] == 14.6 and PN not in summary["paper"]
+    assert json.loads((out / "summary.json").read_text())["budgets"] == json.loads(json.dumps(summary["budgets"]))
+
+
+def test_ray_sweep_gives_the_local_pools_results(pool_sweep, tmp_path):
+    pytest.importorskip("ray")
+    out, _ = pool_sweep
+    run_sweep(load_spec(SMOKE), tmp_path, address="local", workers=2, progress=False)
+    pool = {r["run_id"]: comparable(r) for r in read_results(out)}
+    ray_ = {r["run_id"]: r for r in read_results(tmp_path)}
+    assert set(pool) == set(ray_)
+    for run_id, r in ray_.items():
+        assert r["provenance"]["engine"] == "ray:local"
+        assert comparable(r) == pool[run_id], run_id
+
+
+def test_rerun_skips_finished_runs_and_a_changed_spec_is_refused(pool_sweep):
+    out, _ = pool_sweep
+    spec = load_spec(SMOKE)
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "results").glob("*.json")}
+    assert pending_runs(spec, out) == []
+    run_sweep(spec, out, workers=1, progress=False)
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "results").glob("*.json")} == stamps
+    changed = SweepSpec.from_dict({**spec.to_dict(), "overrides": {**spec.overrides, "cost_lr": 0.5}})
+    with pytest.raises(SweepError, match="another config than the spec now gives \\(fields \\['cost_lr'\\]\\)"):
+        pending_runs(changed, out)
+
+
+def test_a_failed_run_is_reported_and_resumes_once_fixed(pool_sweep, tmp_path):
+    out, _ = pool_sweep
+    spec = SweepSpec.from_dict({**load_spec(SMOKE).to_dict(), "tasks": [PN], "seeds": [0]})
+    shutil.copy(out / "results" / "PointNavConstrained-v0.irl-plus.s0.n400.json", tmp_path / "keep.json")
+    (tmp_path / "runs" / "PointNavConstrained-v0.irl-plus.s0.n400").mkdir(parents=True)
+    (tmp_path / "runs" / "PointNavConstrained-v0.irl-plus.s0.n400" / "notes.txt").write_text("not a run")
+    with pytest.raises(SweepError, match="1 of 1 runs failed"):
+        run_sweep(spec, tmp_path, workers=1, progress=False)
+    assert "RunDirError" in (tmp_path / "failed" / "PointNavConstrained-v0.irl-plus.s0.n400.txt").read_text()
+    assert not (tmp_path / "results").exists() or not list((tmp_path / "results").glob("*.json"))
+    (tmp_path / "runs" / "PointNavConstrained-v0.irl-plus.s0.n400" / "notes.txt").unlink()
+    run_sweep(spec, tmp_path, workers=1, progress=False)
+    assert not (tmp_path / "failed" / "PointNavConstrained-v0.irl-plus.s0.n400.txt").exists()
+    (r,) = read_results(tmp_path)
+    assert comparable(r) == comparable(json.loads((tmp_path / "keep.json").read_text()))
+
+
+def test_plots_are_drawn_from_the_files(pool_sweep):
+    from icl_gym.sweep.plots import plot_sweep
+
+    out, _ = pool_sweep
+    names = {p.name for p in plot_sweep(out)}
+    assert {
+        "aggregate_normalised_feasible_return_n400.png",
+        "aggregate_violation_rate_n400.png",
+        "profiles_n400.png",
+        "per_task_n400.png",
+        "curves.png",
+        "costmaps.png",
+    } <= names
+    assert all((out / "plots" / n).stat().st_size > 1000 for n in names)
+
+
+def test_cli_lists_runs_and_refuses_bad_input(pool_sweep, capsys):
+    from icl_gym.cli import EXIT_USER_ERROR, main
+
+    out, _ = pool_sweep
+    assert main(["sweep", str(SMOKE), "--out", str(out), "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 4 and all(line.startswith("done  ") for line in lines)
+    assert main(["sweep", str(SMOKE), "--out", str(out), "--workers", "0"]) == EXIT_USER_ERROR
+    assert "--workers: expected a positive number, got 0" in capsys.readouterr().err
+    assert main(["sweep", "missing.toml"]) == EXIT_USER_ERROR
+    assert "SweepError: sweep spec not found" in capsys.readouterr().err
+
+
+def test_the_spec_in_the_docs_is_valid():
+    import re
+
+    import tomllib
+
+    text = (ROOT / "docs" / "sweeps.md").read_text()
+    block = re.search(r"```toml\n(.*?)```", text, re.S).group(1)
+    spec = SweepSpec.from_dict(tomllib.loads(block))
+    assert spec.variant("icl-stable-abs").overrides == {"absorbing_cost": True}
+    assert spec.config(RunKey("ICL/Walker2dConstrained-v0", "sac", 0, 30000)).eval_episodes == 3
