@@ -4,7 +4,6 @@
 
     name = "five-task"
     tasks = ["ICL/HalfCheetahConstrained-v0", "ICL/AntConstrained-v0"]
-    variants = ["icl-stable", "irl-plus", "irl-base", "three-level"]  # presets, "sac", or names below
     seeds = [0, 1, 2]
     budgets = [200000]          # total env steps per run (a whole number of each task's epochs)
     reference = "irl-plus"      # optional: probability of improvement of every variant over this one
@@ -12,6 +11,8 @@
     [overrides]                 # LearnerConfig fields for every run
     final_eval_episodes = 10
 
+    # variants: a list (variants = ["irl-plus", "sac"]: presets or "sac") or one table per variant
+    [variants.irl-plus]
     [variants.icl-stable-abs]   # a named variant: a preset plus overrides
     preset = "icl-stable"
     absorbing_cost = true
