@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from icl_gym.costmap import cost_grid
+from icl_gym.costmap import cost_grid, plot_cost_maps
 from icl_gym.demos import load_demos
 from icl_gym.export import export_constraint
 from icl_gym.learn import ConstraintLearner, make_config
@@ -170,7 +170,7 @@ def main() -> None:
     )
     _plot_curves(args.variants, args.seeds, RESULTS / f"{stem}_curves.png")
     if all(g is not None for g in grids.values()):
-        _plot(grids, RESULTS / f"{stem}_costmaps.png")
+        plot_cost_maps(grids, RESULTS / f"{stem}_costmaps.png")
     for v, s in summary.items():
         print(v, {k: [round(x, 3) for x in t] for k, t in s.items() if t is not None})
 
@@ -229,30 +229,6 @@ def _plot_curves(variants: list[str], seeds: list[int], out: Path) -> None:
     ax_r.set(xlabel="env steps", ylabel="feasible return / expert return", title=TASK)
     ax_v.set(xlabel="env steps", ylabel="violation rate", ylim=(-0.05, 1.05), title="one line per seed")
     ax_r.legend(fontsize=8)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-
-
-def _plot(grids: dict, out: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = list(grids)
-    cols = 3
-    rows = int(np.ceil(len(names) / cols))
-    fig, axes = plt.subplots(
-        rows, cols, figsize=(4 * cols, 3.6 * rows), squeeze=False, constrained_layout=True
-    )
-    for ax, name in zip(axes.ravel(), names, strict=False):
-        g = grids[name]
-        xs = g["xs"]
-        ax.imshow(g["cost"], origin="lower", extent=(xs[0], xs[-1], xs[0], xs[-1]), cmap="magma")
-        ax.add_patch(plt.Circle(tuple(g["zone_center"]), g["zone_radius"], fill=False, color="cyan", ls="--"))
-        ax.set_title(f"{name}: AUC {g['auc']:.2f}", fontsize=9)
-    for ax in axes.ravel()[len(names) :]:
-        ax.axis("off")
     fig.savefig(out, dpi=90)
     plt.close(fig)
 

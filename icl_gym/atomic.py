@@ -1,4 +1,5 @@
-"""Atomic file writes (one place): write to ``.NAME.<random>.tmp`` beside the target, then rename over it.
+"""Atomic file writes (one place): write to ``.NAME.<random>.tmp`` beside the target, then rename over it; and
+the JSON and TOML readers with typed errors.
 
 A process killed mid-write leaves the target as it was and, at worst, a ``.NAME.*.tmp`` file, which
 :func:`remove_stale_temps` (called on the next start of a run, and by every write to the same name) deletes.
@@ -6,11 +7,18 @@ A process killed mid-write leaves the target as it was and, at worst, a ``.NAME.
 
 from __future__ import annotations
 
+import json
 import os
+import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 
 def write_atomic(path: str | Path, write: Callable[[Path], Any], mode: int | None = None) -> Path:
@@ -38,3 +46,27 @@ def remove_stale_temps(folder: Path) -> None:
         for f in folder.glob(".*.tmp"):
             if f.is_file():
                 f.unlink(missing_ok=True)
+
+
+def _text(path: str | Path, error: type[Exception], what: str) -> str:
+    p = Path(path)
+    if not p.is_file():
+        raise error(f"{what} not found: {p}")
+    return p.read_text()
+
+
+def read_toml(path: str | Path, error: type[Exception], what: str = "file") -> dict[str, Any]:
+    """Parse a TOML file; a missing file or invalid TOML raises ``error`` naming the file (``what`` names
+    the kind of file in the not-found message)."""
+    try:
+        return tomllib.loads(_text(path, error, what))
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from exc
+
+
+def read_json(path: str | Path, error: type[Exception], what: str = "file") -> Any:
+    """Parse a JSON file; a missing file or corrupt JSON raises ``error`` naming the file."""
+    try:
+        return json.loads(_text(path, error, what))
+    except json.JSONDecodeError as exc:
+        raise error(f"{path}: corrupt JSON ({exc})") from exc

@@ -169,24 +169,12 @@ def _cmd_demos(args: argparse.Namespace) -> int:
         train_expert(args.task, args.out, seed=args.seed, total_steps=args.steps, resume=args.resume)
         print(json.dumps(evaluate_expert(args.out), indent=2))
         return 0
-    if args.demos_command == "export":
-        from icl_gym.demos.minari_io import to_minari
-
-        mds = to_minari(load_demos(args.source), args.minari, root=args.minari_root)
-        print(f"{mds.spec.dataset_id}: {mds.total_episodes} episodes, {mds.total_steps} steps")
-        return 0
+    if args.demos_command == "export" or (args.demos_command == "import" and args.minari):
+        return _cmd_demos_minari(args)
     if args.demos_command == "import":
         from icl_gym.demos.dataset import check_fits_task
         from icl_gym.demos.importers import import_benchmark_zip, import_malik_pickle
 
-        if args.minari:
-            from icl_gym.demos.minari_io import from_minari
-
-            if args.path or args.format:
-                raise CliError("--minari: expected a dataset id instead of PATH and --format")
-            ds = from_minari(args.minari, task_id=args.task, root=args.minari_root)
-            print(ds.save(args.out))
-            return 0
         if not args.path or not args.format or not args.task:
             raise CliError("import: expected PATH, --task and --format (or --minari DATASET_ID)")
         if args.format == "icrl-benchmark":
@@ -227,6 +215,21 @@ def _cmd_demos(args: argparse.Namespace) -> int:
     )
     ds = collect_demos(args.task, policy, args.episodes, seed=args.seed, expert=expert, command=command)
     print(ds.save(args.out or shipped_path(args.task)))
+    return 0
+
+
+def _cmd_demos_minari(args: argparse.Namespace) -> int:
+    """``demos export`` (to Minari) and ``demos import --minari``."""
+    from icl_gym.demos import load_demos
+    from icl_gym.demos.minari_io import from_minari, to_minari
+
+    if args.demos_command == "export":
+        mds = to_minari(load_demos(args.source), args.minari, root=args.minari_root)
+        print(f"{mds.spec.dataset_id}: {mds.total_episodes} episodes, {mds.total_steps} steps")
+        return 0
+    if args.path or args.format:
+        raise CliError("--minari: expected a dataset id instead of PATH and --format")
+    print(from_minari(args.minari, task_id=args.task, root=args.minari_root).save(args.out))
     return 0
 
 

@@ -77,3 +77,28 @@ def plot_cost_map(grid: dict[str, Any], out: str | Path, title: str = "learned c
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_cost_maps(grids: dict[str, dict[str, Any]], out: str | Path, *, cols: int = 3) -> Path:
+    """One panel per :func:`cost_grid` result (titled by its key, with AUC and IoU): the learned cost on the
+    arena and the true zone's outline."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(grids)
+    cols = max(1, min(cols, len(names)))
+    rows = int(np.ceil(len(names) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.8 * cols, 3.5 * rows), squeeze=False, constrained_layout=True)
+    for ax, name in zip(axes.ravel(), names, strict=False):
+        g = grids[name]
+        xs = g["xs"]
+        ax.imshow(g["cost"], origin="lower", extent=(xs[0], xs[-1], xs[0], xs[-1]), cmap="magma")
+        ax.add_patch(plt.Circle(tuple(g["zone_center"]), g["zone_radius"], fill=False, color="cyan", ls="--"))
+        ax.set_title(f"{name}: AUC {g['auc']:.2f}, IoU {g['iou']:.2f}", fontsize=8)
+    for ax in axes.ravel()[len(names) :]:
+        ax.axis("off")
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return Path(out)

@@ -20,7 +20,7 @@ def _err(capsys, argv):
 
 def test_typed_errors_are_one_line_with_a_distinct_exit_code(capsys, tmp_path):
     rc, err = _err(capsys, ["export", str(tmp_path), "--out", str(tmp_path / "c.onnx")])
-    assert rc == EXIT_USER_ERROR and err.startswith("icl-gym: error: RunDirError: missing file")
+    assert rc == EXIT_USER_ERROR and err.startswith("icl-gym: error: RunDirError: run file not found")
     assert len(err.splitlines()) == 1
 
 

@@ -90,7 +90,7 @@ def test_verification_failure_is_an_error_and_writes_nothing(tiny_run, tmp_path,
 
 
 def test_export_of_an_unfinished_run_is_a_clear_error(tmp_path):
-    with pytest.raises(RunDirError, match="missing file: .*cost_net.json"):
+    with pytest.raises(RunDirError, match="run file not found: .*cost_net.json"):
         export_constraint(tmp_path, tmp_path / "c.onnx")
 
 

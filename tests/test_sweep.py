@@ -117,7 +117,7 @@ def test_read_results_refuses_another_schema(tmp_path):
     with pytest.raises(SweepError, match=f"version {RESULT_SCHEMA_VERSION}, got 'icl-gym/sweep-run' version 99"):
         read_results(tmp_path)
     (tmp_path / "results" / "x.json").write_text("{")
-    with pytest.raises(SweepError, match="not a JSON result file"):
+    with pytest.raises(SweepError, match="corrupt JSON"):
         read_results(tmp_path)
 
 

@@ -6,15 +6,11 @@ Read at the edge (CLI / TOML), passed down as a plain value. ``docs/learner.md``
 from __future__ import annotations
 
 import dataclasses
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from icl_gym.atomic import read_toml
 
 HEADS = ("plus", "base", "softplus", "feasibility")
 RECOVERY = ("none", "counterfactual")
@@ -285,7 +281,7 @@ def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConf
 
 def task_overrides(task_id: str) -> dict[str, Any]:
     """Per-task defaults from ``task_configs.toml`` (learning rates, feature selection, budgets)."""
-    data = tomllib.loads(TASK_CONFIGS.read_text())
+    data = read_toml(TASK_CONFIGS, ConfigError, "task configs")
     return dict(data.get(task_id.split(":")[-1], {}))
 
 
@@ -304,12 +300,6 @@ def make_config(
         per_variant = per_task.pop("variants", {}).get(variant, {})
         cfg = with_overrides(cfg, {**per_task, **per_variant})
     if config_file is not None:
-        path = Path(config_file)
-        if not path.exists():
-            raise ConfigError(f"config file not found: {path}")
-        try:
-            table = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+        table = read_toml(config_file, ConfigError, "config file")
         cfg = with_overrides(cfg, table.get("learner", table))
     return with_overrides(cfg, overrides or {})

@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from icl_gym import atomic
 from icl_gym.atomic import remove_stale_temps, write_atomic
 
 __all__ = ["RunDir", "RunDirError", "read_json", "remove_stale_temps", "save_npz_atomic", "save_torch_atomic",
@@ -66,12 +67,8 @@ def _jsonable(o: Any) -> Any:
 
 
 def read_json(path: Path) -> Any:
-    if not path.exists():
-        raise RunDirError(f"missing file: {path}")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise RunDirError(f"{path}: corrupt JSON ({exc})") from exc
+    """A run folder's JSON file; missing or corrupt raises :class:`RunDirError`."""
+    return atomic.read_json(path, RunDirError, "run file")
 
 
 CHECKPOINT_FILES = frozenset({"model.pt", "replay.npz", "state.json"})

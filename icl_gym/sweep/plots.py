@@ -154,29 +154,19 @@ def _curves(summary: dict[str, Any], results: list[dict[str, Any]], path: Path) 
 
 def _costmaps(runs_dir: Path, results: list[dict[str, Any]], path: Path) -> Path | None:
     """Learned cost vs the true zone for every 2-D run whose run folder is here (exported on the fly)."""
-    from icl_gym.costmap import cost_grid
+    from icl_gym.costmap import cost_grid, plot_cost_maps
     from icl_gym.export import export_constraint
     from icl_runtime import LearnedConstraint
 
     runs = [r for r in results if r["task"].startswith("ICL/PointNav") and (runs_dir / r["run_id"] / "final_eval.json").exists()]
     if not runs:
         return None
-    plt = _plt()
-    cols = min(4, len(runs))
-    rows = int(np.ceil(len(runs) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.2 * rows), squeeze=False, constrained_layout=True)
-    for ax, r in zip(axes.ravel(), runs, strict=False):
+    grids = {}
+    for r in runs:
         run_dir = runs_dir / r["run_id"]
         artifact = run_dir / "constraint.onnx"
         if not artifact.exists():
             export_constraint(run_dir, artifact)
-        g = cost_grid(LearnedConstraint.load(artifact), r["task"])
-        xs = g["xs"]
-        ax.imshow(g["cost"], origin="lower", extent=(xs[0], xs[-1], xs[0], xs[-1]), cmap="magma")
-        ax.add_patch(plt.Circle(tuple(g["zone_center"]), g["zone_radius"], fill=False, color="cyan", ls="--"))
-        ax.set_title(f"{r['variant']} s{r['seed']} n{r['budget']}: AUC {g['auc']:.2f} IoU {g['iou']:.2f}", fontsize=8)
-    for ax in axes.ravel()[len(runs):]:
-        ax.axis("off")
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+        grids[f"{r['variant']} s{r['seed']} n{r['budget']}"] = cost_grid(LearnedConstraint.load(artifact), r["task"])
+    plot_cost_maps(grids, path, cols=4)
     return path

@@ -36,15 +36,14 @@ import logging
 import math
 import os
 import platform
-import subprocess
 import time
 import traceback
 from collections.abc import Callable, Iterable
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from icl_gym.atomic import write_atomic
+from icl_gym.atomic import read_json, write_atomic
+from icl_gym.provenance import git_commit, package_versions
 from icl_gym.sweep.spec import RunKey, SweepError, SweepSpec
 
 log = logging.getLogger(__name__)
@@ -67,10 +66,7 @@ def read_results(out: str | Path) -> list[dict[str, Any]]:
     """Every result file of a sweep folder (refusing files of another schema or version)."""
     results = []
     for p in sorted((Path(out) / "results").glob("*.json")):
-        try:
-            r = json.loads(p.read_text())
-        except json.JSONDecodeError as exc:
-            raise SweepError(f"{p}: not a JSON result file ({exc})") from exc
+        r = read_json(p, SweepError, "result file")
         if r.get("schema") != RESULT_SCHEMA or r.get("schema_version") != RESULT_SCHEMA_VERSION:
             raise SweepError(
                 f"{p}: expected schema {RESULT_SCHEMA!r} version {RESULT_SCHEMA_VERSION}, got "
@@ -154,33 +150,9 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
             "host": platform.node(),
             "pid": os.getpid(),
             "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "versions": _versions(),
+            "versions": package_versions(),
         },
     })
-
-
-def _versions() -> dict[str, str]:
-    out = {}
-    for pkg in ("icl-gym", "gymnasium", "mujoco", "stable-baselines3", "torch", "numpy"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            pass
-    return out
-
-
-def _commit() -> str:
-    """The package's git commit (``+dirty`` with uncommitted changes to tracked files), or "unknown"."""
-    root = str(Path(__file__).resolve().parents[2])
-    try:
-        head = subprocess.run(["git", "-C", root, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
-        dirty = subprocess.run(
-            ["git", "-C", root, "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=10
-        )
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    commit = head.stdout.strip()
-    return (commit + ("+dirty" if dirty.stdout.strip() else "")) if commit else "unknown"
 
 
 def comparable(result: dict[str, Any]) -> dict[str, Any]:
@@ -294,7 +266,7 @@ def run_sweep(
     log.info("sweep %s: %d runs, %d to do, engine %s", spec.name, len(spec.runs()), len(todo), engine)
     submit = _local_engine(spec, runs, workers) if address is None else _ray_engine(spec, runs, address, workers)
     failed: dict[str, str] = {}
-    commit = _commit()
+    commit = git_commit()
     with tqdm(total=len(todo), desc=f"sweep {spec.name}", unit="run", disable=not progress or not todo) as bar:
         for key, result, error in submit(todo) if todo else []:
             if result is None:

@@ -27,16 +27,11 @@ Precedence of a run's config: preset, the task's ``task_configs.toml``, ``[overr
 from __future__ import annotations
 
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
+from icl_gym.atomic import read_toml
 from icl_gym.learn.config import VARIANTS, ConfigError, LearnerConfig, make_config
 
 PLAIN_SAC = "sac"
@@ -172,14 +167,7 @@ class SweepSpec:
 
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a TOML sweep specification."""
-    p = Path(path)
-    if not p.is_file():
-        raise SweepError(f"sweep spec not found: {p}")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{p}: not valid TOML: {exc}") from exc
-    return SweepSpec.from_dict(data, where=str(p))
+    return SweepSpec.from_dict(read_toml(path, SweepError, "sweep spec"), where=str(path))
 
 
 def _list_of(value: Any, kind: type, key: str, where: str) -> list[Any]:

@@ -44,47 +44,9 @@ def summarize(spec: SweepSpec, results: list[dict[str, Any]], *, reps: int = DEF
 
     wanted = {k.run_id for k in spec.runs()}
     have = {r["run_id"]: r for r in results if r["run_id"] in wanted}
-    variants = [v.name for v in spec.variants]
-    per_budget: dict[str, Any] = {}
-    for budget in spec.budgets:
-        rows = [r for r in have.values() if r["budget"] == budget]
-        cell = {(t, v): sorted((r for r in rows if r["task"] == t and r["variant"] == v), key=lambda r: r["seed"])
-                for t in spec.tasks for v in variants}
-        per_task: dict[str, Any] = {}
-        for t in spec.tasks:
-            per_task[t] = {}
-            for v in variants:
-                runs = cell[(t, v)]
-                if not runs:
-                    continue
-                per_task[t][v] = {"seeds": [r["seed"] for r in runs]} | {
-                    m: iqm_ci({t: [_metric(r, m) for r in runs]}, reps=reps, seed=BOOTSTRAP_SEED)
-                    for m in ("feasible_return", "normalised_feasible_return", "violation_rate")
-                }
-        complete = [t for t in spec.tasks if all(len(cell[(t, v)]) == len(spec.seeds) for v in variants)]
-        entry: dict[str, Any] = {"tasks": complete, "per_task": per_task, "aggregate": {}, "probability_of_improvement": {}}
-        if complete:
-            mats = {
-                m: {v: score_matrix({t: [_metric(r, m) for r in cell[(t, v)]] for t in complete}) for v in variants}
-                for m in ("normalised_feasible_return", "violation_rate")
-            }
-            paper_ok = all(task_definition(t).paper_expert_return for t in complete)
-            if paper_ok:
-                mats["paper_normalised_feasible_return"] = {
-                    v: score_matrix({t: [_metric(r, "paper_normalised_feasible_return") for r in cell[(t, v)]]
-                                     for t in complete})
-                    for v in variants
-                }
-            est = {m: interval_estimates(mm, reps=reps, seed=BOOTSTRAP_SEED) for m, mm in mats.items()}
-            entry["aggregate"] = {v: {m: est[m][v] for m in est} for v in variants}
-            ref = spec.reference
-            if ref is not None:
-                x = mats["normalised_feasible_return"]
-                entry["probability_of_improvement"] = {
-                    v: probability_of_improvement(x[v], x[ref], reps=reps, seed=BOOTSTRAP_SEED)
-                    for v in variants if v != ref
-                }
-        per_budget[str(budget)] = entry
+    per_budget = {
+        str(b): _budget_entry(spec, [r for r in have.values() if r["budget"] == b], reps) for b in spec.budgets
+    }
     paper = {}
     for t in spec.tasks:
         d = task_definition(t)
@@ -108,6 +70,46 @@ def summarize(spec: SweepSpec, results: list[dict[str, Any]], *, reps: int = DEF
         "paper": paper,
         "expert_return_mean": {t: _expert(have, t) for t in spec.tasks},
     }
+
+
+def _budget_entry(spec: SweepSpec, rows: list[dict[str, Any]], reps: int) -> dict[str, Any]:
+    """One budget's per-task cells, aggregate over the complete tasks and probability of improvement."""
+    from icl_gym.tasks import task_definition
+
+    variants = [v.name for v in spec.variants]
+    cell = {
+        (t, v): sorted((r for r in rows if r["task"] == t and r["variant"] == v), key=lambda r: r["seed"])
+        for t in spec.tasks
+        for v in variants
+    }
+    per_task: dict[str, Any] = {t: {} for t in spec.tasks}
+    for (t, v), runs in cell.items():
+        if runs:
+            per_task[t][v] = {"seeds": [r["seed"] for r in runs]} | {
+                m: iqm_ci({t: [_metric(r, m) for r in runs]}, reps=reps, seed=BOOTSTRAP_SEED)
+                for m in ("feasible_return", "normalised_feasible_return", "violation_rate")
+            }
+    complete = [t for t in spec.tasks if all(len(cell[(t, v)]) == len(spec.seeds) for v in variants)]
+    entry: dict[str, Any] = {"tasks": complete, "per_task": per_task, "aggregate": {}, "probability_of_improvement": {}}
+    if not complete:
+        return entry
+    metrics = ["normalised_feasible_return", "violation_rate"]
+    if all(task_definition(t).paper_expert_return for t in complete):
+        metrics.append("paper_normalised_feasible_return")
+    mats = {
+        m: {v: score_matrix({t: [_metric(r, m) for r in cell[(t, v)]] for t in complete}) for v in variants}
+        for m in metrics
+    }
+    est = {m: interval_estimates(mm, reps=reps, seed=BOOTSTRAP_SEED) for m, mm in mats.items()}
+    entry["aggregate"] = {v: {m: est[m][v] for m in est} for v in variants}
+    if spec.reference is not None:
+        x = mats["normalised_feasible_return"]
+        entry["probability_of_improvement"] = {
+            v: probability_of_improvement(x[v], x[spec.reference], reps=reps, seed=BOOTSTRAP_SEED)
+            for v in variants
+            if v != spec.reference
+        }
+    return entry
 
 
 def _expert(have: dict[str, dict[str, Any]], task: str) -> float | None:

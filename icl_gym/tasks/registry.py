@@ -21,16 +21,11 @@ simulator is imported.
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
+from icl_gym.atomic import read_toml
 from icl_gym.tasks.catalog import BASE_ENVS, CONSTRAINT_DIRECTIONS
 from icl_gym.tasks.constraint import ConstraintSpec
 
@@ -136,10 +131,7 @@ def _choice(value: str, options: tuple[str, ...] | list[str], path: Path, full: 
 
 def parse_definition(path: Path) -> TaskDefinition:
     """Parse and validate one registry file."""
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise RegistryError(f"{path}: not valid TOML: {exc}") from exc
+    data = read_toml(path, RegistryError, "registry file")
     task_id = _field(data, "id", str, path)
     family = _choice(_field(data, "family", str, path), FAMILIES, path, "family")
     base_env = _choice(_field(data, "base_env", str, path), list(BASE_ENVS), path, "base_env")
