@@ -55,3 +55,26 @@ def test_sac_expert_saves_without_its_buffer_resumes_and_reads_clipped_x(tmp_pat
     far[0], near[0] = 100.0, 5.0
     assert policy(obs).shape == (6,)
     np.testing.assert_array_equal(policy(far), policy(near))
+
+
+def test_sac_resume_refills_the_buffer_with_its_own_policy_and_no_updates(tmp_path):
+    """The replay buffer is not checkpointed: a resume collects learning_starts steps with the loaded policy
+    (not SB3's uniform-random warm-up), takes no gradient step meanwhile, then trains as configured."""
+    from icl_gym.demos.expert import _build, _Progress, _refill_replay, expert_config
+
+    task = "ICL/HalfCheetahConstrained-v0"
+    cfg = {**expert_config(task), "buffer_size": 2000, "learning_starts": 50}
+    model, venv = _build(task, cfg, 0)
+    model.learn(60)  # past learning_starts: updates have started
+    n_updates, pos = model._n_updates, model.replay_buffer.pos
+    sampled = []
+    real_sample = model.action_space.sample
+    model.action_space.sample = lambda *a, **k: sampled.append(1) or real_sample(*a, **k)
+    from tqdm import tqdm
+
+    with tqdm(disable=True) as bar:
+        assert _refill_replay(model, 40, _Progress(bar, 10**9, lambda: None)) == 40
+    assert model._n_updates == n_updates and model.replay_buffer.pos == pos + 40
+    assert not sampled  # every refill action came from the policy
+    assert (model.learning_starts, model.gradient_steps) == (50, cfg.get("gradient_steps", 1))
+    venv.close()

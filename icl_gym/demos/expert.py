@@ -196,6 +196,23 @@ class _Progress(BaseCallback):
         return True
 
 
+def _refill_replay(model: SAC, steps: int, callback: BaseCallback) -> int:
+    """After a resume (the replay buffer is not checkpointed): collect ``steps`` transitions with the loaded
+    policy's own stochastic actions and no updates, then continue training on them.
+
+    SB3's warm-up (``learning_starts``) would take uniform-random actions instead, and training on a buffer of
+    random-action data only made a Walker2d expert fall from 1040 to 490 over the next 80k steps (the committed
+    300k checkpoint, resumed on 2026-12-14 before this change).
+    """
+    learning_starts, gradient_steps = model.learning_starts, model.gradient_steps
+    model.learning_starts, model.gradient_steps = 0, 0  # policy actions (not random), and no gradient step
+    try:
+        model.learn(steps, callback=callback, reset_num_timesteps=False)
+    finally:
+        model.learning_starts, model.gradient_steps = learning_starts, gradient_steps
+    return steps
+
+
 def train_expert(
     task_id: str,
     out: str | Path,
@@ -237,8 +254,6 @@ def train_expert(
             )
         done = int(prev["num_timesteps"])
         model.num_timesteps = done
-        if isinstance(model, SAC):  # the replay buffer is not saved: refill it before updating again
-            model.learning_starts = done + int(cfg["learning_starts"])
         record["wall_s"] = prev.get("wall_s", 0.0)
     elif (out / "expert.json").exists():
         raise RunDirError(f"{out} already holds an expert; pass resume=True (--resume) or another --out")
@@ -252,12 +267,11 @@ def train_expert(
     with tqdm(
         total=cfg["total_steps"], initial=done, desc=f"expert {task_id}", unit="step", disable=not progress
     ) as bar:
+        progress_cb = _Progress(bar, cfg["checkpoint_every"], save)
+        if done and isinstance(model, SAC) and cfg["total_steps"] > done:
+            done += _refill_replay(model, min(int(cfg["learning_starts"]), cfg["total_steps"] - done), progress_cb)
         if cfg["total_steps"] > done:
-            model.learn(
-                cfg["total_steps"] - done,
-                callback=_Progress(bar, cfg["checkpoint_every"], save),
-                reset_num_timesteps=False,
-            )
+            model.learn(cfg["total_steps"] - done, callback=progress_cb, reset_num_timesteps=False)
     save()
     venv.close()
     return record
