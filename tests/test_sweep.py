@@ -172,6 +172,21 @@ def test_rerun_skips_finished_runs_and_a_changed_spec_is_refused(pool_sweep):
         pending_runs(changed, out)
 
 
+def test_a_result_from_other_demonstrations_is_refused(pool_sweep, tmp_path):
+    from icl_gym.demos import load_demos
+
+    out, _ = pool_sweep
+    spec = load_spec(SMOKE)
+    shutil.copytree(out / "results", tmp_path / "results")
+    p = tmp_path / "results" / "PointNavConstrained-v0.irl-plus.s1.n400.json"
+    r = json.loads(p.read_text())
+    assert r["demos"] == {"source": PN, "checksum": load_demos(PN).metadata["checksum"]}
+    r["demos"]["checksum"] = "0" * 64
+    p.write_text(json.dumps(r))
+    with pytest.raises(SweepError, match="learned from demonstrations 0{64} but .*shipped set is now"):
+        pending_runs(spec, tmp_path)
+
+
 def test_a_failed_run_is_reported_and_resumes_once_fixed(pool_sweep, tmp_path):
     out, _ = pool_sweep
     spec = SweepSpec.from_dict({**load_spec(SMOKE).to_dict(), "tasks": [PN], "seeds": [0]})

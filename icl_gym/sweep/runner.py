@@ -21,7 +21,8 @@ Result schema (``schema_version`` 1): ``schema``, ``schema_version``, ``sweep``,
 ``variant``, ``preset``, ``seed``, ``budget``, ``config`` (the full LearnerConfig), ``final``
 (``env_steps``, ``return``, ``feasible_return``, ``violation_rate``, ``episode_length``,
 ``normalised_feasible_return`` by the demonstrations' expert, ``paper_normalised_feasible_return`` by the
-paper's expert return or null), ``expert_return_mean``, ``paper_expert_return``, ``curve`` (per epoch:
+paper's expert return or null), ``expert_return_mean``, ``paper_expert_return``, ``demos`` (``source`` and
+``checksum`` of the demonstrations the run learned from), ``curve`` (per epoch:
 ``epoch``, ``env_steps``, ``eval_return``, ``eval_feasible_return``, ``eval_violation_rate``,
 ``cost_auc_vs_true``), ``recovery`` (the learner's recovered-constraint report or null), ``wall_s`` and
 ``provenance`` (package version and commit, host, engine, library versions, date). Everything but ``wall_s``
@@ -143,6 +144,7 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
         },
         "expert_return_mean": expert,
         "paper_expert_return": paper,
+        "demos": {"source": demos.source, "checksum": demos.metadata.get("checksum")},
         "curve": {c: [int(r[c]) if c in ("epoch", "env_steps") else _float(r[c]) for r in rows] for c in CURVE_COLUMNS},
         "recovery": final.get("recovery"),
         "wall_s": round(time.perf_counter() - t0, 2),
@@ -161,14 +163,26 @@ def comparable(result: dict[str, Any]) -> dict[str, Any]:
 
 
 def pending_runs(spec: SweepSpec, out: Path) -> list[RunKey]:
-    """The runs without a result file; a result whose config is not the spec's config is an error."""
-    todo = []
+    """The runs without a result file; a result made with another config than the spec's, or from other
+    demonstrations than the task's shipped set (regenerated since), is an error."""
+    from icl_gym.demos import load_demos
+
+    todo, checksums = [], {}
     for key in spec.runs():
         p = out / "results" / f"{key.run_id}.json"
         if not p.exists():
             todo.append(key)
             continue
-        recorded = json.loads(p.read_text()).get("config")
+        result = read_json(p, SweepError, "result file")
+        if key.task not in checksums:
+            checksums[key.task] = load_demos(key.task).metadata.get("checksum")
+        used = (result.get("demos") or {}).get("checksum")
+        if used != checksums[key.task]:
+            raise SweepError(
+                f"{p}: learned from demonstrations {used} but {key.task}'s shipped set is now "
+                f"{checksums[key.task]}; move the result (and its run folder) aside to redo it"
+            )
+        recorded = result.get("config")
         want = json.loads(json.dumps(spec.config(key).to_dict()))
         if recorded != want:
             diff = sorted(f for f in set(want) | set(recorded or {}) if (recorded or {}).get(f) != want.get(f))
