@@ -151,106 +151,27 @@ class ICLSAC(SAC):
                 p.requires_grad_(not hold)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        """SB3's ``SAC.train`` step for step (entropy, critic, actor, targets), with Q_c beside Q_r when a cost
+        is in play; each part is one method below."""
         self.policy.set_training_mode(True)
+        use_qc = self.separate_critics and self.cost_fn is not None and self.penalty_weight > 0
         optimizers = [self.actor.optimizer, self.critic.optimizer]
         if self.ent_coef_optimizer is not None and self.ent_lr is None:
             optimizers += [self.ent_coef_optimizer]
-        use_qc = self.separate_critics and self.cost_fn is not None and self.penalty_weight > 0
         if use_qc:
             optimizers.append(self.cost_critic.optimizer)
         self._update_learning_rate(optimizers)
-        ent_coef_losses, ent_coefs, actor_losses, critic_losses, cost_critic_losses = [], [], [], [], []
+        logs: dict[str, list[float]] = {k: [] for k in ("ent_coef_loss", "ent_coef", "actor_loss", "critic_loss", "cost_critic_loss")}
 
         for gradient_step in range(gradient_steps):
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             if self.use_sde:
                 self.actor.reset_noise()
-            if self.fast_update:  # one actor pass over s and s' (the same noise draws, in the same order)
-                n = replay_data.observations.shape[0]
-                both_a, both_lp = self.actor.action_log_prob(
-                    th.cat([replay_data.observations, replay_data.next_observations])
-                )
-                actions_pi, log_prob = both_a[:n], both_lp[:n]
-                fast_next = both_a[n:].detach(), both_lp[n:].detach()
-            else:
-                actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
-            log_prob = log_prob.reshape(-1, 1)
-
-            ent_coef_loss = None
-            if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
-                ent_coef = th.exp(self.log_ent_coef.detach())
-                assert isinstance(self.target_entropy, float)
-                ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
-                ent_coef_losses.append(ent_coef_loss.item())
-            else:
-                ent_coef = self.ent_coef_tensor
-            ent_coefs.append(ent_coef.item())
-            if ent_coef_loss is not None and self.ent_coef_optimizer is not None:
-                self.ent_coef_optimizer.zero_grad()
-                ent_coef_loss.backward()
-                self.ent_coef_optimizer.step()
-
-            with th.no_grad():
-                if self.fast_update:
-                    next_actions, next_log_prob = fast_next
-                else:
-                    next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
-                next_log_prob = next_log_prob.reshape(-1, 1)
-                next_q_values = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
-                next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
-                next_q_values = next_q_values - ent_coef * next_log_prob
-                target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
-                if use_qc:
-                    assert self.cost_fn is not None
-                    cost = self.cost_fn(replay_data.observations, replay_data.actions)
-                    if self.terminal_cost is not None:
-                        cost = cost + replay_data.dones * self.terminal_cost()
-                    next_qc = th.cat(
-                        self.cost_critic_target(replay_data.next_observations, next_actions), dim=1
-                    )
-                    next_qc, _ = th.min(next_qc, dim=1, keepdim=True)
-                    if self.cost_critic_entropy:  # as in the paper's code: the entropy bootstrap enters both
-                        next_qc = next_qc - ent_coef * next_log_prob
-                    target_qc = cost + (1 - replay_data.dones) * discounts * next_qc
-
-            current_q_values = self.critic(replay_data.observations, replay_data.actions)
-            critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
-            assert isinstance(critic_loss, th.Tensor)
-            critic_losses.append(critic_loss.item())
-            self.critic.optimizer.zero_grad()
-            joint = use_qc and self.fast_update  # one backward pass for both critics' (disjoint) losses
-            if not joint:
-                critic_loss.backward()
-                self.critic.optimizer.step()
-
-            if use_qc:
-                current_qc = self.cost_critic(replay_data.observations, replay_data.actions)
-                qc_loss = 0.5 * sum(F.mse_loss(q, target_qc) for q in current_qc)
-                assert isinstance(qc_loss, th.Tensor)
-                cost_critic_losses.append(qc_loss.item())
-                self.cost_critic.optimizer.zero_grad()
-                (critic_loss + qc_loss if joint else qc_loss).backward()
-                if joint:
-                    self.critic.optimizer.step()
-                self.cost_critic.optimizer.step()
-
-            self._hold_critic_weights(True)
-            q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
-            min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
-            actor_loss = ent_coef * log_prob - min_qf_pi
-            if use_qc:
-                qc_pi, _ = th.min(
-                    th.cat(self.cost_critic(replay_data.observations, actions_pi), dim=1), dim=1, keepdim=True
-                )
-                actor_loss = actor_loss + self.penalty_weight * qc_pi
-            actor_loss = actor_loss.mean()
-            actor_losses.append(actor_loss.item())
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-            self.actor.optimizer.step()
-            self._hold_critic_weights(False)
-
+            actions_pi, log_prob, next_pi = self._policy_samples(data)
+            ent_coef = self._entropy_step(log_prob, logs)
+            target_q, target_qc = self._targets(data, next_pi, ent_coef, use_qc)
+            self._critic_step(data, target_q, target_qc, logs)
+            self._actor_step(data, actions_pi, log_prob, ent_coef, use_qc, logs)
             if gradient_step % self.target_update_interval == 0:
                 self._polyak(self._critic_params, self._critic_target_params)
                 polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
@@ -259,13 +180,101 @@ class ICLSAC(SAC):
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/ent_coef", np.mean(ent_coefs))
-        self.logger.record("train/actor_loss", np.mean(actor_losses))
-        self.logger.record("train/critic_loss", np.mean(critic_losses))
-        if cost_critic_losses:
-            self.logger.record("train/cost_critic_loss", np.mean(cost_critic_losses))
-        if ent_coef_losses:
-            self.logger.record("train/ent_coef_loss", np.mean(ent_coef_losses))
+        for key in ("ent_coef", "actor_loss", "critic_loss", "cost_critic_loss", "ent_coef_loss"):
+            if logs[key] or key in ("ent_coef", "actor_loss", "critic_loss"):
+                self.logger.record(f"train/{key}", np.mean(logs[key]))
+
+    def _policy_samples(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor, Any]:
+        """a ~ pi(s) with its log-prob; on the fast path also a' ~ pi(s') from the same pass (the same noise
+        draws in the same order), else None (drawn later, as SB3 does)."""
+        if not self.fast_update:
+            actions_pi, log_prob = self.actor.action_log_prob(data.observations)
+            return actions_pi, log_prob.reshape(-1, 1), None
+        n = data.observations.shape[0]
+        both_a, both_lp = self.actor.action_log_prob(th.cat([data.observations, data.next_observations]))
+        return both_a[:n], both_lp[:n].reshape(-1, 1), (both_a[n:].detach(), both_lp[n:].detach())
+
+    def _entropy_step(self, log_prob: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
+        """The entropy coefficient alpha (one Adam step on it when it is learned)."""
+        if self.ent_coef_optimizer is None or self.log_ent_coef is None:
+            logs["ent_coef"].append(self.ent_coef_tensor.item())
+            return self.ent_coef_tensor
+        ent_coef = th.exp(self.log_ent_coef.detach())
+        assert isinstance(self.target_entropy, float)
+        ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
+        logs["ent_coef_loss"].append(ent_coef_loss.item())
+        logs["ent_coef"].append(ent_coef.item())
+        self.ent_coef_optimizer.zero_grad()
+        ent_coef_loss.backward()
+        self.ent_coef_optimizer.step()
+        return ent_coef
+
+    @th.no_grad()
+    def _targets(
+        self, data: ReplayBufferSamples, next_pi: Any, ent_coef: th.Tensor, use_qc: bool
+    ) -> tuple[th.Tensor, th.Tensor | None]:
+        """Soft Bellman targets of Q_r (true reward) and, when a cost is in play, of Q_c (learned cost)."""
+        discounts = data.discounts if data.discounts is not None else self.gamma
+        next_actions, next_log_prob = next_pi if next_pi is not None else self.actor.action_log_prob(data.next_observations)
+        next_log_prob = next_log_prob.reshape(-1, 1)
+        next_q, _ = th.min(th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
+        target_q = data.rewards + (1 - data.dones) * discounts * (next_q - ent_coef * next_log_prob)
+        if not use_qc:
+            return target_q, None
+        assert self.cost_fn is not None
+        cost = self.cost_fn(data.observations, data.actions)
+        if self.terminal_cost is not None:
+            cost = cost + data.dones * self.terminal_cost()
+        next_qc, _ = th.min(th.cat(self.cost_critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
+        if self.cost_critic_entropy:  # as in the paper's code: the entropy bootstrap enters both
+            next_qc = next_qc - ent_coef * next_log_prob
+        return target_q, cost + (1 - data.dones) * discounts * next_qc
+
+    def _critic_step(
+        self, data: ReplayBufferSamples, target_q: th.Tensor, target_qc: th.Tensor | None, logs: dict[str, list[float]]
+    ) -> None:
+        """One Adam step of Q_r's twins (and Q_c's; on the fast path one backward pass for both losses)."""
+        critic_loss = 0.5 * sum(F.mse_loss(q, target_q) for q in self.critic(data.observations, data.actions))
+        assert isinstance(critic_loss, th.Tensor)
+        logs["critic_loss"].append(critic_loss.item())
+        self.critic.optimizer.zero_grad()
+        joint = target_qc is not None and self.fast_update  # the two losses touch disjoint parameters
+        if not joint:
+            critic_loss.backward()
+            self.critic.optimizer.step()
+        if target_qc is None:
+            return
+        qc_loss = 0.5 * sum(F.mse_loss(q, target_qc) for q in self.cost_critic(data.observations, data.actions))
+        assert isinstance(qc_loss, th.Tensor)
+        logs["cost_critic_loss"].append(qc_loss.item())
+        self.cost_critic.optimizer.zero_grad()
+        (critic_loss + qc_loss if joint else qc_loss).backward()
+        if joint:
+            self.critic.optimizer.step()
+        self.cost_critic.optimizer.step()
+
+    def _actor_step(
+        self,
+        data: ReplayBufferSamples,
+        actions_pi: th.Tensor,
+        log_prob: th.Tensor,
+        ent_coef: th.Tensor,
+        use_qc: bool,
+        logs: dict[str, list[float]],
+    ) -> None:
+        """One Adam step of the actor on alpha log pi - min Q_r (+ lambda min Q_c)."""
+        self._hold_critic_weights(True)
+        min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
+        actor_loss = ent_coef * log_prob - min_qf_pi
+        if use_qc:
+            qc_pi, _ = th.min(th.cat(self.cost_critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
+            actor_loss = actor_loss + self.penalty_weight * qc_pi
+        actor_loss = actor_loss.mean()
+        logs["actor_loss"].append(actor_loss.item())
+        self.actor.optimizer.zero_grad()
+        actor_loss.backward()
+        self.actor.optimizer.step()
+        self._hold_critic_weights(False)
 
     def reset_policy_heads(self) -> None:
         """Policy reset (PR): re-initialise the actor's mean / log-std layers and Q_c's last layers.
