@@ -15,15 +15,12 @@ from __future__ import annotations
 
 import csv
 import logging
-import pickle  # only for its exception type: checkpoints load with weights_only=True
 import random
-import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 import torch as th
 from stable_baselines3.common.monitor import Monitor
@@ -33,6 +30,14 @@ from tqdm import tqdm
 
 import icl_gym
 from icl_gym.demos.dataset import DemoDataset, check_fits_task
+from icl_gym.learn.checkpoint import (
+    EnvPart,
+    GlobalRngPart,
+    PartState,
+    SacPart,
+    read_checkpoint,
+    write_checkpoint,
+)
 from icl_gym.learn.config import LearnerConfig
 from icl_gym.learn.cost_net import CostNet, feasibility_loss, irl_constraint_loss
 from icl_gym.learn.recovery import (
@@ -585,147 +590,16 @@ class ConstraintLearner:
         )
 
     # -- checkpoints -----------------------------------------------------------------------------------------
+    def _checkpoint_parts(self) -> list[Any]:
+        return [SacPart(self.model), _LearnerPart(self), EnvPart(self.venv), GlobalRngPart()]
+
     def save_checkpoint(self) -> Path:
-        """Everything needed to continue exactly, written to a temp folder and then renamed into place."""
-        m, buf = self.model, self.model.replay_buffer
-        assert isinstance(buf, CorrectedReplayBuffer)
-        name = f"epoch_{self.epoch:05d}"
-        tmp = self.run.checkpoints / f".tmp_{name}"
-        if tmp.exists() and self.run.is_own_checkpoint(tmp):
-            shutil.rmtree(tmp)
-        tmp.mkdir(parents=True, exist_ok=True)
-        tensors = {
-            "policy": m.policy.state_dict(),
-            "actor_opt": m.actor.optimizer.state_dict(),
-            "critic_opt": m.critic.optimizer.state_dict(),
-            "log_ent_coef": m.log_ent_coef.detach().clone(),
-            "ent_opt": m.ent_coef_optimizer.state_dict(),
-            "cost_net": self.cost_net.state_dict(),
-            "cost_opt": self.cost_opt.state_dict(),
-            "torch_rng": th.get_rng_state(),
-        }
-        if m.separate_critics:
-            tensors.update(
-                cost_critic=m.cost_critic.state_dict(),
-                cost_critic_target=m.cost_critic_target.state_dict(),
-                cost_critic_opt=m.cost_critic.optimizer.state_dict(),
-            )
-        th.save(tensors, tmp / "model.pt")
-        n = buf.valid_size()
-        np.savez(
-            tmp / "replay.npz",
-            observations=buf.observations[:n],
-            next_observations=buf.next_observations[:n],
-            actions=buf.actions[:n],
-            rewards=buf.rewards[:n],
-            dones=buf.dones[:n],
-            timeouts=buf.timeouts[:n],
-            true_costs=buf.true_costs[:n],
-            last_obs=m._last_obs,
-            last_episode_starts=m._last_episode_starts,
-        )
-        np_state = np.random.get_state()
-        state = {
-            "epoch": self.epoch,
-            "num_timesteps": m.num_timesteps,
-            "n_updates": m._n_updates,
-            "episode_num": m._episode_num,
-            "buffer_pos": buf.pos,
-            "buffer_full": buf.full,
-            "penalty": self.penalty,
-            "lagrange": self.lagrange,
-            "evidence_steps": self.evidence_steps,
-            "reward_rms": [
-                float(self.reward_rms.mean),
-                float(self.reward_rms.var),
-                float(self.reward_rms.count),
-            ],
-            "numpy_rng": [np_state[0], np_state[1].tolist(), *np_state[2:]],
-            "python_rng": _py_rng_to_json(random.getstate()),
-            "learner_rng": self.rng.bit_generator.state,
-            "ep_info_buffer": list(m.ep_info_buffer or []),
-            "ep_success_buffer": list(m.ep_success_buffer or []),
-            "env": _env_state(self.venv),
-            "action_space_rng": self.venv.action_space.np_random.bit_generator.state,
-        }
-        write_json_atomic(tmp / "state.json", state)
-        final = self.run.checkpoints / name
-        if final.exists():
-            if not self.run.is_own_checkpoint(final):
-                raise RunDirError(f"{final}: holds files this project did not write; not replacing it")
-            shutil.rmtree(final)
-        tmp.rename(final)
-        write_json_atomic(self.run.checkpoints / "latest.json", {"name": name})
-        for old in self.run.checkpoints.glob("epoch_*"):
-            if old.name != name and self.run.is_own_checkpoint(old):  # never a folder holding other files
-                shutil.rmtree(old)
-        return final
+        """Everything needed to continue exactly (see :mod:`icl_gym.learn.checkpoint`)."""
+        return write_checkpoint(self.run, f"epoch_{self.epoch:05d}", self._checkpoint_parts())
 
     def load_checkpoint(self, path: Path) -> None:
-        m, buf = self.model, self.model.replay_buffer
-        assert isinstance(buf, CorrectedReplayBuffer)
-        try:
-            tensors = th.load(path / "model.pt", weights_only=True)
-            state = read_json(path / "state.json")
-            with np.load(path / "replay.npz", allow_pickle=False) as z:
-                replay = {k: z[k] for k in z.files}
-        except (OSError, RuntimeError, ValueError, KeyError, EOFError, pickle.UnpicklingError) as exc:
-            raise RunDirError(f"{path}: corrupt checkpoint ({type(exc).__name__}: {exc})") from exc
-        try:
-            m.policy.load_state_dict(tensors["policy"])
-            m.actor.optimizer.load_state_dict(tensors["actor_opt"])
-            m.critic.optimizer.load_state_dict(tensors["critic_opt"])
-            with th.no_grad():
-                m.log_ent_coef.copy_(tensors["log_ent_coef"])
-            m.ent_coef_optimizer.load_state_dict(tensors["ent_opt"])
-            self.cost_net.load_state_dict(tensors["cost_net"])
-            self.cost_opt.load_state_dict(tensors["cost_opt"])
-            if m.separate_critics:
-                m.cost_critic.load_state_dict(tensors["cost_critic"])
-                m.cost_critic_target.load_state_dict(tensors["cost_critic_target"])
-                m.cost_critic.optimizer.load_state_dict(tensors["cost_critic_opt"])
-        except (KeyError, RuntimeError, ValueError) as exc:
-            raise RunDirError(
-                f"{path}: checkpoint does not fit this learner ({type(exc).__name__}: {exc})"
-            ) from exc
-        n = len(replay["rewards"])
-        for k in (
-            "observations",
-            "next_observations",
-            "actions",
-            "rewards",
-            "dones",
-            "timeouts",
-            "true_costs",
-        ):
-            getattr(buf, k)[:n] = replay[k]
-        buf.pos, buf.full = int(state["buffer_pos"]), bool(state["buffer_full"])
-        m.num_timesteps, m._n_updates, m._episode_num = (
-            state["num_timesteps"],
-            state["n_updates"],
-            state["episode_num"],
-        )
-        self.epoch, self.penalty, self.lagrange = state["epoch"], state["penalty"], state["lagrange"]
-        self.evidence_steps = int(state.get("evidence_steps", 0))
-        self.reward_rms.mean, self.reward_rms.var, self.reward_rms.count = (
-            np.float64(v) for v in state["reward_rms"]
-        )
-        self.rng.bit_generator.state = state["learner_rng"]
-        self.venv.reset()
-        _set_env_state(self.venv, state["env"])
-        self.venv.action_space.np_random.bit_generator.state = state["action_space_rng"]
-        m._last_obs = replay["last_obs"]
-        m._last_original_obs = None
-        m._last_episode_starts = replay["last_episode_starts"]
-        from collections import deque
-
-        m.ep_info_buffer = deque(state["ep_info_buffer"], maxlen=m._stats_window_size)
-        m.ep_success_buffer = deque(state["ep_success_buffer"], maxlen=m._stats_window_size)
-        nr = state["numpy_rng"]
-        np.random.set_state((nr[0], np.array(nr[1], dtype=np.uint32), *nr[2:]))
-        random.setstate(_py_rng_from_json(state["python_rng"]))
-        th.set_rng_state(tensors["torch_rng"])
-        log.info("resumed %s at epoch %d (%d env steps)", self.run.root, self.epoch, m.num_timesteps)
+        read_checkpoint(path, self._checkpoint_parts())
+        log.info("resumed %s at epoch %d (%d env steps)", self.run.root, self.epoch, self.model.num_timesteps)
 
     # -- the end ---------------------------------------------------------------------------------------------
     def _finish(self) -> dict[str, Any]:
@@ -852,65 +726,32 @@ def _tensorboard(path: Path, purge_step: int) -> Any:
     return SummaryWriter(str(path), purge_step=purge_step or None)
 
 
-def _py_rng_to_json(state: tuple) -> list:
-    return [state[0], list(state[1]), state[2]]
+class _LearnerPart:
+    """The learner's own state: the constraint network and its optimiser, the epoch, lambda (fixed or the
+    three-level baseline's multiplier), the evidence count, the reward normaliser and the learner's RNG."""
 
+    def __init__(self, learner: ConstraintLearner) -> None:
+        self.learner = learner
 
-def _py_rng_from_json(state: list) -> tuple:
-    return (state[0], tuple(state[1]), state[2])
+    def state(self) -> PartState:
+        lr = self.learner
+        return PartState(
+            tensors={"cost_net": lr.cost_net.state_dict(), "cost_opt": lr.cost_opt.state_dict()},
+            values={
+                "epoch": lr.epoch,
+                "penalty": lr.penalty,
+                "lagrange": lr.lagrange,
+                "evidence_steps": lr.evidence_steps,
+                "reward_rms": [float(lr.reward_rms.mean), float(lr.reward_rms.var), float(lr.reward_rms.count)],
+                "learner_rng": lr.rng.bit_generator.state,
+            },
+        )
 
-
-def _find(env: Any, cls: type) -> Any:
-    while True:
-        if isinstance(env, cls):
-            return env
-        if not hasattr(env, "env"):
-            return None
-        env = env.env
-
-
-def _env_state(venv: DummyVecEnv) -> dict[str, Any]:
-    env = venv.envs[0]
-    u = env.unwrapped
-    sim: dict[str, Any]
-    if hasattr(u, "get_sim_state"):  # a non-MuJoCo plant (the FMU tasks) keeps its own state
-        sim = {"sim_state": u.get_sim_state()}
-    else:
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        full = np.empty(mujoco.mj_stateSize(u.model, spec))
-        mujoco.mj_getState(u.model, u.data, full, spec)
-        sim = {"mujoco_state": full.tolist()}
-    monitor = _find(env, Monitor)
-    limit = _find(env, gym.wrappers.TimeLimit)
-    return {
-        **sim,
-        "np_random": u.np_random.bit_generator.state,
-        "elapsed_steps": limit._elapsed_steps if limit is not None else None,
-        "monitor": {
-            "rewards": list(monitor.rewards),
-            "needs_reset": monitor.needs_reset,
-            "total_steps": monitor.total_steps,
-            "episode_returns": list(monitor.episode_returns),
-            "episode_lengths": list(monitor.episode_lengths),
-            "episode_times": list(monitor.episode_times),
-        },
-    }
-
-
-def _set_env_state(venv: DummyVecEnv, state: dict[str, Any]) -> None:
-    env = venv.envs[0]
-    u = env.unwrapped
-    if "sim_state" in state:
-        u.set_sim_state(state["sim_state"])
-    else:
-        mujoco.mj_setState(u.model, u.data, np.array(state["mujoco_state"]), mujoco.mjtState.mjSTATE_INTEGRATION)
-        mujoco.mj_forward(u.model, u.data)
-    u.np_random.bit_generator.state = state["np_random"]
-    limit = _find(env, gym.wrappers.TimeLimit)
-    if limit is not None:
-        limit._elapsed_steps = state["elapsed_steps"]
-    mon = _find(env, Monitor)
-    ms = state["monitor"]
-    mon.rewards, mon.needs_reset, mon.total_steps = list(ms["rewards"]), ms["needs_reset"], ms["total_steps"]
-    mon.episode_returns, mon.episode_lengths = list(ms["episode_returns"]), list(ms["episode_lengths"])
-    mon.episode_times = list(ms["episode_times"])
+    def load(self, saved: PartState) -> None:
+        lr, v = self.learner, saved.values
+        lr.cost_net.load_state_dict(saved.tensors["cost_net"])
+        lr.cost_opt.load_state_dict(saved.tensors["cost_opt"])
+        lr.epoch, lr.penalty, lr.lagrange = v["epoch"], v["penalty"], v["lagrange"]
+        lr.evidence_steps = int(v.get("evidence_steps", 0))
+        lr.reward_rms.mean, lr.reward_rms.var, lr.reward_rms.count = (np.float64(x) for x in v["reward_rms"])
+        lr.rng.bit_generator.state = v["learner_rng"]
