@@ -115,7 +115,7 @@ def test_narrow_cost_critic_trains_and_exports(fast_update, tmp_path):
         1,
     ]
     learner.train()
-    net, critic, _ = load_run(tmp_path / "run")
+    critic = learner.model.cost_critic  # the trained critic itself, not a rebuild from the run folder
     out = export_constraint(tmp_path / "run", tmp_path / "c.onnx")
     sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     o = np.random.default_rng(0).normal(0, 2, (5, 4)).astype(np.float32)

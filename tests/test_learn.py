@@ -82,6 +82,9 @@ def test_cost_lr_anneal_schedule(demos, tmp_path):
 
 
 def test_separate_critics_and_policy_reset_branches_change_the_update(demos, tmp_path):
+    """Separate critics: a SAC step trains Q_c (and the actor feels lambda Q_c) only while the constraint is
+    on; off, Q_c is untouched and the step is plain SAC. Policy reset re-initialises the actor's heads and
+    Q_c's last layers (target synced)."""
     learner = ConstraintLearner(
         task_id=TASK,
         demos=demos,
@@ -90,10 +93,47 @@ def test_separate_critics_and_policy_reset_branches_change_the_update(demos, tmp
         progress=False,
     )
     m = learner.model
+    m.learn(150)  # a filled buffer (past learning_starts) to sample from
+
+    import copy
+
+    nets = [m.policy, m.cost_critic, m.cost_critic_target]
+    opts = [m.actor.optimizer, m.critic.optimizer, m.cost_critic.optimizer, m.ent_coef_optimizer]
+    saved = (
+        [copy.deepcopy(n.state_dict()) for n in nets],
+        [copy.deepcopy(o.state_dict()) for o in opts],
+        m.log_ent_coef.detach().clone(),
+        np.random.get_state(),
+    )
+
+    def one_step(penalty):  # the same SAC step (same batch, same noise) from the same start
+        for n, sd in zip(nets, saved[0], strict=True):
+            n.load_state_dict(sd)
+        for o, sd in zip(opts, saved[1], strict=True):
+            o.load_state_dict(copy.deepcopy(sd))
+        with th.no_grad():
+            m.log_ent_coef.copy_(saved[2])
+        np.random.set_state(saved[3])
+        th.manual_seed(0)
+        m.penalty_weight = penalty
+        qc = [p.detach().clone() for p in m.cost_critic.parameters()]
+        actor = [p.detach().clone() for p in m.actor.parameters()]
+        m.train(1, 32)
+        qc_moved = any(not th.equal(a, b) for a, b in zip(qc, m.cost_critic.parameters(), strict=True))
+        return qc_moved, [p.detach().clone() for p in m.actor.parameters()], actor
+
+    off_moved, actor_off, start = one_step(0.0)
+    on_moved, actor_on, _ = one_step(5.0)
+    assert not off_moved and on_moved
+    assert any(not th.equal(a, b) for a, b in zip(actor_on, actor_off, strict=True))  # lambda Q_c in the actor loss
+    assert any(not th.equal(a, b) for a, b in zip(actor_off, start, strict=True))
+
     before = m.actor.mu.weight.detach().clone()
+    qc_last = [q[-1].weight.detach().clone() for q in m.cost_critic.q_networks]
     m.reset_policy_heads()
     assert not th.equal(before, m.actor.mu.weight)
-    for q, qt in zip(m.cost_critic.q_networks, m.cost_critic_target.q_networks, strict=True):
+    for q, qt, old in zip(m.cost_critic.q_networks, m.cost_critic_target.q_networks, qc_last, strict=True):
+        assert not th.equal(q[-1].weight, old)
         assert th.equal(q[-1].weight, qt[-1].weight)
 
 

@@ -19,9 +19,21 @@ def _write(tmp_path: Path, text: str, name: str = "task.toml") -> Path:
 
 
 def test_every_shipped_definition_parses_and_registers():
+    """Every file under registry/ is in Gymnasium's own registry with its entry point, time limit and
+    constructor arguments, and every ICL/ id Gymnasium knows comes from a file."""
+    import gymnasium as gym
+
+    import icl_gym  # noqa: F401  (registers on import)
+
     defs = load_definitions()
-    assert sorted(d.id for d in defs) == registered_ids()
+    files = sorted(Path(registry_dir()).glob("*.toml"))
+    assert len(defs) == len(files) and sorted(d.id for d in defs) == registered_ids()
+    assert sorted(k for k in gym.registry if k.startswith("ICL/")) == registered_ids()
     for d in defs:
+        spec = gym.spec(d.id)
+        assert spec.entry_point == d.entry_point and isinstance(spec.entry_point, str)
+        assert spec.max_episode_steps == d.max_episode_steps
+        assert spec.kwargs == d.make_kwargs()
         assert d.source and d.constraint_source and d.reward_source
 
 

@@ -174,11 +174,19 @@ def test_least_cost_mode_returns_the_lowest_scoring_candidate(artifact):
 
 
 def test_filter_with_cost_critic_signal(artifact):
+    """signal="cost_q" scores with the exported Q_c (not c), against Q_c's own calibrated threshold."""
     c = LearnedConstraint.load(artifact)
     f = SafetyFilter(c, signal="cost_q")
-    assert f.threshold == c.metadata.threshold_for("cost_q")
-    d = f(np.zeros(4), np.zeros(2))
-    assert np.all(np.abs(d.action) <= 1)
+    assert f.threshold == c.metadata.threshold_for("cost_q") != c.metadata.threshold_for("cost")
+    rng = np.random.default_rng(0)
+    obs, acts = rng.normal(0, 1, (8, 4)), rng.uniform(-1, 1, (8, 2))
+    for o, a in zip(obs, acts, strict=True):
+        q = float(c.evaluate(o[None], a[None])["cost_q"][0])
+        assert f.score(o, a[None])[0] == pytest.approx(q)
+        d = f(o, a)
+        assert d.proposed_score == pytest.approx(q)
+        assert d.active == (q > f.threshold)  # passed exactly when Q_c is under its threshold
+        assert d.score <= f.threshold or d.fallback or d.best_effort
 
 
 def test_runtime_imports_only_numpy_and_onnxruntime(artifact):

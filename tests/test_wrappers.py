@@ -88,8 +88,31 @@ def test_mujoco_snapshot_predictor_predicts_and_restores():
 
 
 def test_filter_with_mujoco_lookahead_runs(artifact):
-    env = SafetyFilterWrapper(gym.make(TRANSFER), artifact, lookahead="mujoco", n_candidates=32)
-    env.reset(seed=0)
-    for _ in range(5):
-        _, _, _, _, info = env.step(env.action_space.sample())
-        assert "filter_active" in info
+    """The MuJoCo lookahead simulates candidates in the live env and restores it: a filter that never
+    intervenes leaves the trajectory bit for bit the unfiltered one; one that always does changes every action
+    and says so; in between, each step passes exactly the proposals whose lookahead score is under the
+    threshold."""
+    def run(threshold):
+        env = SafetyFilterWrapper(gym.make(TRANSFER), artifact, lookahead="mujoco", n_candidates=32, threshold=threshold)
+        obs, _ = env.reset(seed=0)
+        rng = np.random.default_rng(1)
+        out = []
+        for _ in range(15):
+            a = rng.uniform(-1, 1, 2)
+            score = env.filter.score(np.asarray(obs, np.float64), a[None])[0]
+            obs, _, _, _, info = env.step(a)
+            out.append((obs.copy(), info, score))
+        return out
+
+    ref_env = gym.make(TRANSFER)
+    ref_env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    ref = [ref_env.step(rng.uniform(-1, 1, 2).astype(ref_env.action_space.dtype))[0] for _ in range(15)]
+    never = run(1e9)
+    assert all(not info["filter_active"] for _, info, _ in never)
+    assert all(np.array_equal(o, r) for (o, _, _), r in zip(never, ref, strict=True))
+    always = run(-1e9)
+    assert all(info["filter_active"] and info["filter_fallback"] for _, info, _ in always)
+    mid_threshold = float(np.median([s for _, _, s in never]))
+    for _, info, score in run(mid_threshold):
+        assert info["filter_active"] == (score > mid_threshold)
