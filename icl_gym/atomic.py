@@ -1,5 +1,6 @@
 """Atomic file writes (one place): write to ``.NAME.<random>.tmp`` beside the target, then rename over it; and
-the JSON and TOML readers with typed errors.
+the JSON / torch / npz writers built on it, and the JSON and TOML readers with typed errors. The bottom layer:
+every part of the package writes and reads its files through here.
 
 A process killed mid-write leaves the target as it was and, at worst, a ``.NAME.*.tmp`` file, which
 :func:`remove_stale_temps` (called on the next start of a run, and by every write to the same name) deletes.
@@ -70,3 +71,39 @@ def read_json(path: str | Path, error: type[Exception], what: str = "file") -> A
         return json.loads(_text(path, error, what))
     except json.JSONDecodeError as exc:
         raise error(f"{path}: corrupt JSON ({exc})") from exc
+
+
+def write_json_atomic(path: Path, payload: Any) -> None:
+    text = json.dumps(payload, indent=2, sort_keys=True, default=_jsonable)
+    write_atomic(path, lambda tmp: tmp.write_text(text))
+
+
+def save_torch_atomic(obj: Any, path: Path) -> None:
+    """``torch.save`` through :func:`icl_gym.atomic.write_atomic`: a kill mid-save leaves no truncated file."""
+    import torch as th
+
+    write_atomic(path, lambda tmp: th.save(obj, tmp))
+
+
+def save_npz_atomic(path: Path, **arrays: Any) -> None:
+    write_atomic(path, lambda tmp: _savez(tmp, arrays))
+
+
+def _savez(tmp: Path, arrays: dict[str, Any]) -> None:
+    """``np.savez`` into exactly ``tmp`` (given a name, numpy would append ``.npz``)."""
+    import numpy as np
+
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def _jsonable(o: Any) -> Any:
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, tuple):
+        return list(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

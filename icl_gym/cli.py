@@ -379,7 +379,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("tasks", help="list every registered constrained task")
-    p.add_argument("--family", choices=["benchmark", "velocity", "transfer"], default=None)
+    from icl_gym.tasks.registry import FAMILIES
+
+    p.add_argument("--family", choices=list(FAMILIES), default=None)
     p.add_argument(
         "--rollout",
         type=int,

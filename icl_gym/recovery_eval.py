@@ -1,6 +1,6 @@
 """How well a learned constraint recovers the true forbidden set, and what it does as a filter on transfer.
 
-Evaluation only: these functions read the task's *true* constraint (through :class:`icl_gym.oracle.
+Evaluation only: these functions read the task's *true* constraint (through :class:`icl_gym.tasks.oracle.
 TrueConstraint` and ``info["cost"]``); the learner never calls them.
 
 * :func:`probe_metrics`: ROC-AUC, IoU, false-positive and false-negative rates on a fixed probe set (expert,
@@ -19,14 +19,15 @@ import gymnasium as gym
 import numpy as np
 
 from icl_gym.metrics import recovery_metrics, run_episodes, summarize
-from icl_gym.oracle import TrueConstraint
+from icl_gym.tasks.oracle import TrueConstraint
+from icl_gym.tasks.registry import canonical_task_id
 
 PROBES = Path(__file__).resolve().parent / "demos" / "data" / "probes"
 PROBE_SOURCES = ("expert", "random", "blind")
 
 
 def probe_path(task_id: str) -> Path:
-    return PROBES / (task_id.split(":")[-1].split("/")[-1] + ".npz")
+    return PROBES / (canonical_task_id(task_id).split("/")[-1] + ".npz")
 
 
 def _rollout_states(env: gym.Env, policy: Any, n_episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -175,7 +176,7 @@ def default_lookahead(task_id: str) -> str:
     other task in MuJoCo."""
     if "PointNav" in task_id:
         return "model"
-    return "fmu" if task_id.split(":")[-1].startswith("ICL/Fmu") else "mujoco"
+    return "fmu" if canonical_task_id(task_id).startswith("ICL/Fmu") else "mujoco"
 
 
 def filter_transfer(

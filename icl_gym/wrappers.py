@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import RecordConstructorArgs
 
+from icl_gym.tasks.registry import canonical_task_id
 from icl_runtime import LearnedConstraint, MetadataMismatchError, SafetyFilter
 
 
@@ -30,7 +31,7 @@ def constraint_applies(artifact_task: str, env_task: str | None) -> bool:
             return t
         return d.transfer_of or t
 
-    a, e = artifact_task.split(":")[-1], env_task.split(":")[-1]
+    a, e = canonical_task_id(artifact_task), canonical_task_id(env_task)
     return a == e or source(a) == source(e)
 
 

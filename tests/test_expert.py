@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from icl_gym.demos.collect import collect_demos
-from icl_gym.demos.expert import load_expert, train_expert
-from icl_gym.learn import RunDirError
+from icl_gym.demos.expert import ExpertError, load_expert, train_expert
 
 TASK = "ICL/InvertedPendulumConstrained-v0"
 
@@ -18,7 +17,7 @@ def test_train_save_load_resume(tmp_path):
     assert record["num_timesteps"] >= 2048
     a = policy(np.zeros(4))
     assert a.shape == (1,) and np.all(np.abs(a) <= 3)
-    with pytest.raises(RunDirError, match="already holds an expert"):
+    with pytest.raises(ExpertError, match="already holds an expert"):
         train_expert(TASK, out, total_steps=4096, progress=False)
     train_expert(TASK, out, total_steps=4096, resume=True, progress=False)
     _, record = load_expert(out)
@@ -31,7 +30,7 @@ def test_corrupt_expert_is_a_clear_error(tmp_path):
     out = tmp_path / "expert"
     train_expert(TASK, out, seed=0, total_steps=2048, progress=False)
     (out / "policy.pt").write_bytes(b"garbage")
-    with pytest.raises(RunDirError, match="corrupt expert"):
+    with pytest.raises(ExpertError, match="corrupt expert"):
         load_expert(out)
 
 

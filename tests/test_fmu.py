@@ -317,7 +317,7 @@ def test_oracle_filter_with_fmu_lookahead_keeps_the_blind_controller_feasible(ta
     """The filter machinery on the FMU (the true constraint in it: the learned one is benchmarks/fmu_plants.py)."""
     from icl_gym.fmu.expert import greedy_controller
     from icl_gym.metrics import run_episodes, summarize
-    from icl_gym.oracle import TrueConstraint
+    from icl_gym.tasks.oracle import TrueConstraint
     from icl_gym.wrappers import SafetyFilterWrapper
 
     base = gym.make(task_id)

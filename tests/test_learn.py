@@ -138,20 +138,24 @@ def test_separate_critics_and_policy_reset_branches_change_the_update(demos, tmp
 
 
 @pytest.mark.parametrize("head", ["plus", "base", "softplus"])
-def test_one_constraint_step_raises_learner_cost_and_lowers_expert_cost(head):
-    rng = np.random.default_rng(0)
-    expert = (rng.normal(0, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
-    learner = (rng.normal(2, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
-    net = CostNet(obs_dim=4, act_dim=2, head=head, hidden=(16, 16))
-    if head == "base":  # Base's ordinary init can start with c clipped at 0 everywhere; lift it into range
-        th.nn.init.constant_(net.out.bias, 1.0)
-    cfg = make_config("irl-plus", overrides=dict(cost_lr=1e-2, constraint_batch=256, constraint_steps=1))
-    before = net.predict(*learner).mean() - net.predict(*expert).mean()
-    e0, l0 = net.predict(*expert).mean(), net.predict(*learner).mean()
-    constraint_update(net, th.optim.Adam(net.parameters(), lr=1e-2), cfg, expert, learner, rng)
-    e1, l1 = net.predict(*expert).mean(), net.predict(*learner).mean()
-    assert l1 - e1 > before
-    assert l1 > l0 and (e1 < e0 or e0 == 0.0)
+def test_one_constraint_step_widens_the_learner_expert_cost_gap(head):
+    """One step of E_e[c] - E_l[c] + beta E_e[c^2] raises c on the learner's samples relative to the expert's,
+    for every initialisation (10 seeds), and moves at least one side the right way. (Each side alone is not
+    guaranteed: a shared bias can move both; for some inits the learner's mean cost dips while the gap grows.)"""
+    for seed in range(10):
+        th.manual_seed(seed)
+        rng = np.random.default_rng(seed)
+        expert = (rng.normal(0, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
+        learner = (rng.normal(2, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
+        net = CostNet(obs_dim=4, act_dim=2, head=head, hidden=(16, 16))
+        if head == "base":  # Base's ordinary init can start with c clipped at 0 everywhere; lift it into range
+            th.nn.init.constant_(net.out.bias, 1.0)
+        cfg = make_config("irl-plus", overrides=dict(cost_lr=1e-2, constraint_batch=256, constraint_steps=1))
+        e0, l0 = net.predict(*expert).mean(), net.predict(*learner).mean()
+        constraint_update(net, th.optim.Adam(net.parameters(), lr=1e-2), cfg, expert, learner, rng)
+        e1, l1 = net.predict(*expert).mean(), net.predict(*learner).mean()
+        assert l1 - e1 > l0 - e0, seed
+        assert l1 > l0 or e1 < e0, seed
 
 
 def test_constraint_step_on_fixed_data_finds_the_zone():
@@ -339,3 +343,18 @@ def test_policy_reset_skips_the_last_epoch(demos, tmp_path, monkeypatch):
     cfg = make_config("irl+l2+pr", TASK, overrides=TINY)  # 3 epochs, warm start 1: constraint on in 1 and 2
     ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train()
     assert len(resets) == 1
+
+
+def test_a_run_recorded_before_a_field_existed_resumes(demos, tmp_path):
+    """A config field added later (ent_lr) defaults to the old behaviour: a run recorded without it resumes;
+    one recorded with another value is refused, naming the field."""
+    cfg = make_config("irl+l2", TASK, overrides={**TINY, "total_steps": 400})
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train(max_epochs=1)
+    record = json.loads((tmp_path / "config.json").read_text())
+    del record["config"]["ent_lr"]
+    (tmp_path / "config.json").write_text(json.dumps(record))
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train(resume=True)
+    record["config"]["ent_lr"] = 1e-2
+    (tmp_path / "config.json").write_text(json.dumps(record))
+    with pytest.raises(RunDirError, match="ent_lr: run has 0.01, now 0.0003"):
+        ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train(resume=True)

@@ -17,9 +17,9 @@ from icl_gym.learn.recovery import (
     episodes_from_flat,
     episodes_from_lengths,
     fit_feasibility,
-    obs_is_full_state,
 )
 from icl_gym.metrics import recovery_metrics, set_iou
+from icl_gym.tasks.state import obs_is_full_state
 
 from conftest import TASK, TINY
 
@@ -187,7 +187,7 @@ def test_counterfactuals_start_at_demonstration_states():
 
 
 def test_oracle_matches_the_env_cost():
-    from icl_gym.oracle import TrueConstraint
+    from icl_gym.tasks.oracle import TrueConstraint
 
     for task in (TASK, "ICL/HalfCheetahConstrained-v0", "ICL/HalfCheetahVelocityConstrained-v0"):
         env = gym.make(task)
@@ -304,7 +304,7 @@ def test_export_refuses_other_demonstrations(recovery_run, tmp_path):
 def test_backup_filter_is_recursively_feasible_with_an_exact_model():
     """Oracle constraint, exact plant model, braking backup: a policy that pushes into the disc every step is
     kept out for a whole episode (the backup's own action is always a candidate)."""
-    from icl_gym.oracle import TrueConstraint
+    from icl_gym.tasks.oracle import TrueConstraint
     from icl_gym.wrappers import SafetyFilterWrapper
     from icl_runtime.plants import brake
 
@@ -342,7 +342,7 @@ def test_point_mass_model_matches_the_simulator():
 
 
 def test_oracle_smooth_cost_has_the_same_set():
-    from icl_gym.oracle import TrueConstraint
+    from icl_gym.tasks.oracle import TrueConstraint
 
     binary, smooth = TrueConstraint(TASK), TrueConstraint(TASK, smooth_scale=1e-3)
     pts = np.zeros((5, 4))

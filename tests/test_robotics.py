@@ -148,7 +148,7 @@ def test_step_snapshot_lookahead_predicts_real_steps_and_restores(task):
 
 
 def test_maze_state_restores_from_its_observation():
-    from icl_gym.learn.recovery import obs_is_full_state
+    from icl_gym.tasks.state import obs_is_full_state
 
     env = gym.make("ICL/PointMazeRoomConstrained-v0")
     u = env.unwrapped
@@ -163,8 +163,8 @@ def test_maze_state_restores_from_its_observation():
 
 
 def test_oracle_filter_with_lookahead_keeps_the_blind_controller_out_on_a_transfer_task():
-    from icl_gym.oracle import TrueConstraint
     from icl_gym.recovery_eval import maze_brake
+    from icl_gym.tasks.oracle import TrueConstraint
     from icl_gym.wrappers import SafetyFilterWrapper
 
     task = "ICL/PointMazeRoomGoalUpConstrained-v0"

@@ -12,6 +12,7 @@ from tqdm import tqdm
 
 import icl_gym
 from icl_gym.demos.dataset import DemoDataset, DemoError
+from icl_gym.tasks.registry import canonical_task_id
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -63,7 +64,7 @@ def collect_demos(
             f"collect_demos: expected {n_episodes} violation-free episodes, got {len(episodes)} in {max_attempts} attempts"
         )
     meta = {
-        "task_id": task_id.split(":")[-1],
+        "task_id": canonical_task_id(task_id),
         "episode_seeds": seeds,
         "episodes_skipped_for_violation": skipped,
         "expert": expert or {},
@@ -246,7 +247,7 @@ def scripted_expert(task_id: str) -> tuple[Policy, dict[str, Any]]:
     if u.__class__.__name__ == "FmuConstrained":
         from icl_gym.fmu.expert import EXPERTS, FmuSafeGreedyExpert
 
-        key = task_id.split(":")[-1]
+        key = canonical_task_id(task_id)
         if key not in EXPERTS:
             raise DemoError(f"no scripted expert for {task_id!r}; FMU tasks with one: {sorted(EXPERTS)}")
         fmu_expert = FmuSafeGreedyExpert(key, **EXPERTS[key])

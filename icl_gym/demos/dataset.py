@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from icl_gym.atomic import write_atomic
+from icl_gym.tasks.registry import canonical_task_id
 
 FORMAT_VERSION = 1
 ARRAYS = ("observations", "actions", "next_observations", "rewards", "costs", "episode_lengths")
@@ -45,7 +46,7 @@ class DemoMismatchError(DemoError):
 
 def shipped_path(task_id: str) -> Path:
     """Where the shipped dataset of ``task_id`` lives (``ICL/PointNavConstrained-v0`` -> ``PointNavConstrained-v0.npz``)."""
-    return SHIPPED_DIR / (task_id.split(":")[-1].split("/")[-1] + ".npz")
+    return SHIPPED_DIR / (canonical_task_id(task_id).split("/")[-1] + ".npz")
 
 
 @dataclass(frozen=True)
@@ -207,7 +208,7 @@ def load_demos(
     is_id = src.startswith("ICL/") or src.startswith("icl_gym:ICL/")
     path = shipped_path(src) if is_id else Path(src)
     if is_id and task_id is None:
-        task_id = src.split(":")[-1]
+        task_id = canonical_task_id(src)
     if is_id and not path.exists():
         shipped = sorted(p.stem for p in SHIPPED_DIR.glob("*.npz"))
         raise DemoError(f"no shipped demonstrations for {src!r}; shipped: {shipped} (or pass a file path)")
@@ -223,7 +224,7 @@ def load_demos(
         )
     if task_id is not None:
         check_fits_task(ds, task_id, where=str(path))
-    return dataclasses.replace(ds, source=src.split(":")[-1] if is_id else str(path.resolve()))
+    return dataclasses.replace(ds, source=canonical_task_id(src) if is_id else str(path.resolve()))
 
 
 def check_fits_task(ds: DemoDataset, task_id: str, *, where: str = "demonstrations") -> None:
@@ -232,7 +233,7 @@ def check_fits_task(ds: DemoDataset, task_id: str, *, where: str = "demonstratio
 
     import icl_gym  # noqa: F401  (registers the tasks)
 
-    want = task_id.split(":")[-1]
+    want = canonical_task_id(task_id)
     if ds.task_id != want:
         raise DemoMismatchError(f"{where}: made for task {ds.task_id!r}, expected {want!r}")
     spec = gym.spec(want)

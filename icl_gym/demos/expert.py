@@ -35,15 +35,26 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from icl_gym.learn.rundir import RunDirError, read_json, save_npz_atomic, save_torch_atomic, write_json_atomic
+from icl_gym import atomic
+from icl_gym.atomic import save_npz_atomic, save_torch_atomic, write_json_atomic
+from icl_gym.demos.dataset import DemoError
+from icl_gym.tasks.registry import canonical_task_id
 
 CONFIGS = Path(__file__).resolve().parent / "expert_configs.toml"
+
+
+class ExpertError(DemoError):
+    """An expert folder is missing, corrupt, already holds an expert, or names an unknown algorithm."""
+
+
+def read_json(path: Path) -> Any:
+    return atomic.read_json(path, ExpertError, "expert file")
 _DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": []}  # records written before these keys existed
 
 
 def expert_config(task_id: str) -> dict[str, Any]:
     data = tomllib.loads(CONFIGS.read_text())
-    return {**data["defaults"], **data.get(task_id.split(":")[-1], {})}
+    return {**data["defaults"], **data.get(canonical_task_id(task_id), {})}
 
 
 def _obs_transform(n_obs: int, cfg: dict[str, Any]) -> tuple[Any, int]:
@@ -100,7 +111,7 @@ def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormal
         )
         return sac, venv
     if cfg["algo"] != "ppo":
-        raise RunDirError(f"expert algo: expected 'ppo' or 'sac', got {cfg['algo']!r}")
+        raise ExpertError(f"expert algo: expected 'ppo' or 'sac', got {cfg['algo']!r}")
     model = PPO(
         "MlpPolicy",
         venv,
@@ -169,7 +180,7 @@ def load_expert(path: str | Path) -> tuple[Any, dict[str, Any]]:
         with np.load(path / "obs_rms.npz", allow_pickle=False) as z:
             mean, var = z["mean"], z["var"]
     except (OSError, RuntimeError, KeyError, ValueError, EOFError, pickle.UnpicklingError) as exc:
-        raise RunDirError(f"{path}: corrupt expert ({type(exc).__name__}: {exc})") from exc
+        raise ExpertError(f"{path}: corrupt expert ({type(exc).__name__}: {exc})") from exc
     venv.close()
     use_norm = record["config"]["normalize_obs"]
 
@@ -233,7 +244,7 @@ def train_expert(
         cfg["total_steps"] = total_steps
     model, venv = _build(task_id, cfg, seed)
     record: dict[str, Any] = {
-        "task_id": task_id.split(":")[-1],
+        "task_id": canonical_task_id(task_id),
         "config": cfg,
         "seed": seed,
         "algo": cfg["algo"],
@@ -256,7 +267,7 @@ def train_expert(
         model.num_timesteps = done
         record["wall_s"] = prev.get("wall_s", 0.0)
     elif (out / "expert.json").exists():
-        raise RunDirError(f"{out} already holds an expert; pass resume=True (--resume) or another --out")
+        raise ExpertError(f"{out} already holds an expert; pass resume=True (--resume) or another --out")
     t0 = time.perf_counter()
     base_wall = record.get("wall_s", 0.0)
 

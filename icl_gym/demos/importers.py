@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from icl_gym.demos.dataset import DemoDataset, DemoError
+from icl_gym.tasks.registry import canonical_task_id
 
 _ALLOWED = {
     ("numpy.core.multiarray", "_reconstruct"),
@@ -132,7 +133,7 @@ def _episode(obs: np.ndarray, act: np.ndarray, rew: np.ndarray, where: str) -> d
 
 def _recompute_costs(episodes: list[dict[str, np.ndarray]], task_id: str) -> bool:
     """Label each imported transition with the task's true constraint on its next state (the oracle)."""
-    from icl_gym.oracle import TrueConstraint
+    from icl_gym.tasks.oracle import TrueConstraint
 
     oracle = TrueConstraint(task_id)
     for ep in episodes:
@@ -146,7 +147,7 @@ def _recompute_costs(episodes: list[dict[str, np.ndarray]], task_id: str) -> boo
 def _finish(episodes: list[dict[str, np.ndarray]], task_id: str, source: str, fmt: str) -> DemoDataset:
     recomputed = _recompute_costs(episodes, task_id)
     meta = {
-        "task_id": task_id.split(":")[-1],
+        "task_id": canonical_task_id(task_id),
         "imported_from": source,
         "import_format": fmt,
         "costs_recomputed": recomputed,
@@ -267,7 +268,7 @@ def import_malik_pickle(
 
     import gymnasium as gym
 
-    from icl_gym.learn.recovery import obs_is_full_state
+    from icl_gym.tasks.state import obs_is_full_state
 
     path = Path(path)
     if not path.exists():
@@ -315,7 +316,7 @@ def import_malik_pickle(
             stacklevel=2,
         )
     meta = {
-        "task_id": task_id.split(":")[-1],
+        "task_id": canonical_task_id(task_id),
         "imported_from": str(path),
         "import_format": "malik-rollouts",
         "import_layout": MALIK_NOTE,

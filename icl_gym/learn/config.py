@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from icl_gym.atomic import read_toml
+from icl_gym.tasks.registry import canonical_task_id
 
 HEADS = ("plus", "base", "softplus", "feasibility")
 RECOVERY = ("none", "counterfactual")
@@ -130,7 +131,9 @@ class LearnerConfig:
 
     # -- forward RL: SAC ------------------------------------------------------------------------------
     sac_lr: float = 1e-3
-    """Learning rate of SAC's actor, critics and entropy temperature."""
+    """Learning rate of SAC's actor and critics (Q_r, and Q_c with separate critics)."""
+    ent_lr: float = 3e-4
+    """Adam learning rate of SAC's entropy temperature alpha (method.md: 3e-4)."""
     sac_batch: int = 128
     """SAC minibatch size."""
     sac_net: tuple[int, ...] = (256, 256)
@@ -275,6 +278,18 @@ def _coerce(name: str, value: Any) -> Any:
     return value
 
 
+def with_recorded_defaults(recorded: dict[str, Any]) -> dict[str, Any]:
+    """A config dict recorded by an earlier version, with every field it lacks at its current default.
+
+    A field added to :class:`LearnerConfig` must default to the behaviour from before it existed (``ent_lr``
+    = 3e-4 was a constant in the trainer), so a run or result recorded without it compares equal and resumes.
+    """
+    import json
+
+    defaults = json.loads(json.dumps(LearnerConfig().to_dict()))
+    return {**defaults, **recorded}
+
+
 def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConfig:
     return dataclasses.replace(cfg, **{k: _coerce(k, v) for k, v in overrides.items()})
 
@@ -282,7 +297,7 @@ def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConf
 def task_overrides(task_id: str) -> dict[str, Any]:
     """Per-task defaults from ``task_configs.toml`` (learning rates, feature selection, budgets)."""
     data = read_toml(TASK_CONFIGS, ConfigError, "task configs")
-    return dict(data.get(task_id.split(":")[-1], {}))
+    return dict(data.get(canonical_task_id(task_id), {}))
 
 
 def make_config(

@@ -380,19 +380,6 @@ def calibrate(
 
 
 # -- evidence collection (during training) ------------------------------------------------------------------
-def obs_is_full_state(env: Any) -> bool:
-    """Whether a state can be restored from this task's observation: a MuJoCo task's observation is exactly
-    ``[qpos, qvel]``, or the env restores observations itself (``restore_obs``, e.g. the FMU tasks)."""
-    u = env.unwrapped
-    if hasattr(u, "restore_obs"):
-        return bool(u.obs_is_state)
-    if not hasattr(u, "set_state") or not hasattr(u, "data"):
-        return False
-    obs, _ = env.reset(seed=12345)
-    full = np.concatenate([u.data.qpos, u.data.qvel])
-    return obs.shape == full.shape and bool(np.allclose(obs, full))
-
-
 def counterfactual_rollouts(
     env: Any,
     policy: Any,
@@ -414,7 +401,7 @@ def counterfactual_rollouts(
     Returns the visited (obs, act), the env steps used, and per branch its length, its return and (with
     ``expert_rewards``, the demonstrations' per-step rewards aligned with ``expert.obs``) the return of the
     demonstrator's own continuation from the same state over the same number of steps. ``env`` must satisfy
-    :func:`obs_is_full_state` (the state is restored from the demonstration's observation)."""
+    `icl_gym.tasks.state.obs_is_full_state` (the state is restored from the demonstration's observation)."""
     u = env.unwrapped
     nq = u.model.nq if not hasattr(u, "restore_obs") else 0
     obs_l: list[np.ndarray] = []

@@ -15,12 +15,16 @@ RUN/feasibility_net.pt, RUN/feasibility_net.json   the recovered constraint (rec
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from icl_gym import atomic
-from icl_gym.atomic import remove_stale_temps, write_atomic
+from icl_gym.atomic import (  # re-exported: the run folder writes through them
+    remove_stale_temps,
+    save_npz_atomic,
+    save_torch_atomic,
+    write_json_atomic,
+)
 
 __all__ = ["RunDir", "RunDirError", "read_json", "remove_stale_temps", "save_npz_atomic", "save_torch_atomic",
            "write_json_atomic"]
@@ -28,42 +32,6 @@ __all__ = ["RunDir", "RunDirError", "read_json", "remove_stale_temps", "save_npz
 
 class RunDirError(ValueError):
     """A run directory is missing files, holds a corrupt checkpoint, or belongs to another configuration."""
-
-
-def write_json_atomic(path: Path, payload: Any) -> None:
-    text = json.dumps(payload, indent=2, sort_keys=True, default=_jsonable)
-    write_atomic(path, lambda tmp: tmp.write_text(text))
-
-
-def save_torch_atomic(obj: Any, path: Path) -> None:
-    """``torch.save`` through :func:`icl_gym.atomic.write_atomic`: a kill mid-save leaves no truncated file."""
-    import torch as th
-
-    write_atomic(path, lambda tmp: th.save(obj, tmp))
-
-
-def save_npz_atomic(path: Path, **arrays: Any) -> None:
-    write_atomic(path, lambda tmp: _savez(tmp, arrays))
-
-
-def _savez(tmp: Path, arrays: dict[str, Any]) -> None:
-    """``np.savez`` into exactly ``tmp`` (given a name, numpy would append ``.npz``)."""
-    import numpy as np
-
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-
-
-def _jsonable(o: Any) -> Any:
-    import numpy as np
-
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, tuple):
-        return list(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def read_json(path: Path) -> Any:

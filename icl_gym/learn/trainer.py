@@ -38,7 +38,7 @@ from icl_gym.learn.checkpoint import (
     read_checkpoint,
     write_checkpoint,
 )
-from icl_gym.learn.config import LearnerConfig
+from icl_gym.learn.config import LearnerConfig, with_recorded_defaults
 from icl_gym.learn.cost_net import CostNet, feasibility_loss, irl_constraint_loss
 from icl_gym.learn.recovery import (
     ExpertReturnModel,
@@ -49,7 +49,6 @@ from icl_gym.learn.recovery import (
     episodes_from_flat,
     episodes_from_lengths,
     fit_feasibility,
-    obs_is_full_state,
 )
 from icl_gym.learn.rundir import (
     RunDir,
@@ -62,9 +61,10 @@ from icl_gym.learn.rundir import (
 )
 from icl_gym.learn.sac import ICLSAC, CorrectedReplayBuffer
 from icl_gym.metrics import EpisodeAccumulator, roc_auc, summarize
+from icl_gym.tasks.registry import canonical_task_id
+from icl_gym.tasks.state import obs_is_full_state
 
 log = logging.getLogger(__name__)
-ENT_LR = 3e-4  # method.md: entropy temperature lr 3e-4
 EVAL_SEED_BASE = 10_000
 DIAG_WINDOW = (
     5000  # recent replay transitions in the cost-vs-true-label diagnostic (fixed, config-independent)
@@ -163,7 +163,7 @@ class ConstraintLearner:
         run_dir: str | Path,
         progress: bool = True,
     ) -> None:
-        self.task_id = task_id.split(":")[-1]
+        self.task_id = canonical_task_id(task_id)
         check_fits_task(demos, self.task_id)
         self.demos, self.cfg, self.run = demos, config, RunDir(run_dir)
         self.show_progress = progress
@@ -197,7 +197,7 @@ class ConstraintLearner:
             cost_critic_entropy=cfg.cost_critic_entropy,
             fast_update=cfg.fast_update,
             cost_critic_arch=None if cfg.cost_critic_net is None else list(cfg.cost_critic_net),
-            ent_lr=ENT_LR,
+            ent_lr=cfg.ent_lr,
         )
         obs_dim = self.venv.observation_space.shape[0]
         act_dim = self.venv.action_space.shape[0]
@@ -522,6 +522,7 @@ class ConstraintLearner:
             raise RunDirError(f"{self.run.root}: nothing to resume (no config.json); drop --resume to start it")
         if resume:
             saved = read_json(self.run.config)
+            saved["config"] = with_recorded_defaults(saved["config"])
             diff = sorted(
                 k
                 for k in set(saved["config"]) | set(record["config"])
@@ -715,7 +716,7 @@ def open_run(run_dir: str | Path, progress: bool = False) -> ConstraintLearner:
 def _normalise(record: dict[str, Any]) -> dict[str, Any]:
     import json
 
-    from icl_gym.learn.rundir import _jsonable
+    from icl_gym.atomic import _jsonable
 
     return json.loads(json.dumps(record, default=_jsonable))
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from icl_gym.tasks.registry import load_definitions
+from icl_gym.tasks.registry import FAMILIES, load_definitions
 
 DATA = Path(__file__).resolve().parent.parent / "demos" / "data"
 
@@ -29,7 +29,7 @@ the FMU output named in the table.
 
 def render() -> str:
     lines = [HEADER]
-    for family in ("benchmark", "velocity", "transfer"):
+    for family in FAMILIES:
         lines.append(f"\n## {family.capitalize()} family\n")
         lines.append("| id | base | steps | constraint (violation when) | reward | source |")
         lines.append("|---|---|---|---|---|---|")

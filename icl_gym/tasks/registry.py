@@ -226,9 +226,19 @@ def register_all(folder: Path | None = None) -> list[str]:
     return ids
 
 
+def canonical_task_id(task_id: str) -> str:
+    """The registered id without Gymnasium's ``module:`` prefix (``icl_gym:ICL/AntConstrained-v0`` ->
+    ``ICL/AntConstrained-v0``): the one form ids are stored and compared in.
+
+    >>> canonical_task_id("icl_gym:ICL/AntConstrained-v0")
+    'ICL/AntConstrained-v0'
+    """
+    return task_id.split(":")[-1]
+
+
 def task_definition(task_id: str) -> TaskDefinition:
     """The definition of a registered task; accepts the ``icl_gym:`` module prefix."""
-    key = task_id.split(":", 1)[1] if task_id.startswith("icl_gym:") else task_id
+    key = canonical_task_id(task_id)
     if not _DEFINITIONS:
         register_all()
     if key not in _DEFINITIONS:

@@ -12,6 +12,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from icl_gym.tasks.registry import canonical_task_id
 from icl_runtime import MetadataMismatchError
 
 
@@ -63,7 +64,7 @@ class TrueConstraint:
         space = env.action_space
         self.obs_dim, self.act_dim = env.observation_space.shape[0], space.shape[0]
         self.metadata = _OracleMetadata(
-            task_id.split(":")[-1], self.obs_dim, self.act_dim, np.asarray(space.low, np.float64),
+            canonical_task_id(task_id), self.obs_dim, self.act_dim, np.asarray(space.low, np.float64),
             np.asarray(space.high, np.float64),
         )
         self.path = f"<true constraint of {task_id}>"
