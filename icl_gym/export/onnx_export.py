@@ -22,7 +22,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
@@ -37,6 +36,7 @@ from stable_baselines3.common.policies import ContinuousCritic
 from torch import nn
 
 import icl_gym
+from icl_gym.atomic import write_atomic
 from icl_gym.demos.dataset import DemoDataset
 from icl_gym.learn.cost_net import CostNet
 from icl_gym.learn.rundir import RunDir, RunDirError, read_json
@@ -181,134 +181,161 @@ def export_constraint(
         raise ValueError(f"threshold_quantile: expected a number in (0, 1), got {threshold_quantile}")
     net, critic, meta = load_run(run_dir)
     recovered = load_recovered(run_dir)
-    task_id = meta["task_id"]
     demos = run_demos(run_dir, demos)
-    env = gym.make(task_id)
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    env = gym.make(meta["task_id"])
+    obs_space, act_space = env.observation_space, env.action_space
+    env.close()
+    obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
     graph = _ExportGraph(
         net, critic if include_cost_critic else None, None if recovered is None else recovered[0]
     ).eval()
-    outputs = graph.output_names
-
-    example = (th.zeros(2, obs_dim), th.zeros(2, act_dim))
-    batch = th.export.Dim("batch", min=1)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    for stale in out.parent.glob(f".{out.name}.*.tmp"):  # left by an export that was killed
-        stale.unlink(missing_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    os.close(fd)
     try:
-        with warnings.catch_warnings():  # obs and act share one batch Dim on purpose
-            warnings.filterwarnings("ignore", message=".*shares the same shape constraints.*")
-            program = th.onnx.export(
-                graph,
-                example,
-                input_names=["obs", "act"],
-                output_names=outputs,
-                dynamic_shapes={"obs": {0: batch}, "act": {0: batch}},
-                opset_version=OPSET,
-                external_data=False,
-                dynamo=True,
-                verbose=False,
-            )
-        model = program.model_proto
-        demo_out = _torch_outputs(graph, demos.observations, demos.actions)
-        thresholds = {k: float(np.quantile(v, threshold_quantile)) for k, v in demo_out.items()}
-        calibration = {
-            k: f"quantile {threshold_quantile} of {k} over the {len(demos)} demonstration (s, a) pairs of {task_id}"
-            for k in demo_out
-        }
-        penalty_weight = float(meta.get("penalty_weight", 1.0))
-        penalty_rule = "the run's penalty weight lambda"
-        if recovered is not None:
-            report = recovered[1]
-            thresholds["cost"] = float(report["threshold"])
-            calibration["cost"] = report["threshold_rule"]
-            # a step inside the learned set (cost > tau) must cost more than any one step's reward can differ
-            r = np.asarray(demos.rewards, dtype=np.float64)
-            penalty_weight = 2.0 * max(float(r.max() - r.min()), 1e-6) / thresholds["cost"]
-            penalty_rule = (
-                "2 x the demonstrations' per-step reward range / the threshold: a step in the set costs more "
-                "than any single step's reward can gain"
-            )
-        cost_net_reads = recovered[0].use_action if recovered is not None else net.use_action
-        props = {
-            schema.FORMAT: FORMAT_VERSION,
-            "producer": f"icl-gym {icl_gym.__version__}",
-            "package_version": icl_gym.__version__,
-            schema.TASK_ID: task_id,
-            schema.OBS_DIM: str(obs_dim),
-            schema.ACT_DIM: str(act_dim),
-            schema.OBS_BOUNDS: json.dumps(_bounds(env.observation_space)),
-            schema.ACT_BOUNDS: json.dumps(_bounds(env.action_space)),
-            schema.OUTPUTS: json.dumps(outputs),
-            "inputs": json.dumps(
-                {
-                    "obs": f"raw observation of {task_id} (float32, shape (B, {obs_dim}))",
-                    "act": f"raw action (float32, shape (B, {act_dim}))",
-                }
-            ),
-            schema.PREPROCESSING: json.dumps(
-                {
-                    "obs_features": net.obs_index.tolist(),
-                    "use_action": net.use_action,
-                    "standardise": {"mean": net.input_mean.tolist(), "std": net.input_std.tolist()},
-                    "baked_into_graph": True,
-                }
-            ),
-            schema.READS_ACTION: str(bool(cost_net_reads)).lower(),
-            schema.CONSTRAINT_KIND: "recovered" if recovered is not None else "irl",
-            "cost_head": "sigmoid (recovered feasibility classifier)" if recovered is not None else net.head,
-            "cost_is_high_when_unsafe": "true",
-            "cost_scale": json.dumps(
-                {
-                    k: {
-                        "expert_p50": float(np.quantile(v, 0.5)),
-                        "expert_p99": float(np.quantile(v, 0.99)),
-                        "expert_max": float(v.max()),
-                    }
-                    for k, v in demo_out.items()
-                }
-            ),
-            schema.THRESHOLD_CALIBRATION: json.dumps(calibration),
-            schema.PENALTY_WEIGHT: str(penalty_weight),
-            "penalty_weight_rule": penalty_rule,
-            "training_config": json.dumps(meta["config"], sort_keys=True),
-            "demonstrations": json.dumps(
-                {"checksum": demos.metadata.get("checksum"), "n_transitions": len(demos)}
-            ),
-            "opset": str(OPSET),
-            "three_level_baseline": str(bool(meta.get("three_level", False))).lower(),
-            "weights_sha256": weights_digest(model),
-            schema.SEAL_KIND: "sha256" if sign_key is None else "hmac-sha256",
-            schema.SEAL: schema.SEAL_PLACEHOLDER,
-        }
-        for k, t in thresholds.items():
-            props[schema.threshold_key(k)] = str(t)
-        if recovered is not None:
-            props[schema.RECOVERY_REPORT] = json.dumps(
-                {k: v for k, v in recovered[1].items() if k != "settings"}, sort_keys=True
-            )
-        if net.absorbing:  # the learned cost of ending an episode by termination (a scalar, not in the graph)
-            props["absorbing_cost"] = str(float(net.absorbing_cost().item()))
+        model = _to_onnx(graph, obs_dim, act_dim)
+        cal = _calibrate(graph, demos, meta, recovered, threshold_quantile)
+        props = _metadata(net, graph, meta, recovered, demos, cal, obs_space, act_space, model, sign_key)
         onnx.helper.set_model_props(model, props)
         onnx.checker.check_model(model, full_check=True)
-        data = schema.seal_bytes(model.SerializeToString(), sign_key)
+    except onnx.checker.ValidationError as exc:
+        raise ExportVerificationError(f"onnx checker rejected the exported graph: {exc}") from exc
+    data = schema.seal_bytes(model.SerializeToString(), sign_key)
+
+    def write_and_verify(tmp: Path) -> None:  # the artifact replaces ``out`` only once it is verified
         with open(tmp, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         verify_artifact(tmp, graph, demos, obs_dim, act_dim)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except onnx.checker.ValidationError as exc:
-        raise ExportVerificationError(f"onnx checker rejected the exported graph: {exc}") from exc
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    env.close()
-    return out
+
+    return write_atomic(out, write_and_verify, mode=0o644)
+
+
+def _to_onnx(graph: _ExportGraph, obs_dim: int, act_dim: int) -> onnx.ModelProto:
+    """The torch graph through the dynamo exporter, batch size free (obs and act share it)."""
+    example = (th.zeros(2, obs_dim), th.zeros(2, act_dim))
+    batch = th.export.Dim("batch", min=1)
+    with warnings.catch_warnings():  # obs and act share one batch Dim on purpose
+        warnings.filterwarnings("ignore", message=".*shares the same shape constraints.*")
+        program = th.onnx.export(
+            graph,
+            example,
+            input_names=["obs", "act"],
+            output_names=graph.output_names,
+            dynamic_shapes={"obs": {0: batch}, "act": {0: batch}},
+            opset_version=OPSET,
+            external_data=False,
+            dynamo=True,
+            verbose=False,
+        )
+    return program.model_proto
+
+
+def _calibrate(
+    graph: _ExportGraph, demos: DemoDataset, meta: dict[str, Any], recovered: Any, quantile: float
+) -> dict[str, Any]:
+    """Per output: the threshold (a quantile over the demonstrations, or the recovered set's own calibrated
+    one) and its rule; the penalty weight and its rule; the outputs on the demonstrations."""
+    demo_out = _torch_outputs(graph, demos.observations, demos.actions)
+    thresholds = {k: float(np.quantile(v, quantile)) for k, v in demo_out.items()}
+    calibration = {
+        k: f"quantile {quantile} of {k} over the {len(demos)} demonstration (s, a) pairs of {meta['task_id']}"
+        for k in demo_out
+    }
+    penalty_weight = float(meta.get("penalty_weight", 1.0))
+    penalty_rule = "the run's penalty weight lambda"
+    if recovered is not None:
+        report = recovered[1]
+        thresholds["cost"] = float(report["threshold"])
+        calibration["cost"] = report["threshold_rule"]
+        # a step inside the learned set (cost > tau) must cost more than any one step's reward can differ
+        r = np.asarray(demos.rewards, dtype=np.float64)
+        penalty_weight = 2.0 * max(float(r.max() - r.min()), 1e-6) / thresholds["cost"]
+        penalty_rule = (
+            "2 x the demonstrations' per-step reward range / the threshold: a step in the set costs more "
+            "than any single step's reward can gain"
+        )
+    return {
+        "demo_out": demo_out,
+        "thresholds": thresholds,
+        "calibration": calibration,
+        "penalty_weight": penalty_weight,
+        "penalty_rule": penalty_rule,
+    }
+
+
+def _metadata(
+    net: CostNet,
+    graph: _ExportGraph,
+    meta: dict[str, Any],
+    recovered: Any,
+    demos: DemoDataset,
+    cal: dict[str, Any],
+    obs_space: Any,
+    act_space: Any,
+    model: onnx.ModelProto,
+    sign_key: bytes | None,
+) -> dict[str, str]:
+    """The artifact's metadata (keys from :mod:`icl_runtime.schema` where the runtime reads them)."""
+    task_id = meta["task_id"]
+    obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
+    cost_net_reads = recovered[0].use_action if recovered is not None else net.use_action
+    props = {
+        schema.FORMAT: FORMAT_VERSION,
+        "producer": f"icl-gym {icl_gym.__version__}",
+        "package_version": icl_gym.__version__,
+        schema.TASK_ID: task_id,
+        schema.OBS_DIM: str(obs_dim),
+        schema.ACT_DIM: str(act_dim),
+        schema.OBS_BOUNDS: json.dumps(_bounds(obs_space)),
+        schema.ACT_BOUNDS: json.dumps(_bounds(act_space)),
+        schema.OUTPUTS: json.dumps(graph.output_names),
+        "inputs": json.dumps(
+            {
+                "obs": f"raw observation of {task_id} (float32, shape (B, {obs_dim}))",
+                "act": f"raw action (float32, shape (B, {act_dim}))",
+            }
+        ),
+        schema.PREPROCESSING: json.dumps(
+            {
+                "obs_features": net.obs_index.tolist(),
+                "use_action": net.use_action,
+                "standardise": {"mean": net.input_mean.tolist(), "std": net.input_std.tolist()},
+                "baked_into_graph": True,
+            }
+        ),
+        schema.READS_ACTION: str(bool(cost_net_reads)).lower(),
+        schema.CONSTRAINT_KIND: "recovered" if recovered is not None else "irl",
+        "cost_head": "sigmoid (recovered feasibility classifier)" if recovered is not None else net.head,
+        "cost_is_high_when_unsafe": "true",
+        "cost_scale": json.dumps(
+            {
+                k: {
+                    "expert_p50": float(np.quantile(v, 0.5)),
+                    "expert_p99": float(np.quantile(v, 0.99)),
+                    "expert_max": float(v.max()),
+                }
+                for k, v in cal["demo_out"].items()
+            }
+        ),
+        schema.THRESHOLD_CALIBRATION: json.dumps(cal["calibration"]),
+        schema.PENALTY_WEIGHT: str(cal["penalty_weight"]),
+        "penalty_weight_rule": cal["penalty_rule"],
+        "training_config": json.dumps(meta["config"], sort_keys=True),
+        "demonstrations": json.dumps({"checksum": demos.metadata.get("checksum"), "n_transitions": len(demos)}),
+        "opset": str(OPSET),
+        "three_level_baseline": str(bool(meta.get("three_level", False))).lower(),
+        "weights_sha256": weights_digest(model),
+        schema.SEAL_KIND: "sha256" if sign_key is None else "hmac-sha256",
+        schema.SEAL: schema.SEAL_PLACEHOLDER,
+    }
+    for k, t in cal["thresholds"].items():
+        props[schema.threshold_key(k)] = str(t)
+    if recovered is not None:
+        props[schema.RECOVERY_REPORT] = json.dumps(
+            {k: v for k, v in recovered[1].items() if k != "settings"}, sort_keys=True
+        )
+    if net.absorbing:  # the learned cost of ending an episode by termination (a scalar, not in the graph)
+        props["absorbing_cost"] = str(float(net.absorbing_cost().item()))
+    return props
 
 
 def verify_artifact(
