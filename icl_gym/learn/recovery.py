@@ -203,6 +203,61 @@ def fit_feasibility(
         raise RecoveryError("no demonstration episodes")
     returns_model = ExpertReturnModel.fit(expert)
     tau_r = returns_model.evidence_margin(s.margin)
+    ev = _evidence(expert, counterfactual, counterfactual_branches, learner, excess, tau_r, s.counterfactual)
+    fit_eps, hold_eps = _split_expert(len(expert), s.holdout, rng)
+    eo, ea = _gather(expert, fit_eps)
+    ho, ha = _gather(expert, hold_eps)
+    n_rolled = len(ev.cf_obs)
+    support_radius = float("nan")
+    if len(ev.cf_obs) and len(ho):
+        support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action)
+    net, box = _classifier(expert, eo, ea, ev, obs_features, use_action, s)
+    _train_classifier(net, box, eo, ea, ev, rng, s)
+    report = calibrate(net, (ho, ha) if len(ho) else (eo, ea), s.max_false_positive)
+    if len(ev.bags):
+        report["evidence_cut_rate"] = float((bag_maxima(net, ev.learner, ev.bags) > report["threshold"]).mean())  # type: ignore[arg-type]
+    if len(ev.cf_obs):
+        report["counterfactual_flagged_share"] = float((net.predict(ev.cf_obs, ev.cf_act) > report["threshold"]).mean())
+    report.update(
+        evidence_excess_threshold=tau_r,
+        expert_return_residual_std=returns_model.residual_std,
+        n_counterfactual_states=int(len(ev.cf_obs)),
+        n_counterfactual_bags=ev.n_cf_bags,
+        n_counterfactual_states_rolled=int(n_rolled),
+        expert_support_radius=support_radius,
+        n_learner_episodes=0 if ev.learner is None else len(ev.learner),  # with "bags": continuations too
+        n_evidence_episodes=int(len(ev.bags)),
+        n_expert_fit_episodes=int(len(fit_eps)),
+        n_expert_holdout_episodes=int(len(hold_eps)),
+        settings={k: (list(v) if isinstance(v, tuple) else v) for k, v in s.__dict__.items()},
+    )
+    return net, report
+
+
+@dataclass
+class _Evidence:
+    """What the classifier learns the infeasible set from: counterfactual states (positives) and learner
+    episodes that out-earned the demonstrator (bags: at least one infeasible step each)."""
+
+    cf_obs: np.ndarray
+    cf_act: np.ndarray
+    learner: Trajectories | None
+    bags: np.ndarray
+    excess: np.ndarray | None
+    n_cf_bags: int
+
+
+def _evidence(
+    expert: Trajectories,
+    counterfactual: tuple[np.ndarray, np.ndarray] | None,
+    branches: dict[str, np.ndarray] | None,
+    learner: Trajectories | None,
+    excess: np.ndarray | None,
+    tau_r: float,
+    mode: str,
+) -> _Evidence:
+    """The evidence under the counterfactual ``mode`` ("states": every continuation state; "rewarding_states":
+    the states of continuations that out-earned the demonstrator's own; "bags": those continuations as bags)."""
     if learner is not None and excess is not None:
         excess = np.asarray(excess, dtype=np.float64)
         if excess.shape != (len(learner),):
@@ -212,10 +267,10 @@ def fit_feasibility(
         bags = np.zeros(0, dtype=np.int64)
     cf_obs, cf_act = counterfactual if counterfactual is not None else (expert.obs[:0], expert.act[:0])
     n_cf_bags = 0
-    if s.counterfactual not in COUNTERFACTUAL_MODES:
-        raise RecoveryError(f"counterfactual: expected one of {list(COUNTERFACTUAL_MODES)}, got {s.counterfactual!r}")
-    if s.counterfactual != "states" and len(cf_obs):
-        br = counterfactual_branches or {}
+    if mode not in COUNTERFACTUAL_MODES:
+        raise RecoveryError(f"counterfactual: expected one of {list(COUNTERFACTUAL_MODES)}, got {mode!r}")
+    if mode != "states" and len(cf_obs):
+        br = branches or {}
         if "expert_continuation_returns" not in br or not np.all(np.isfinite(br["expert_continuation_returns"])):
             raise RecoveryError(
                 "counterfactual='bags' needs each continuation's return and the demonstrator's continuation "
@@ -228,7 +283,7 @@ def fit_feasibility(
         cf_excess = cf_tr.returns - np.asarray(br["expert_continuation_returns"], dtype=np.float64)
         cf_bags = np.nonzero((cf_excess > tau_r * b_len / mean_len) & (b_len > 0))[0]
         n_cf_bags = int(len(cf_bags))
-        if s.counterfactual == "bags":
+        if mode == "bags":
             # the too-rewarding continuations join the learner's bags; their states are no longer plain positives
             learner = cf_tr if learner is None else Trajectories.concat([learner, cf_tr])
             offset = 0 if excess is None else len(excess)
@@ -243,31 +298,37 @@ def fit_feasibility(
             "no evidence of a constraint: no counterfactual continuations, and no learner episode earned more "
             f"than the demonstrator from its start by over {tau_r:.4g} (best excess {best:.4g})"
         )
-    fit_eps, hold_eps = _split_expert(len(expert), s.holdout, rng)
-    eo, ea = _gather(expert, fit_eps)
-    ho, ha = _gather(expert, hold_eps)
-    support_radius = float("nan")
-    n_rolled = len(cf_obs)
-    if len(cf_obs) and len(ho):
-        # A counterfactual state the expert itself visits is no evidence: drop those within the expert's own
-        # sampling resolution (the 0.99 quantile of held-out demonstration states' distance to the fitted ones,
-        # in the classifier's standardised inputs).
-        x_e = _select(eo, ea, obs_features, use_action)
-        scale = x_e.std(axis=0) + 1e-8
-        support_radius = float(np.quantile(_nn_distance(_select(ho, ha, obs_features, use_action) / scale, x_e / scale), 0.99))
-        far = _nn_distance(_select(cf_obs, cf_act, obs_features, use_action) / scale, x_e / scale) > support_radius
-        cf_obs, cf_act = cf_obs[far], cf_act[far]
-    parts_o, parts_a = [eo, cf_obs], [ea, cf_act]
-    if len(bags):
-        bo, ba = _gather(learner, bags)  # type: ignore[arg-type]
+    return _Evidence(cf_obs, cf_act, learner, bags, excess, n_cf_bags)
+
+
+def _drop_expert_supported(
+    ev: _Evidence, eo: np.ndarray, ea: np.ndarray, ho: np.ndarray, ha: np.ndarray, obs_features: Any, use_action: bool
+) -> float:
+    """A counterfactual state the expert itself visits is no evidence: drop (from ``ev``) those within the
+    expert's own sampling resolution (the 0.99 quantile of held-out demonstration states' distance to the fitted
+    ones, in the classifier's standardised inputs); returns that radius."""
+    x_e = _select(eo, ea, obs_features, use_action)
+    scale = x_e.std(axis=0) + 1e-8
+    radius = float(np.quantile(_nn_distance(_select(ho, ha, obs_features, use_action) / scale, x_e / scale), 0.99))
+    far = _nn_distance(_select(ev.cf_obs, ev.cf_act, obs_features, use_action) / scale, x_e / scale) > radius
+    ev.cf_obs, ev.cf_act = ev.cf_obs[far], ev.cf_act[far]
+    return radius
+
+
+def _classifier(
+    expert: Trajectories, eo: np.ndarray, ea: np.ndarray, ev: _Evidence, obs_features: Any, use_action: bool,
+    s: RecoverySettings,
+) -> tuple[CostNet, tuple[np.ndarray, np.ndarray]]:
+    """The untrained sigmoid-head classifier, inputs standardised over all the evidence it will see, and the
+    box the background is drawn from: the data's bounding box, 10 % wider, so regions no data reaches stay
+    feasible."""
+    parts_o, parts_a = [eo, ev.cf_obs], [ea, ev.cf_act]
+    if len(ev.bags):
+        bo, ba = _gather(ev.learner, ev.bags)  # type: ignore[arg-type]
         parts_o.append(bo)
         parts_a.append(ba)
     x_all = _select(np.concatenate(parts_o), np.concatenate(parts_a), obs_features, use_action)
     mean, std = x_all.mean(axis=0), x_all.std(axis=0) + 1e-3 * (np.abs(x_all).max(axis=0) + 1.0)
-    # background: uniform over the data's bounding box (10 % wider), so regions no data reaches stay feasible
-    lo_box, hi_box = x_all.min(axis=0), x_all.max(axis=0)
-    pad = 0.1 * (hi_box - lo_box) + 1e-6
-    lo_box, hi_box = lo_box - pad, hi_box + pad
     net = CostNet(
         obs_dim=expert.obs.shape[1],
         act_dim=expert.act.shape[1],
@@ -278,11 +339,28 @@ def fit_feasibility(
         input_mean=mean,
         input_std=std,
     )
+    lo_box, hi_box = x_all.min(axis=0), x_all.max(axis=0)
+    pad = 0.1 * (hi_box - lo_box) + 1e-6
+    return net, (lo_box - pad, hi_box + pad)
+
+
+def _train_classifier(
+    net: CostNet,
+    box: tuple[np.ndarray, np.ndarray],
+    eo: np.ndarray,
+    ea: np.ndarray,
+    ev: _Evidence,
+    rng: np.random.Generator,
+    s: RecoverySettings,
+) -> None:
+    """Adam on: demonstrations feasible, counterfactual states infeasible, the background feasible (weight
+    ``prior_weight``), and each bag infeasible through a soft maximum of its steps' logits."""
+    lo_box, hi_box = box
     opt = th.optim.Adam(net.parameters(), lr=s.lr)
     bce = nn.functional.binary_cross_entropy_with_logits
-
     t_eo, t_ea = th.as_tensor(eo, dtype=th.float32), th.as_tensor(ea, dtype=th.float32)
-    t_co, t_ca = th.as_tensor(cf_obs, dtype=th.float32), th.as_tensor(cf_act, dtype=th.float32)
+    t_co, t_ca = th.as_tensor(ev.cf_obs, dtype=th.float32), th.as_tensor(ev.cf_act, dtype=th.float32)
+    bags, learner = ev.bags, ev.learner
     if len(bags):
         bag_index = [np.arange(learner.starts[i], learner.ends[i]) for i in bags]  # type: ignore[union-attr]
         bag_len = np.array([len(b) for b in bag_index])
@@ -292,13 +370,14 @@ def fit_feasibility(
         bag_act = th.as_tensor(learner.act[flat_bag], dtype=th.float32)  # type: ignore[union-attr]
         log_len = th.as_tensor(np.log(bag_len), dtype=th.float32)
     n_batch = 1024
-    zeros, ones = th.zeros(n_batch), th.ones(n_batch)
+    zeros = th.zeros(n_batch)
+    ones = th.ones(n_batch)
     net.train()
     for step in range(s.steps):
         ie = th.as_tensor(rng.integers(0, len(eo), n_batch))
         loss = bce(net.logits(t_eo[ie], t_ea[ie]), zeros)
-        if len(cf_obs):
-            ic = th.as_tensor(rng.integers(0, len(cf_obs), n_batch))
+        if len(ev.cf_obs):
+            ic = th.as_tensor(rng.integers(0, len(ev.cf_obs), n_batch))
             loss = loss + bce(net.logits(t_co[ic], t_ca[ic]), ones)
         bg = th.as_tensor(rng.uniform(lo_box, hi_box, (n_batch, len(lo_box))), dtype=th.float32)
         loss = loss + s.prior_weight * bce(net.logits_of_features((bg - net.input_mean) / net.input_std), zeros)
@@ -315,25 +394,6 @@ def fit_feasibility(
         if step % 1000 == 0:
             log.info("recovery step %d: loss %.4f", step, loss.item())
     net.eval()
-    report = calibrate(net, (ho, ha) if len(ho) else (eo, ea), s.max_false_positive)
-    if len(bags):
-        report["evidence_cut_rate"] = float((bag_maxima(net, learner, bags) > report["threshold"]).mean())  # type: ignore[arg-type]
-    if len(cf_obs):
-        report["counterfactual_flagged_share"] = float((net.predict(cf_obs, cf_act) > report["threshold"]).mean())
-    report.update(
-        evidence_excess_threshold=tau_r,
-        expert_return_residual_std=returns_model.residual_std,
-        n_counterfactual_states=int(len(cf_obs)),
-        n_counterfactual_bags=n_cf_bags,
-        n_counterfactual_states_rolled=int(n_rolled),
-        expert_support_radius=support_radius,
-        n_learner_episodes=0 if learner is None else len(learner),
-        n_evidence_episodes=int(len(bags)),
-        n_expert_fit_episodes=int(len(fit_eps)),
-        n_expert_holdout_episodes=int(len(hold_eps)),
-        settings={k: (list(v) if isinstance(v, tuple) else v) for k, v in s.__dict__.items()},
-    )
-    return net, report
 
 
 def _nn_distance(x: np.ndarray, ref: np.ndarray, chunk: int = 2048) -> np.ndarray:
