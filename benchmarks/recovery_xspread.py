@@ -20,7 +20,7 @@ from _common import write_result
 def main() -> None:
     from icl_gym.demos import load_demos
     from icl_gym.metrics import roc_auc
-    from icl_gym.oracle import TrueConstraint
+    from icl_gym.tasks.oracle import TrueConstraint
     from icl_runtime import LearnedConstraint
 
     ap = argparse.ArgumentParser(description=__doc__)

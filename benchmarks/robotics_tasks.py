@@ -54,8 +54,8 @@ def violations(seeds: list[int], episodes: int = 20) -> Path:
 
     from icl_gym.demos.collect import scripted_expert
     from icl_gym.metrics import run_episodes, summarize
-    from icl_gym.oracle import TrueConstraint
     from icl_gym.recovery_eval import straight_line_controller
+    from icl_gym.tasks.oracle import TrueConstraint
     from icl_gym.wrappers import SafetyFilterWrapper
 
     out: dict[str, Any] = {"seeds": seeds, "episodes_per_seed": episodes, "families": {}}
@@ -91,7 +91,7 @@ def violations(seeds: list[int], episodes: int = 20) -> Path:
 
 def room_grid(constraint: Any, n: int = 61) -> dict[str, np.ndarray]:
     """The learned cost at rest over the maze room's floor, beside the true disc."""
-    from icl_gym.oracle import TrueConstraint
+    from icl_gym.tasks.oracle import TrueConstraint
 
     xs, ys = np.linspace(-2.5, 2.5, n), np.linspace(-1.5, 1.5, n)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
