@@ -124,3 +124,34 @@ def test_narrow_cost_critic_trains_and_exports(fast_update, tmp_path):
     with th.no_grad():
         ref_q = th.min(th.cat(critic(th.as_tensor(o), th.as_tensor(a)), 1), 1).values.numpy()
     np.testing.assert_allclose(cost_q, ref_q, rtol=1e-4, atol=1e-5)
+
+
+def test_export_reads_the_spaces_the_run_recorded(tiny_run, tmp_path, monkeypatch):
+    """A finished run records its spaces, so export makes no env; a run recorded before that falls back to
+    the task's env and gives the same bounds."""
+    import json
+    import shutil
+
+    import gymnasium as gym
+
+    from icl_runtime import LearnedConstraint
+
+    meta = json.loads((tiny_run / "cost_net.json").read_text())
+    env = gym.make(meta["task_id"])
+    assert meta["spaces"]["observation"]["shape"] == list(env.observation_space.shape)
+
+    def no_env(*a, **k):
+        raise AssertionError("export made an env")
+
+    with monkeypatch.context() as m:
+        m.setattr(gym, "make", no_env)
+        recorded = LearnedConstraint.load(export_constraint(tiny_run, tmp_path / "a.onnx"))
+    old = tmp_path / "old_run"
+    shutil.copytree(tiny_run, old)
+    del meta["spaces"]
+    (old / "cost_net.json").write_text(json.dumps(meta))
+    fallback = LearnedConstraint.load(export_constraint(old, tmp_path / "b.onnx"))
+    for which in ("obs", "act"):
+        for a, b in zip(recorded.metadata.bounds(which), fallback.metadata.bounds(which), strict=True):
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(recorded.metadata.bounds("act")[1], env.action_space.high)

@@ -197,12 +197,14 @@ def _read_npz(path: Path) -> DemoDataset:
 
 
 def load_demos(
-    source: str | Path, *, task_id: str | None = None, verify_checksum: bool = True
+    source: str | Path, *, task_id: str | None = None, verify_checksum: bool = True, check_spaces: bool = True
 ) -> DemoDataset:
     """Load a dataset by task id (the shipped set) or by path, and check it fits ``task_id``.
 
     ``task_id`` (default: the id a task-id ``source`` names) must equal the dataset's recorded task, and the
-    observation / action sizes must match that task's spaces; otherwise :class:`DemoMismatchError` names both.
+    observation / action sizes must match that task's spaces (``check_spaces``: this makes the task's env; a
+    caller that already holds the checksum of a set checked before may skip it); otherwise
+    :class:`DemoMismatchError` names both.
     """
     src = str(source)
     is_id = src.startswith("ICL/") or src.startswith("icl_gym:ICL/")
@@ -222,8 +224,10 @@ def load_demos(
         raise DemoError(
             f"{path}: checksum mismatch: recorded {ds.metadata.get('checksum')}, actual {ds.checksum()}"
         )
-    if task_id is not None:
+    if task_id is not None and check_spaces:
         check_fits_task(ds, task_id, where=str(path))
+    elif task_id is not None and ds.task_id != canonical_task_id(task_id):
+        raise DemoMismatchError(f"{path}: made for task {ds.task_id!r}, expected {canonical_task_id(task_id)!r}")
     return dataclasses.replace(ds, source=canonical_task_id(src) if is_id else str(path.resolve()))
 
 

@@ -39,7 +39,7 @@ import icl_gym
 from icl_gym.atomic import write_atomic
 from icl_gym.demos.dataset import DemoDataset
 from icl_gym.learn.cost_net import CostNet
-from icl_gym.learn.rundir import RunDir, RunDirError, read_json
+from icl_gym.learn.rundir import RunDir, RunDirError, box_from_record, read_json
 from icl_runtime import schema
 
 FORMAT_VERSION = schema.FORMAT_VERSION
@@ -88,20 +88,30 @@ def load_run(run_dir: str | Path) -> tuple[CostNet, ContinuousCritic | None, dic
     net.eval()
     critic = None
     if run.cost_critic.exists():
-        env = gym.make(meta["task_id"])
+        obs_space, act_space = run_spaces(meta)
         critic = ContinuousCritic(
-            env.observation_space,
-            env.action_space,
+            obs_space,
+            act_space,
             net_arch=list(meta["config"].get("cost_critic_net") or meta["config"]["sac_net"]),
             features_extractor=nn.Flatten(),
-            features_dim=env.observation_space.shape[0],
+            features_dim=obs_space.shape[0],
             n_critics=2,
             share_features_extractor=False,
         )
         critic.load_state_dict(th.load(run.cost_critic, weights_only=True))
         critic.eval()
-        env.close()
     return net, critic, meta
+
+
+def run_spaces(meta: dict[str, Any]) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """The run's observation and action spaces, as it recorded them (a run finished before runs recorded
+    them: from the task's env)."""
+    if "spaces" in meta:
+        return box_from_record(meta["spaces"]["observation"]), box_from_record(meta["spaces"]["action"])
+    env = gym.make(meta["task_id"])
+    spaces = env.observation_space, env.action_space
+    env.close()
+    return spaces  # type: ignore[return-value]
 
 
 def weights_digest(model: onnx.ModelProto) -> str:
@@ -155,7 +165,8 @@ def run_demos(run_dir: str | Path, demos: DemoDataset | None) -> DemoDataset:
             raise RunDirError(
                 f"{run_dir}: the run's demonstrations {source} are gone; pass the same set (checksum {want})"
             )
-        demos = load_demos(source, task_id=record["task_id"])
+        # the checksum below ties it to the set the run was trained on (and checked against the task then)
+        demos = load_demos(source, task_id=record["task_id"], check_spaces=False)
     got = demos.metadata.get("checksum")
     if want is not None and got != want:
         raise RunDirError(
@@ -182,9 +193,7 @@ def export_constraint(
     net, critic, meta = load_run(run_dir)
     recovered = load_recovered(run_dir)
     demos = run_demos(run_dir, demos)
-    env = gym.make(meta["task_id"])
-    obs_space, act_space = env.observation_space, env.action_space
-    env.close()
+    obs_space, act_space = run_spaces(meta)
     obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
     graph = _ExportGraph(
         net, critic if include_cost_critic else None, None if recovered is None else recovered[0]

@@ -26,12 +26,33 @@ from icl_gym.atomic import (  # re-exported: the run folder writes through them
     write_json_atomic,
 )
 
-__all__ = ["RunDir", "RunDirError", "read_json", "remove_stale_temps", "save_npz_atomic", "save_torch_atomic",
+__all__ = ["RunDir", "RunDirError", "box_from_record", "box_record", "read_json", "remove_stale_temps", "save_npz_atomic", "save_torch_atomic",
            "write_json_atomic"]
 
 
 class RunDirError(ValueError):
     """A run directory is missing files, holds a corrupt checkpoint, or belongs to another configuration."""
+
+
+def box_record(space: Any) -> dict[str, Any]:
+    """A Box space as JSON (infinite bounds as null): the run records its spaces, so export needs no env."""
+    import numpy as np
+
+    def conv(x: Any) -> list:
+        return [None if not np.isfinite(v) else float(v) for v in np.asarray(x, dtype=np.float64).ravel()]
+
+    return {"low": conv(space.low), "high": conv(space.high), "shape": list(space.shape), "dtype": str(space.dtype)}
+
+
+def box_from_record(record: dict[str, Any]) -> Any:
+    """The Box space :func:`box_record` wrote."""
+    import numpy as np
+    from gymnasium.spaces import Box
+
+    def arr(x: list, fill: float) -> np.ndarray:
+        return np.array([fill if v is None else v for v in x], dtype=np.float64).reshape(record["shape"])
+
+    return Box(arr(record["low"], -np.inf), arr(record["high"], np.inf), dtype=np.dtype(record["dtype"]))
 
 
 def read_json(path: Path) -> Any:

@@ -53,6 +53,7 @@ from icl_gym.learn.recovery import (
 from icl_gym.learn.rundir import (
     RunDir,
     RunDirError,
+    box_record,
     read_json,
     remove_stale_temps,
     save_npz_atomic,
@@ -617,6 +618,10 @@ class ConstraintLearner:
                 "penalty_weight": self.lagrange if cfg.three_level else cfg.penalty_weight,
                 "package_version": icl_gym.__version__,
                 "demos_checksum": self.demos.metadata.get("checksum"),
+                "spaces": {
+                    "observation": box_record(self.venv.observation_space),
+                    "action": box_record(self.venv.action_space),
+                },
             },
         )
         if self.model.separate_critics:
