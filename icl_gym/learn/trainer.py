@@ -178,7 +178,41 @@ class ConstraintLearner:
         np.random.seed(cfg.seed)
         th.manual_seed(cfg.seed)
         self.venv = DummyVecEnv([lambda: Monitor(gym.make(self.task_id))])
-        self.model = ICLSAC(
+        self.model = self._make_sac()
+        obs_dim = self.venv.observation_space.shape[0]
+        act_dim = self.venv.action_space.shape[0]
+        self.cost_net = build_cost_net(cfg, obs_dim, act_dim, self.demos)
+        self.cost_net.eval()
+        self.cost_opt = th.optim.Adam(
+            self.cost_net.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay
+        )
+        self.reward_rms = RunningMeanStd(shape=())
+        self.penalty = 0.0  # lambda in force this epoch (0 during warm start)
+        self.lagrange = 0.0  # the three-level baseline's learned multiplier
+        self.epoch = 0
+        self.rng = np.random.default_rng(cfg.seed + 1)
+        buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
+        buf.reward_transform = self._corrected_reward
+        self.model.cost_fn = self._cost_column
+        if cfg.absorbing_cost:
+            self.model.terminal_cost = self._terminal_value
+        self._expert_facts()
+        self.branch_env = None
+        if cfg.recovery != "none" and cfg.recovery_branches > 0:
+            self.branch_env = gym.make(self.task_id)
+            if not obs_is_full_state(self.branch_env):
+                raise RecoveryError(
+                    f"counterfactual recovery restores demonstration states from observations, which needs an "
+                    f"observation that is the full state (MuJoCo: [qpos, qvel]); {self.task_id}'s is not"
+                )
+        self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
+        if cfg.expert_in_replay:
+            self._seed_replay_with_demos()
+
+    def _make_sac(self) -> ICLSAC:
+        """SB3 SAC on the task's env, one gradient step per env step, fed the corrected reward."""
+        cfg = self.cfg
+        return ICLSAC(
             "MlpPolicy",
             self.venv,
             learning_rate=cfg.sac_lr,
@@ -200,42 +234,16 @@ class ConstraintLearner:
             cost_critic_arch=None if cfg.cost_critic_net is None else list(cfg.cost_critic_net),
             ent_lr=cfg.ent_lr,
         )
-        obs_dim = self.venv.observation_space.shape[0]
-        act_dim = self.venv.action_space.shape[0]
-        self.cost_net = build_cost_net(cfg, obs_dim, act_dim, self.demos)
-        self.cost_net.eval()
-        self.cost_opt = th.optim.Adam(
-            self.cost_net.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay
-        )
-        self.reward_rms = RunningMeanStd(shape=())
-        self.penalty = 0.0  # lambda in force this epoch (0 during warm start)
-        self.lagrange = 0.0  # the three-level baseline's learned multiplier
-        self.epoch = 0
-        self.rng = np.random.default_rng(cfg.seed + 1)
-        buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
-        buf.reward_transform = self._corrected_reward
-        self.model.cost_fn = self._cost_column
-        if cfg.absorbing_cost:
-            self.model.terminal_cost = self._terminal_value
+
+    def _expert_facts(self) -> None:
+        """What the constraint step and the recovery need to know of the demonstrations: the share of their
+        steps that end an episode before the time limit, their episodes, and a model of their returns."""
         limit = gym.spec(self.task_id).max_episode_steps
-        n_term = (
-            int((self.demos.episode_lengths < limit).sum()) if limit else 0
-        )  # ended before the time limit
+        n_term = int((self.demos.episode_lengths < limit).sum()) if limit else 0  # ended before the time limit
         self.expert_termination_share = termination_share(n_term, len(self.demos))
         d = self.demos
         self.expert_tr = episodes_from_lengths(d.observations, d.actions, d.rewards, d.episode_lengths)
         self.expert_returns = ExpertReturnModel.fit(self.expert_tr)
-        self.branch_env = None
-        if cfg.recovery != "none" and cfg.recovery_branches > 0:
-            self.branch_env = gym.make(self.task_id)
-            if not obs_is_full_state(self.branch_env):
-                raise RecoveryError(
-                    f"counterfactual recovery restores demonstration states from observations, which needs an "
-                    f"observation that is the full state (MuJoCo: [qpos, qvel]); {self.task_id}'s is not"
-                )
-        self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
-        if cfg.expert_in_replay:
-            self._seed_replay_with_demos()
 
     def _seed_replay_with_demos(self) -> None:
         buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
