@@ -32,6 +32,9 @@ def test_corrupt_expert_is_a_clear_error(tmp_path):
     (out / "policy.pt").write_bytes(b"garbage")
     with pytest.raises(ExpertError, match="corrupt expert"):
         load_expert(out)
+    with pytest.raises(ExpertError, match="corrupt expert checkpoint"):
+        train_expert(TASK, out, total_steps=4096, resume=True, progress=False)
+    assert (out / "policy.pt").read_bytes() == b"garbage"  # refused, not overwritten
 
 
 def test_sac_expert_saves_without_its_buffer_resumes_and_reads_clipped_x(tmp_path):

@@ -224,6 +224,24 @@ def _refill_replay(model: SAC, steps: int, callback: BaseCallback) -> int:
     return steps
 
 
+def _resume(out: Path, model: Any, venv: VecNormalize) -> tuple[int, float]:
+    """Load an expert checkpoint (policy, optimisers, alpha, normalisers) into ``model`` / ``venv``; returns its
+    step count and the wall time spent so far."""
+    prev = read_json(out / "expert.json")
+    try:
+        state = th.load(out / "policy.pt", weights_only=True)
+        model.policy.load_state_dict(state["policy"])
+        _load_optimizer_states(model, state)
+        with np.load(out / "obs_rms.npz", allow_pickle=False) as z:
+            venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = z["mean"], z["var"], float(z["count"])
+            venv.ret_rms.mean, venv.ret_rms.var = z["ret_mean"], z["ret_var"]
+            venv.ret_rms.count = float(z["ret_count"])
+    except (OSError, RuntimeError, KeyError, ValueError, EOFError, pickle.UnpicklingError) as exc:
+        raise ExpertError(f"{out}: corrupt expert checkpoint ({type(exc).__name__}: {exc})") from exc
+    model.num_timesteps = int(prev["num_timesteps"])
+    return model.num_timesteps, float(prev.get("wall_s", 0.0))
+
+
 def train_expert(
     task_id: str,
     out: str | Path,
@@ -236,9 +254,7 @@ def train_expert(
 ) -> dict[str, Any]:
     """Train (or with ``resume`` continue) the task's expert recipe; ``overrides`` replace config entries."""
     out = Path(out)
-    th.set_num_threads(
-        1
-    )  # small MLPs: one thread is fastest and leaves the other core to the envs / a second run
+    th.set_num_threads(1)  # small MLPs: one thread is fastest and leaves the other core to a second run
     cfg = {**expert_config(task_id), **(overrides or {})}
     if total_steps is not None:
         cfg["total_steps"] = total_steps
@@ -252,20 +268,7 @@ def train_expert(
     }
     done = 0
     if resume and (out / "expert.json").exists():
-        prev = read_json(out / "expert.json")
-        state = th.load(out / "policy.pt", weights_only=True)
-        model.policy.load_state_dict(state["policy"])
-        _load_optimizer_states(model, state)
-        with np.load(out / "obs_rms.npz", allow_pickle=False) as z:
-            venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = z["mean"], z["var"], float(z["count"])
-            venv.ret_rms.mean, venv.ret_rms.var, venv.ret_rms.count = (
-                z["ret_mean"],
-                z["ret_var"],
-                float(z["ret_count"]),
-            )
-        done = int(prev["num_timesteps"])
-        model.num_timesteps = done
-        record["wall_s"] = prev.get("wall_s", 0.0)
+        done, record["wall_s"] = _resume(out, model, venv)
     elif (out / "expert.json").exists():
         raise ExpertError(f"{out} already holds an expert; pass resume=True (--resume) or another --out")
     t0 = time.perf_counter()
