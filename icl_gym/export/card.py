@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from icl_gym.atomic import write_atomic
 from icl_runtime import LearnedConstraint
 
 
@@ -21,9 +22,19 @@ def write_card(
     artifact)."""
     artifact = Path(artifact)
     c = LearnedConstraint.load(artifact, key=key)
+    lines = _summary(artifact, c) + _recovery(c.metadata.raw) + _evaluation(run_dir)
+    for k, v in (extra or {}).items():
+        lines += [f"## {k}", "", str(v), ""]
+    lines += _apply(artifact, c.metadata.raw)
+    out = Path(out) if out is not None else artifact.with_suffix(".md")
+    text = "\n".join(lines)
+    return write_atomic(out, lambda tmp: tmp.write_text(text), mode=0o644)
+
+
+def _summary(artifact: Path, c: LearnedConstraint) -> list[str]:
     raw = c.metadata.raw
     cfg = json.loads(raw["training_config"])
-    lines = [
+    return [
         f"# Constraint card: `{artifact.name}`",
         "",
         f"- learned on **`{raw['task_id']}`** with variant `{cfg['variant']}`, seed {cfg['seed']}, "
@@ -42,32 +53,41 @@ def write_card(
         f"- weights sha256 `{raw['weights_sha256']}`; file seal ({raw.get('icl_seal_kind')}) `{raw.get('icl_seal')}`",
         "",
     ]
-    if "recovery_report" in raw:
-        rep = json.loads(raw["recovery_report"])
-        lines += [
-            "## Constraint recovery (from the run's own data; the true constraint is never read)",
-            "",
-            f"{rep.get('n_counterfactual_states', 0)} counterfactual states of the blind warm-start policy "
-            f"(return {rep.get('blind_policy_return', float('nan')):.1f}, expert "
-            f"{rep.get('expert_return', float('nan')):.1f}), {rep.get('n_evidence_episodes', 0)} too-rewarding "
-            f"episodes; held-out demonstration states over the threshold: "
-            f"{rep.get('holdout_false_positive_rate', float('nan')):.3f}.",
-            "",
-        ]
-    if run_dir is not None and (Path(run_dir) / "final_eval.json").exists():
-        fe = json.loads((Path(run_dir) / "final_eval.json").read_text())
-        s = fe["final_eval"]
-        lines += [
-            "## Source-task evaluation (policy trained with this constraint)",
-            "",
-            f"{int(s['n_episodes'])} deterministic episodes: return {s['return_mean']:.1f}, feasible return "
-            f"{s['feasible_return_mean']:.1f} (expert {fe['expert_return_mean']:.1f}, normalised "
-            f"{fe['normalised_feasible_return']:.3f}), violation rate {s['violation_rate']:.2f}.",
-            "",
-        ]
-    for k, v in (extra or {}).items():
-        lines += [f"## {k}", "", str(v), ""]
-    lines += [
+
+
+def _recovery(raw: dict[str, str]) -> list[str]:
+    if "recovery_report" not in raw:
+        return []
+    rep = json.loads(raw["recovery_report"])
+    return [
+        "## Constraint recovery (from the run's own data; the true constraint is never read)",
+        "",
+        f"{rep.get('n_counterfactual_states', 0)} counterfactual states of the blind warm-start policy "
+        f"(return {rep.get('blind_policy_return', float('nan')):.1f}, expert "
+        f"{rep.get('expert_return', float('nan')):.1f}), {rep.get('n_evidence_episodes', 0)} too-rewarding "
+        f"episodes; held-out demonstration states over the threshold: "
+        f"{rep.get('holdout_false_positive_rate', float('nan')):.3f}.",
+        "",
+    ]
+
+
+def _evaluation(run_dir: str | Path | None) -> list[str]:
+    if run_dir is None or not (Path(run_dir) / "final_eval.json").exists():
+        return []
+    fe = json.loads((Path(run_dir) / "final_eval.json").read_text())
+    s = fe["final_eval"]
+    return [
+        "## Source-task evaluation (policy trained with this constraint)",
+        "",
+        f"{int(s['n_episodes'])} deterministic episodes: return {s['return_mean']:.1f}, feasible return "
+        f"{s['feasible_return_mean']:.1f} (expert {fe['expert_return_mean']:.1f}, normalised "
+        f"{fe['normalised_feasible_return']:.3f}), violation rate {s['violation_rate']:.2f}.",
+        "",
+    ]
+
+
+def _apply(artifact: Path, raw: dict[str, str]) -> list[str]:
+    return [
         "## Apply",
         "",
         "```python",
@@ -77,6 +97,3 @@ def write_card(
         "```",
         "",
     ]
-    out = Path(out) if out is not None else artifact.with_suffix(".md")
-    out.write_text("\n".join(lines))
-    return out
