@@ -155,3 +155,14 @@ def test_export_reads_the_spaces_the_run_recorded(tiny_run, tmp_path, monkeypatc
         for a, b in zip(recorded.metadata.bounds(which), fallback.metadata.bounds(which), strict=True):
             np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(recorded.metadata.bounds("act")[1], env.action_space.high)
+
+
+def test_card_describes_the_artifact_and_the_run(tiny_run, artifact, tmp_path):
+    from icl_gym.export.card import write_card
+
+    card = write_card(artifact, tiny_run, out=tmp_path / "card.md", extra={"Notes": "made by a test"}).read_text()
+    assert card.startswith(f"# Constraint card: `{artifact.name}`")
+    assert "learned on **`ICL/PointNavConstrained-v0`** with variant `irl-plus`" in card
+    assert "## Source-task evaluation" in card and "## Notes\n\nmade by a test" in card
+    assert "## Constraint recovery" not in card  # the tiny run has no recovery
+    assert card.rstrip().endswith("```")
