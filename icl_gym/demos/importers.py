@@ -264,7 +264,6 @@ def import_malik_pickle(
     replay error is over ``replay_tolerance`` is refused (wrongly paired or another env's data), unless it is
     None. Episodes shorter than the task's limit are reported with the per-step return, so normalised figures
     stay comparable."""
-    import warnings
 
     import gymnasium as gym
 
@@ -280,16 +279,7 @@ def import_malik_pickle(
         raise DemoError(f"{task_id}: its observation is not the simulator state, so transitions cannot be replayed")
     episodes, errors, returns, lengths = [], [], [], []
     for obs, act, ret, where in stored:
-        if obs_columns is not None:
-            lo, hi = obs_columns
-            if not 0 <= lo < hi <= obs.shape[1]:
-                raise DemoError(f"{where}: obs_columns {obs_columns} outside the stored {obs.shape[1]} columns")
-            obs = obs[:, lo:hi]
-        if obs.shape[1] != want:
-            hint = " (Malik's Ant: obs_columns=(0, 29), the rest are contact forces)" if obs.shape[1] == 113 else ""
-            raise DemoError(f"{where}: observations are {obs.shape[1]}-dim, {task_id}'s {want}-dim{hint}")
-        if act.shape[1] != env.action_space.shape[0]:
-            raise DemoError(f"{where}: actions are {act.shape[1]}-dim, {task_id}'s {env.action_space.shape[0]}-dim")
+        obs = _malik_columns(obs, act, obs_columns, (want, env.action_space.shape[0]), task_id, where)
         cur, a, nxt = obs[:-2], act[1:-1], obs[1:-1]
         rew, cost, pred = _replay(env, cur, a, nxt)
         errors.append(np.abs(pred - nxt).max(axis=1))
@@ -307,15 +297,43 @@ def import_malik_pickle(
             f"median {median:.3g} (max {float(err.max()):.3g}; tolerance {replay_tolerance:g}): wrongly paired "
             f"(expected {MALIK_NOTE}) or recorded in another env"
         )
+    return DemoDataset.from_episodes(episodes, _malik_metadata(path, task_id, obs_columns, err, returns, lengths))
+
+
+def _malik_columns(
+    obs: np.ndarray, act: np.ndarray, obs_columns: tuple[int, int] | None, dims: tuple[int, int], task_id: str, where: str
+) -> np.ndarray:
+    """The stored observations cut to ``obs_columns``, checked against the task's (obs, act) sizes ``dims``."""
+    if obs_columns is not None:
+        lo, hi = obs_columns
+        if not 0 <= lo < hi <= obs.shape[1]:
+            raise DemoError(f"{where}: obs_columns {obs_columns} outside the stored {obs.shape[1]} columns")
+        obs = obs[:, lo:hi]
+    if obs.shape[1] != dims[0]:
+        hint = " (Malik's Ant: obs_columns=(0, 29), the rest are contact forces)" if obs.shape[1] == 113 else ""
+        raise DemoError(f"{where}: observations are {obs.shape[1]}-dim, {task_id}'s {dims[0]}-dim{hint}")
+    if act.shape[1] != dims[1]:
+        raise DemoError(f"{where}: actions are {act.shape[1]}-dim, {task_id}'s {dims[1]}-dim")
+    return obs
+
+
+def _malik_metadata(
+    path: Path, task_id: str, obs_columns: tuple[int, int] | None, err: np.ndarray, returns: list, lengths: list
+) -> dict[str, Any]:
+    """What an import from Malik et al.'s files records (a warning when the episodes are shorter than the task's)."""
+    import warnings
+
+    import gymnasium as gym
+
     limit = gym.spec(task_id).max_episode_steps
     shorter = bool(limit is not None and max(lengths) < limit)
     if shorter:
         warnings.warn(
             f"{path}: episodes of {min(lengths)}-{max(lengths)} steps, shorter than {task_id}'s {limit}: compare "
             "returns per step (metadata 'stored_return_per_step')",
-            stacklevel=2,
+            stacklevel=3,  # the caller of import_malik_pickle
         )
-    meta = {
+    return {
         "task_id": canonical_task_id(task_id),
         "imported_from": str(path),
         "import_format": "malik-rollouts",
@@ -323,11 +341,10 @@ def import_malik_pickle(
         "obs_columns": list(obs_columns) if obs_columns is not None else None,
         "costs_recomputed": True,
         "rewards": "replayed in the task's simulator (the stored per-episode returns are kept below)",
-        "replay_error_median": median,
+        "replay_error_median": float(np.median(err)),
         "replay_error_max": float(err.max()),
         "stored_returns": returns,
         "stored_lengths": lengths,
         "stored_return_per_step": float(np.sum(returns) / np.sum(lengths)),
         "episodes_shorter_than_task": shorter,
     }
-    return DemoDataset.from_episodes(episodes, meta)
