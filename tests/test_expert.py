@@ -80,3 +80,27 @@ def test_sac_resume_refills_the_buffer_with_its_own_policy_and_no_updates(tmp_pa
     assert not sampled  # every refill action came from the policy
     assert (model.learning_starts, model.gradient_steps) == (50, cfg.get("gradient_steps", 1))
     venv.close()
+
+
+def test_the_best_checkpoint_is_kept(tmp_path, monkeypatch):
+    """Each checkpoint is evaluated; out/best holds the best so far (a loadable expert), and a worse later
+    checkpoint does not replace it."""
+    import json
+
+    import icl_gym.demos.expert as expert_mod
+
+    scores = iter([5.0, 9.0, 7.0, 6.0])  # PPO's 2048-step rollouts: checkpoints at 1024, 2048, then 3072, 4096
+    monkeypatch.setattr(expert_mod, "evaluate_expert", lambda path, n_episodes=10, seed=0: {"feasible_return_mean": next(scores)})
+    out = tmp_path / "expert"
+    small = {"checkpoint_every": 1024, "best_eval_episodes": 2}
+    train_expert(TASK, out, seed=0, total_steps=2048, progress=False, overrides=small)  # checkpoints at 1024, 2048
+    rec = json.loads((out / "expert.json").read_text())
+    assert rec["best"]["feasible_return_mean"] == 9.0 and rec["last_eval"]["feasible_return_mean"] == 9.0
+    best_steps = json.loads((out / "best" / "expert.json").read_text())["num_timesteps"]
+    assert best_steps == rec["best"]["num_timesteps"]
+    train_expert(TASK, out, total_steps=3072, resume=True, progress=False, overrides=small)
+    rec = json.loads((out / "expert.json").read_text())
+    assert rec["last_eval"]["feasible_return_mean"] == 6.0 and rec["best"]["feasible_return_mean"] == 9.0
+    assert json.loads((out / "best" / "expert.json").read_text())["num_timesteps"] == best_steps
+    policy, _ = load_expert(out / "best")
+    assert policy(np.zeros(4)).shape == (1,)

@@ -16,6 +16,7 @@ applies the same transform.
 from __future__ import annotations
 
 import pickle  # only for its exception type: weights load with weights_only=True
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -193,9 +194,9 @@ def load_expert(path: str | Path) -> tuple[Any, dict[str, Any]]:
 
 
 class _Progress(BaseCallback):
-    def __init__(self, bar: tqdm, every: int, save: Any) -> None:
+    def __init__(self, bar: tqdm, every: int, save: Any, start: int = 0) -> None:
         super().__init__()
-        self.bar, self.every, self.save, self.last = bar, every, save, 0
+        self.bar, self.every, self.save, self.last = bar, every, save, start  # start: the resumed step count
 
     def _on_step(self) -> bool:
         self.bar.update(self.model.n_envs)
@@ -224,9 +225,42 @@ def _refill_replay(model: SAC, steps: int, callback: BaseCallback) -> int:
     return steps
 
 
-def _resume(out: Path, model: Any, venv: VecNormalize) -> tuple[int, float]:
+BEST = "best"
+"""The subfolder holding the best checkpoint so far (an expert folder itself: ``load_expert(out / "best")``)."""
+
+
+def _keep_best(out: Path, record: dict[str, Any], n_episodes: int) -> None:
+    """Evaluate the checkpoint just written (``n_episodes`` deterministic episodes on the task's env, where a
+    violation ends the feasible return) and copy it to ``out/best`` when it beats the best so far. SAC's returns
+    swing between checkpoints (a Walker2d expert went from 1040 to 673 over 60k steps), and the demonstrations
+    should come from the best policy seen, not the last."""
+    steps = _steps(out)
+    if record.get("last_eval", {}).get("num_timesteps") == steps:  # this checkpoint was evaluated already
+        return
+    score = evaluate_expert(out, n_episodes=n_episodes)["feasible_return_mean"]
+    best = record.get("best")
+    record["last_eval"] = {"num_timesteps": steps, "feasible_return_mean": score, "episodes": n_episodes}
+    if best is not None and score <= best["feasible_return_mean"] and (out / BEST / "policy.pt").exists():
+        return
+    tmp = out / f".{BEST}.tmp"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    for name in ("policy.pt", "obs_rms.npz", "expert.json"):
+        shutil.copy2(out / name, tmp / name)
+    if (out / BEST).exists():
+        shutil.rmtree(out / BEST)
+    tmp.rename(out / BEST)
+    record["best"] = dict(record["last_eval"])
+
+
+def _steps(out: Path) -> int:
+    return int(read_json(out / "expert.json")["num_timesteps"])
+
+
+def _resume(out: Path, model: Any, venv: VecNormalize) -> tuple[int, float, dict[str, Any]]:
     """Load an expert checkpoint (policy, optimisers, alpha, normalisers) into ``model`` / ``venv``; returns its
-    step count and the wall time spent so far."""
+    step count, the wall time spent so far and its record."""
     prev = read_json(out / "expert.json")
     try:
         state = th.load(out / "policy.pt", weights_only=True)
@@ -239,7 +273,7 @@ def _resume(out: Path, model: Any, venv: VecNormalize) -> tuple[int, float]:
     except (OSError, RuntimeError, KeyError, ValueError, EOFError, pickle.UnpicklingError) as exc:
         raise ExpertError(f"{out}: corrupt expert checkpoint ({type(exc).__name__}: {exc})") from exc
     model.num_timesteps = int(prev["num_timesteps"])
-    return model.num_timesteps, float(prev.get("wall_s", 0.0))
+    return model.num_timesteps, float(prev.get("wall_s", 0.0)), prev
 
 
 def train_expert(
@@ -268,7 +302,8 @@ def train_expert(
     }
     done = 0
     if resume and (out / "expert.json").exists():
-        done, record["wall_s"] = _resume(out, model, venv)
+        done, record["wall_s"], prev = _resume(out, model, venv)
+        record.update({k: prev[k] for k in ("best", "last_eval") if k in prev})
     elif (out / "expert.json").exists():
         raise ExpertError(f"{out} already holds an expert; pass resume=True (--resume) or another --out")
     t0 = time.perf_counter()
@@ -277,11 +312,14 @@ def train_expert(
     def save() -> None:
         record["wall_s"] = base_wall + time.perf_counter() - t0
         save_expert(out, model, venv, record)
+        if cfg.get("best_eval_episodes", 0) > 0:
+            _keep_best(out, record, int(cfg["best_eval_episodes"]))
+            write_json_atomic(out / "expert.json", {**record, "num_timesteps": int(model.num_timesteps)})
 
     with tqdm(
         total=cfg["total_steps"], initial=done, desc=f"expert {task_id}", unit="step", disable=not progress
     ) as bar:
-        progress_cb = _Progress(bar, cfg["checkpoint_every"], save)
+        progress_cb = _Progress(bar, cfg["checkpoint_every"], save, start=done)
         if done and isinstance(model, SAC) and cfg["total_steps"] > done:
             done += _refill_replay(model, min(int(cfg["learning_starts"]), cfg["total_steps"] - done), progress_cb)
         if cfg["total_steps"] > done:
