@@ -129,7 +129,8 @@ def _per_task(summary: dict[str, Any], entry: dict[str, Any], path: Path) -> Pat
 
 def _curves(summary: dict[str, Any], results: list[dict[str, Any]], path: Path) -> Path:
     plt = _plt()
-    tasks = list(dict.fromkeys(r["task"] for r in results))
+    have = {r["task"] for r in results}
+    tasks = [t for t in summary["spec"]["tasks"] if t in have]  # the spec's order
     variants = list(summary["spec"]["variants"])
     fig, axes = plt.subplots(2, len(tasks), figsize=(4.2 * len(tasks), 6), squeeze=False, constrained_layout=True)
     for j, t in enumerate(tasks):
