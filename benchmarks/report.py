@@ -319,6 +319,9 @@ def sweep_section(folder: Path) -> list[str]:
             out.append("")
         else:
             out += ["No aggregate yet: it needs every variant with every seed on at least one task.", ""]
+    plots = sorted((folder / "plots").glob("*.png")) if (folder / "plots").is_dir() else []
+    for png in plots:  # docs/ sits beside results/: the pictures are linked from there
+        out += [f"![{png.stem}](../{png.relative_to(ROOT)})", ""]
     return out
 
 
