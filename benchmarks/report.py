@@ -393,6 +393,21 @@ def render() -> str:
             cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f})" for n in names)
             out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {cells} |")
         out += ["", "Where the time goes: `results/throughput_profile.txt` (cProfile, cumulative).", ""]
+    d = load("critic_fusion.json")
+    if d:
+        m, r = d["ms_per_update_median"], d["ratio_to_twin"]
+        out += [
+            "## Would fused critics help? (`results/critic_fusion.json`)",
+            "",
+            f"{prov(d)}. {d['setup']}; medians of interleaved repeats.",
+            "",
+            "| critics | ms per forward + backward | ratio to SB3's twin |",
+            "|---|---|---|",
+            *(f"| {k.replace('_', ' ')} | {m[k]:.2f} | {r[k]:.2f} |" for k in m),
+            "",
+            f"{d['note']}.",
+            "",
+        ]
     d = load("runtime_latency.json")
     if d:
         out += [

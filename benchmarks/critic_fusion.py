@@ -1,0 +1,93 @@
+"""Would fusing the critics into one batched network speed the learner up on CPU? Forward + backward time of
+SB3's twin Q_r (2 separate MLPs), of Q_r + Q_c (4 separate MLPs) and of the same 4 MLPs as one ``baddbmm``
+ensemble, at the learner's sizes ([256, 256], batch 128, Half-Cheetah's 17 + 6 inputs), one torch thread,
+interleaved repeats; medians and ratios to the twin go to ``results/critic_fusion.json``.
+
+    python benchmarks/critic_fusion.py --repeats 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch as th
+
+from _common import write_result
+
+B, D, H = 128, 23, 256
+
+
+def _mlp() -> th.nn.Module:
+    return th.nn.Sequential(th.nn.Linear(D, H), th.nn.ReLU(), th.nn.Linear(H, H), th.nn.ReLU(), th.nn.Linear(H, 1))
+
+
+class Ensemble(th.nn.Module):
+    """E MLPs of the same shape evaluated as batched matrix products."""
+
+    def __init__(self, e: int) -> None:
+        super().__init__()
+        self.w1 = th.nn.Parameter(th.randn(e, D, H) * 0.1)
+        self.b1 = th.nn.Parameter(th.zeros(e, 1, H))
+        self.w2 = th.nn.Parameter(th.randn(e, H, H) * 0.05)
+        self.b2 = th.nn.Parameter(th.zeros(e, 1, H))
+        self.w3 = th.nn.Parameter(th.randn(e, H, 1) * 0.05)
+        self.b3 = th.nn.Parameter(th.zeros(e, 1, 1))
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        h = th.relu(th.baddbmm(self.b1, x.expand(self.w1.shape[0], *x.shape), self.w1))
+        h = th.relu(th.baddbmm(self.b2, h, self.w2))
+        return th.baddbmm(self.b3, h, self.w3)
+
+
+def _ms(step, n: int) -> float:
+    for _ in range(20):
+        step()
+    t = time.perf_counter()
+    for _ in range(n):
+        step()
+    return (time.perf_counter() - t) / n * 1e3
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--iters", type=int, default=300)
+    args = ap.parse_args()
+    th.set_num_threads(1)
+    th.manual_seed(0)
+    x = th.randn(B, D)
+    nets = [_mlp() for _ in range(4)]
+    ens = Ensemble(4)
+
+    def separate(k: int):
+        def step() -> None:
+            sum(n(x).square().mean() for n in nets[:k]).backward()
+
+        return step
+
+    def fused() -> None:
+        ens(x).square().mean().backward()
+
+    cases = {"twin_separate": separate(2), "four_separate": separate(4), "four_bmm_ensemble": fused}
+    samples: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(args.repeats):
+        for name, step in cases.items():
+            samples[name].append(_ms(step, args.iters))
+    med = {k: statistics.median(v) for k, v in samples.items()}
+    write_result(
+        "critic_fusion.json",
+        {
+            "setup": f"[{H}, {H}] MLPs, batch {B}, {D} inputs, forward + backward, 1 torch thread",
+            "ms_per_update_median": med,
+            "ratio_to_twin": {k: v / med["twin_separate"] for k, v in med.items()},
+            "samples_ms": samples,
+            "note": "Q_r + Q_c is twice SB3's critic work; on CPU a bmm ensemble does not make it cheaper",
+        },
+    )
+    print({k: round(v, 3) for k, v in med.items()})
+
+
+if __name__ == "__main__":
+    main()
