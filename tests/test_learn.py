@@ -358,3 +358,49 @@ def test_a_run_recorded_before_a_field_existed_resumes(demos, tmp_path):
     (tmp_path / "config.json").write_text(json.dumps(record))
     with pytest.raises(RunDirError, match="ent_lr: run has 0.01, now 0.0003"):
         ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train(resume=True)
+
+
+def _active(run):
+    return [int(r["constraint_active"]) for r in _rows(run)]
+
+
+def test_adaptive_warm_start_waits_for_the_blind_policy_to_out_earn_the_demonstrator(demos, tmp_path):
+    """warm_start_until_margin: the constraint switches on once the blind policy's evaluation return beats the
+    demonstrations' (after warm_start_epochs), or at warm_start_max_epochs; a resume mid-warm-start gives the
+    uninterrupted run's epochs; a fixed warm start is unchanged."""
+    import dataclasses
+
+    over = {**TINY, "total_steps": 800, "warm_start_epochs": 1}
+    never = make_config("irl-plus", TASK, overrides={**over, "warm_start_until_margin": 1e9, "warm_start_max_epochs": 3})
+    res = ConstraintLearner(task_id=TASK, demos=demos, config=never, run_dir=tmp_path / "cap", progress=False).train()
+    assert _active(tmp_path / "cap") == [0, 0, 0, 1] and res["warm_start_epochs_used"] == 3
+
+    weak = dataclasses.replace(demos, metadata={**demos.metadata, "expert_return_mean": -1e9})
+    beat = make_config("irl-plus", TASK, overrides={**over, "warm_start_until_margin": 0.0, "warm_start_max_epochs": 3})
+    ConstraintLearner(task_id=TASK, demos=weak, config=beat, run_dir=tmp_path / "beat", progress=False).train()
+    assert _active(tmp_path / "beat") == [0, 1, 1, 1]
+
+    part = ConstraintLearner(task_id=TASK, demos=demos, config=never, run_dir=tmp_path / "part", progress=False)
+    part.train(max_epochs=2)
+    ConstraintLearner(task_id=TASK, demos=demos, config=never, run_dir=tmp_path / "part", progress=False).train(resume=True)
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    assert strip(_rows(tmp_path / "part")) == strip(_rows(tmp_path / "cap"))
+
+    fixed = make_config("irl-plus", TASK, overrides={**over, "warm_start_epochs": 2})
+    ConstraintLearner(task_id=TASK, demos=demos, config=fixed, run_dir=tmp_path / "fixed", progress=False).train()
+    assert _active(tmp_path / "fixed") == [0, 0, 1, 1]
+
+
+@pytest.mark.parametrize(
+    "over, match",
+    [
+        ({"warm_start_until_margin": -0.5}, "warm_start_until_margin: expected a number >= 0"),
+        ({"warm_start_until_margin": 0.0, "warm_start": False}, "with warm_start on"),
+        ({"warm_start_max_epochs": 0, "warm_start_epochs": 2}, "warm_start_max_epochs: expected >= warm_start_epochs \\(2\\), got 0"),
+    ],
+)
+def test_adaptive_warm_start_settings_are_checked(over, match):
+    from icl_gym.learn import ConfigError
+
+    with pytest.raises(ConfigError, match=match):
+        make_config("irl-plus", TASK, overrides={**TINY, **over})

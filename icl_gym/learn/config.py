@@ -74,7 +74,17 @@ class LearnerConfig:
     warm_start: bool = True
     """Start with plain SAC on the true reward (lambda = 0, c frozen) for warm_start_epochs."""
     warm_start_epochs: int = 49
-    """Length of the warm start in epochs (a per-task budget; only used when warm_start is on)."""
+    """Length of the warm start in epochs (a per-task budget; only used when warm_start is on); with
+    warm_start_until_margin, its minimum length."""
+    warm_start_until_margin: float | None = None
+    """None: the warm start lasts warm_start_epochs. A number m >= 0: it lasts at least warm_start_epochs and then
+    until the blind policy's evaluation return exceeds the demonstrations' mean return R by m |R| (m = 0: until
+    it out-earns the demonstrator), at most warm_start_max_epochs. Counterfactual recovery rolls its evidence
+    with the blind policy at the end of the warm start, and continuations that do not out-earn the
+    demonstrator are weak evidence (docs/findings.md)."""
+    warm_start_max_epochs: int | None = None
+    """Cap on the warm start with warm_start_until_margin (default: half the run's epochs, at least
+    warm_start_epochs)."""
     penalty_weight: float = 1.0
     """lambda in r - lambda c (fixed; the three-level baseline learns it instead)."""
     separate_critics: bool = True
@@ -201,6 +211,18 @@ class LearnerConfig:
             raise ConfigError(
                 f"recovery {self.recovery!r} needs a warm start (its blind policy makes the counterfactuals); "
                 f"got warm_start={self.warm_start}, warm_start_epochs={self.warm_start_epochs}"
+            )
+        if self.warm_start_until_margin is not None and not (
+            self.warm_start and self.warm_start_until_margin >= 0
+        ):
+            raise ConfigError(
+                f"warm_start_until_margin: expected a number >= 0 with warm_start on, got "
+                f"{self.warm_start_until_margin!r} (warm_start={self.warm_start})"
+            )
+        if self.warm_start_max_epochs is not None and self.warm_start_max_epochs < self.warm_start_epochs:
+            raise ConfigError(
+                f"warm_start_max_epochs: expected >= warm_start_epochs ({self.warm_start_epochs}), got "
+                f"{self.warm_start_max_epochs}"
             )
         if self.total_steps % self.epoch_steps:
             lo = max(self.epoch_steps, self.total_steps // self.epoch_steps * self.epoch_steps)

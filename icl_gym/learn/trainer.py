@@ -190,6 +190,8 @@ class ConstraintLearner:
         self.penalty = 0.0  # lambda in force this epoch (0 during warm start)
         self.lagrange = 0.0  # the three-level baseline's learned multiplier
         self.epoch = 0
+        # the epoch the constraint switches on: fixed, or decided when the blind policy out-earns the demonstrator
+        self.warm_end: int | None = None if cfg.warm_start_until_margin is not None else self._fixed_warm_end()
         self.rng = np.random.default_rng(cfg.seed + 1)
         buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
         buf.reward_transform = self._corrected_reward
@@ -208,6 +210,21 @@ class ConstraintLearner:
         self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
         if cfg.expert_in_replay:
             self._seed_replay_with_demos()
+
+    def _fixed_warm_end(self) -> int:
+        return min(self.cfg.warm_start_epochs, self.cfg.n_epochs) if self.cfg.warm_start else 0
+
+    def _warm_start_over(self, stats: dict[str, float]) -> bool:
+        """After this epoch's evaluation, with an adaptive warm start: has the blind policy out-earned the
+        demonstrator by the margin (after the minimum length), or reached the cap?"""
+        cfg = self.cfg
+        done = self.epoch + 1
+        if done < cfg.warm_start_epochs:
+            return False
+        cap = cfg.warm_start_max_epochs or max(cfg.warm_start_epochs, cfg.n_epochs // 2)
+        expert = float(self.demos.metadata["expert_return_mean"])
+        target = expert + float(cfg.warm_start_until_margin or 0.0) * abs(expert)
+        return stats["return_mean"] > target or done >= min(cap, cfg.n_epochs)
 
     def _make_sac(self) -> ICLSAC:
         """SB3 SAC on the task's env, one gradient step per env step, fed the corrected reward."""
@@ -351,7 +368,7 @@ class ConstraintLearner:
             excess=self.expert_returns.excess(ev),
         )
         # the last epoch of the warm start (or of the run, if it is shorter): the blind policy's final form
-        if self.branch_env is not None and self.epoch == min(cfg.warm_start_epochs, cfg.n_epochs) - 1:
+        if self.branch_env is not None and self.warm_end is not None and self.epoch == self.warm_end - 1:
             rng = np.random.default_rng([cfg.seed, 7])  # its own stream: resume-exact without extra state
             obs, act, steps, branches = counterfactual_rollouts(
                 self.branch_env,
@@ -424,11 +441,14 @@ class ConstraintLearner:
         )
         t0 = time.perf_counter()
         while self.epoch < stop_at:
-            active = not cfg.warm_start or self.epoch >= cfg.warm_start_epochs
+            active = self.warm_end is not None and self.epoch >= self.warm_end
             self.penalty = (self.lagrange if cfg.three_level else cfg.penalty_weight) if active else 0.0
             self.model.penalty_weight = self.penalty
             self.model.learn(cfg.epoch_steps, reset_num_timesteps=False, progress_bar=False)
             stats, samples = self.evaluate(cfg.eval_episodes, EVAL_SEED_BASE + self.epoch * cfg.eval_episodes)
+            if self.warm_end is None and self._warm_start_over(stats):
+                self.warm_end = self.epoch + 1
+                log.info("warm start over after %d epochs (blind return %.1f)", self.warm_end, stats["return_mean"])
             self._record_evidence(samples, stats)
             row = self._constraint_phase(active, stats, samples)
             row["wall_s"] = round(time.perf_counter() - t0, 2)
@@ -505,7 +525,7 @@ class ConstraintLearner:
         cfg = self.cfg
         if cfg.cost_lr_anneal <= 0:
             return cfg.cost_lr
-        first = cfg.warm_start_epochs if cfg.warm_start else 0
+        first = self.warm_end if self.warm_end is not None else cfg.n_epochs
         span = max(1.0, cfg.cost_lr_anneal * (cfg.n_epochs - first))
         return cfg.cost_lr * max(0.0, 1.0 - (self.epoch - first) / span)
 
@@ -557,7 +577,7 @@ class ConstraintLearner:
                 if int(f.stem.split("_")[1]) >= self.epoch:
                     f.unlink()
             cf = self.run.evidence / "counterfactual.npz"
-            if cf.exists() and self.epoch < min(self.cfg.warm_start_epochs, self.cfg.n_epochs):
+            if cf.exists() and (self.warm_end is None or self.epoch < self.warm_end):
                 cf.unlink()
             return
         if self.run.config.exists():
@@ -646,6 +666,7 @@ class ConstraintLearner:
             "normalised_feasible_return": stats["feasible_return_mean"]
             / self.demos.metadata["expert_return_mean"],
             "evidence_env_steps": self.evidence_steps,
+            "warm_start_epochs_used": self.warm_end,
             "recovery": recovery,
         }
         write_json_atomic(self.run.final_eval, result)
@@ -756,6 +777,7 @@ class _LearnerPart:
                 "penalty": lr.penalty,
                 "lagrange": lr.lagrange,
                 "evidence_steps": lr.evidence_steps,
+                "warm_end": lr.warm_end,
                 "reward_rms": [float(lr.reward_rms.mean), float(lr.reward_rms.var), float(lr.reward_rms.count)],
                 "learner_rng": lr.rng.bit_generator.state,
             },
@@ -767,5 +789,6 @@ class _LearnerPart:
         lr.cost_opt.load_state_dict(saved.tensors["cost_opt"])
         lr.epoch, lr.penalty, lr.lagrange = v["epoch"], v["penalty"], v["lagrange"]
         lr.evidence_steps = int(v.get("evidence_steps", 0))
+        lr.warm_end = v["warm_end"] if "warm_end" in v else lr._fixed_warm_end()  # before the adaptive warm start
         lr.reward_rms.mean, lr.reward_rms.var, lr.reward_rms.count = (np.float64(x) for x in v["reward_rms"])
         lr.rng.bit_generator.state = v["learner_rng"]
