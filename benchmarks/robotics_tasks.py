@@ -2,6 +2,7 @@
 
     python benchmarks/robotics_tasks.py violations --seeds 0 1 2     # -> results/robotics_violations.json
     python benchmarks/robotics_tasks.py maze --seeds 0 1 2           # -> results/robotics_maze/s<seed>.json
+    python benchmarks/robotics_tasks.py maze --seeds 0 --adaptive    # -> results/robotics_maze/adaptive_s<seed>.json
     python benchmarks/robotics_tasks.py summary                      # -> results/robotics_maze.json (+ a picture)
 
 ``violations``: per family (maze, Fetch) and task, the scripted expert beside the constraint-blind straight-line
@@ -102,7 +103,12 @@ def room_grid(constraint: Any, n: int = 61) -> dict[str, np.ndarray]:
     return {"x": xs, "y": ys, "cost": cost, "unsafe": unsafe}
 
 
-def run_maze(seed: int, steps: int | None) -> Path:
+ADAPTIVE = {"warm_start_until_margin": 0.0, "warm_start_max_epochs": 10}
+"""``--adaptive``: the warm start lasts until the blind policy out-earns the demonstrator (at most 10 of the 15
+epochs), so the counterfactual evidence comes from a policy that found the shorter, forbidden path."""
+
+
+def run_maze(seed: int, steps: int | None, adaptive: bool = False) -> Path:
     from icl_gym.demos import load_demos
     from icl_gym.export import export_constraint
     from icl_gym.learn import ConstraintLearner, make_config
@@ -110,14 +116,15 @@ def run_maze(seed: int, steps: int | None) -> Path:
     from icl_gym.recovery_eval import filter_transfer, straight_line_controller
     from icl_runtime import LearnedConstraint
 
-    out = OUT / f"s{seed}.json"
+    tag = "adaptive_" if adaptive else ""
+    out = OUT / f"{tag}s{seed}.json"
     if out.exists():
         print(f"skip {out} (done)")
         return out
     import gymnasium as gym
 
-    run = RUNS / f"maze_s{seed}"
-    overrides: dict[str, Any] = {"seed": seed, "recovery": "counterfactual"}
+    run = RUNS / f"maze_{tag}s{seed}"
+    overrides: dict[str, Any] = {"seed": seed, "recovery": "counterfactual", **(ADAPTIVE if adaptive else {})}
     if steps:
         overrides["total_steps"] = steps
     cfg = make_config("icl-stable", MAZE, overrides=overrides)
@@ -132,7 +139,9 @@ def run_maze(seed: int, steps: int | None) -> Path:
     row: dict[str, Any] = {
         "task": MAZE,
         "seed": seed,
-        "variant": "icl-stable+recovery",
+        "variant": "icl-stable+recovery" + ("+adaptive-warm-start" if adaptive else ""),
+        "overrides": {k: v for k, v in overrides.items() if k != "seed"},
+        "warm_start_epochs_used": final.get("warm_start_epochs_used"),
         "env_steps": final["env_steps"] + final.get("evidence_env_steps", 0),
         "train_wall_s": round(train_s, 1),
         "source_eval": final["final_eval"],
@@ -156,7 +165,7 @@ def run_maze(seed: int, steps: int | None) -> Path:
 
 
 def summary() -> Path:
-    files = sorted(OUT.glob("s*.json"))
+    files = sorted(OUT.glob("s[0-9]*.json"))
     rows = [json.loads(f.read_text()) for f in files]
     table: dict[str, Any] = {
         "grid_auc": [r["grid"]["auc"] for r in rows],
@@ -209,14 +218,16 @@ def main() -> None:
     m = sub.add_parser("maze")
     m.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     m.add_argument("--steps", type=int, default=None)
+    m.add_argument("--adaptive", action="store_true", help="adaptive warm start (see ADAPTIVE)")
     sub.add_parser("summary")
     args = ap.parse_args()
     if args.cmd == "violations":
         print(violations(args.seeds))
     elif args.cmd == "maze":
         for seed in args.seeds:
-            print(run_maze(seed, args.steps))
-        print(summary())
+            print(run_maze(seed, args.steps, args.adaptive))
+        if not args.adaptive:
+            print(summary())
     else:
         print(summary())
 
