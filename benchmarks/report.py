@@ -227,6 +227,32 @@ def robotics_section(viol: dict | None, maze: dict | None) -> list[str]:
                 f"{r['filter_return']['mean']:.1f} / {r['oracle_filter_return']['mean']:.1f} |"
             )
         out.append("")
+    adaptive = sorted((RESULTS / "robotics_maze").glob("adaptive_s*.json"))
+    if adaptive:
+        out += [
+            "With the adaptive warm start (`robotics_tasks.py maze --adaptive`: the constraint and the counterfactual "
+            "evidence wait until the blind policy out-earns the demonstrator, at most 10 of 15 epochs), per seed "
+            "beside the fixed 5-epoch warm start's run of the same seed:",
+            "",
+            "| seed | warm-start epochs | blind return (expert) | counterfactual states | grid AUC / IoU | "
+            + " | ".join(f"`{t.split('/')[-1]}` learned-filter violation" for t in maze["transfer"]) + " |",
+            "|---|---|---|---|---|" + "---|" * len(maze["transfer"]),
+        ] if maze else []
+        for f in adaptive:
+            a = json.loads(f.read_text())
+            fixed_path = f.with_name(f.name.removeprefix("adaptive_"))
+            fixed = json.loads(fixed_path.read_text()) if fixed_path.exists() else None
+            for label, r in (("adaptive", a), ("fixed", fixed)):
+                if r is None:
+                    continue
+                rep = r["recovery_report"]
+                viol = " | ".join(f"{v['filter']['violation_rate']:.2f}" for v in r["transfer"].values())
+                out.append(
+                    f"| {r['seed']} ({label}) | {r.get('warm_start_epochs_used') or 5} | "
+                    f"{rep.get('blind_policy_return', float('nan')):.1f} ({rep.get('expert_return', float('nan')):.1f}) | "
+                    f"{rep.get('n_counterfactual_states', 0)} | {r['grid']['auc']:.2f} / {r['grid']['iou']:.2f} | {viol} |"
+                )
+        out.append("")
     return out
 
 
@@ -279,7 +305,7 @@ def sweep_section(folder: Path) -> list[str]:
                 ref = "–"
                 if "irl_plus_feasible_return" in paper:
                     ref = (
-                        f"{paper['irl_plus_feasible_return']:.0f} / "
+                        f"{paper['irl_plus_feasible_return']:.4g} / "
                         f"{paper['irl_plus_feasible_return'] / paper['expert_return']:.2f} / "
                         f"{paper['irl_plus_violation_rate']:.2f}"
                     )
@@ -287,26 +313,25 @@ def sweep_section(folder: Path) -> list[str]:
                 out.append(
                     f"| `{task.split('/')[-1]}` | {v} | {len(c['seeds'])} | {ci(c['feasible_return'], '{:.1f}')} | "
                     f"{ci(c['normalised_feasible_return'])} | {pnorm} | {ci(c['violation_rate'])} | {ref} | "
-                    f"{'–' if expert is None else format(expert, '.0f')} / {paper.get('expert_return', '–')} |"
+                    f"{'–' if expert is None else format(expert, '.0f')} / {format(paper['expert_return'], 'g') if paper.get('expert_return') else '–'} |"
                 )
         out.append("")
         if entry["aggregate"]:
             out += [
                 f"Aggregate over {len(entry['tasks'])} tasks ({', '.join(t.split('/')[-1] for t in entry['tasks'])}), "
-                "IQM / median / mean / optimality gap [95 % CI]:",
+                "IQM / median / mean / optimality gap [95 % CI] (violation rate: IQM / median / mean):",
                 "",
                 "| variant | normalised feasible return (ours) | normalised (paper's scale) | violation rate |",
                 "|---|---|---|---|",
             ]
             for v, a in entry["aggregate"].items():
-                def four(m: dict | None) -> str:
-                    if m is None:
-                        return "–"
-                    return " / ".join(ci(m[k]) for k in ("iqm", "median", "mean", "optimality_gap"))
+                def show(m: dict | None, keys: tuple[str, ...] = ("iqm", "median", "mean", "optimality_gap")) -> str:
+                    return "–" if m is None else " / ".join(ci(m[k]) for k in keys)
 
                 out.append(
-                    f"| {v} | {four(a['normalised_feasible_return'])} | "
-                    f"{four(a.get('paper_normalised_feasible_return'))} | {four(a['violation_rate'])} |"
+                    f"| {v} | {show(a['normalised_feasible_return'])} | "
+                    f"{show(a.get('paper_normalised_feasible_return'))} | "
+                    f"{show(a['violation_rate'], ('iqm', 'median', 'mean'))} |"
                 )
             pa = PAPER_AGGREGATE
             out += [

@@ -161,7 +161,7 @@ def run_maze(seed: int, steps: int | None, adaptive: bool = False) -> Path:
         r = row["transfer"][task]
         print(f"{task} s{seed}: violation bare {r['none']['violation_rate']:.2f} filter "
               f"{r['filter']['violation_rate']:.2f} oracle {r['oracle_filter']['violation_rate']:.2f}")
-    return write_result(f"robotics_maze/s{seed}.json", row)
+    return write_result(f"robotics_maze/{tag}s{seed}.json", row)
 
 
 def summary() -> Path:

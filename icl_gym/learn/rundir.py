@@ -49,10 +49,12 @@ def box_from_record(record: dict[str, Any]) -> Any:
     import numpy as np
     from gymnasium.spaces import Box
 
-    def arr(x: list, fill: float) -> np.ndarray:
-        return np.array([fill if v is None else v for v in x], dtype=np.float64).reshape(record["shape"])
+    dtype = np.dtype(record["dtype"])
 
-    return Box(arr(record["low"], -np.inf), arr(record["high"], np.inf), dtype=np.dtype(record["dtype"]))
+    def arr(x: list, fill: float) -> np.ndarray:  # in the space's own dtype (the recorded floats came from it)
+        return np.array([fill if v is None else v for v in x], dtype=np.float64).reshape(record["shape"]).astype(dtype)
+
+    return Box(arr(record["low"], -np.inf), arr(record["high"], np.inf), dtype=dtype)
 
 
 def read_json(path: Path) -> Any:
