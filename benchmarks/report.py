@@ -264,6 +264,14 @@ def ci_list(v: list[float]) -> str:
 PAPER_AGGREGATE = {"normalised_feasible_return_iqm": [0.75, 0.59, 0.97], "violation_rate_iqm": 0.06}
 
 
+def _versions(results: list[dict]) -> str:
+    vs = sorted({
+        ", ".join(f"{k} {v}" for k, v in r["provenance"].get("versions", {}).items() if k in ("gymnasium", "mujoco", "stable-baselines3", "torch"))
+        for r in results
+    })
+    return "; ".join(vs) or "versions not recorded"
+
+
 def sweep_section(folder: Path) -> list[str]:
     """This project beside the paper, per task and in aggregate, from one sweep's summary."""
     sm = json.loads((folder / "summary.json").read_text())
@@ -282,7 +290,7 @@ def sweep_section(folder: Path) -> list[str]:
         f"`{rel}/plots/`.",
         "",
         "What differs from the paper: the budget (below, against its 5M env steps per run); the envs (Gymnasium "
-        "v5 on MuJoCo 3+, the paper's mujoco-py-era envs); the experts and so the normalisers (ours in the "
+        f"v5 envs on {_versions(results)}; the paper's are mujoco-py-era); the experts and so the normalisers (ours in the "
         "*ours* column, the paper's expert return in the *paper's scale* column: the same feasible return divided "
         "by the paper's normaliser, the fair comparison); the seeds (the paper used 5); the paper's figures are "
         "read off its plots (about ±2 %).",
