@@ -227,7 +227,10 @@ def _ray_engine(spec: SweepSpec, runs_dir: Path, address: str, workers: int) -> 
                 kwargs["num_cpus"] = workers
             else:
                 kwargs["address"] = address
-            ray.init(**kwargs)
+            try:
+                ray.init(**kwargs)
+            except Exception as exc:  # no cluster there (after Ray's own connection retries), or a bad address
+                raise SweepError(f"could not start or join Ray at {address!r}: {type(exc).__name__}: {exc}") from exc
         try:
             remote = ray.remote(num_cpus=1, max_retries=0)(run_one)
             refs = {remote.remote(spec.to_dict(), _astuple(k), str(runs_dir.resolve())): k for k in keys}
