@@ -82,16 +82,17 @@ def score_matrix(per_task: Mapping[str, Sequence[float]]) -> np.ndarray:
     return m
 
 
-def _aggregate_fns(metrics: Any, gamma: float) -> Callable[[np.ndarray], np.ndarray]:
+def _aggregate_fns(metrics: Any, gamma: float, names: Sequence[str]) -> Callable[[np.ndarray], np.ndarray]:
+    table = {
+        "iqm": metrics.aggregate_iqm,
+        "median": metrics.aggregate_median,
+        "mean": metrics.aggregate_mean,
+        "optimality_gap": lambda x: metrics.aggregate_optimality_gap(x, gamma),
+    }
+    chosen = [table[n] for n in names]
+
     def fn(x: np.ndarray) -> np.ndarray:
-        return np.array(
-            [
-                metrics.aggregate_iqm(x),
-                metrics.aggregate_median(x),
-                metrics.aggregate_mean(x),
-                metrics.aggregate_optimality_gap(x, gamma),
-            ]
-        )
+        return np.array([f(x) for f in chosen])
 
     return fn
 
@@ -103,13 +104,14 @@ def interval_estimates(
     confidence: float = 0.95,
     seed: int = 0,
     gamma: float = 1.0,
+    aggregates: Sequence[str] = AGGREGATES,
 ) -> dict[str, dict[str, list[float]]]:
     """Per method: ``{aggregate: [point, lower, upper]}`` for IQM, median, mean and optimality gap (below
     ``gamma``), with rliable's stratified-bootstrap percentile CI (runs resampled within each task)."""
     library, metrics = _rliable()
     if reps < 1 or not 0.0 < confidence < 1.0:
         raise StatsError(f"interval_estimates: expected reps >= 1 and confidence in (0, 1), got {reps}, {confidence}")
-    fn = _aggregate_fns(metrics, gamma)
+    fn = _aggregate_fns(metrics, gamma, aggregates)
     out: dict[str, dict[str, list[float]]] = {}
     for method, m in scores.items():
         m = np.asarray(m, dtype=np.float64)
@@ -122,7 +124,7 @@ def interval_estimates(
             )
         out[method] = {
             name: [float(point[method][i]), float(interval[method][0, i]), float(interval[method][1, i])]
-            for i, name in enumerate(AGGREGATES)
+            for i, name in enumerate(aggregates)
         }
     return out
 
@@ -131,7 +133,8 @@ def iqm_ci(
     per_task: Mapping[str, Sequence[float]], *, reps: int = DEFAULT_REPS, seed: int = 0
 ) -> list[float]:
     """``[IQM, lower, upper]`` of one method's scores ``{task: [score per seed]}`` (95 % stratified bootstrap)."""
-    return interval_estimates({"_": score_matrix(per_task)}, reps=reps, seed=seed)["_"]["iqm"]
+    # the bootstrap's draws do not depend on what is computed per resample: the same CI as interval_estimates'
+    return interval_estimates({"_": score_matrix(per_task)}, reps=reps, seed=seed, aggregates=("iqm",))["_"]["iqm"]
 
 
 def probability_of_improvement(

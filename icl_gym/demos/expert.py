@@ -229,12 +229,11 @@ BEST = "best"
 """The subfolder holding the best checkpoint so far (an expert folder itself: ``load_expert(out / "best")``)."""
 
 
-def _keep_best(out: Path, record: dict[str, Any], n_episodes: int) -> None:
+def _keep_best(out: Path, record: dict[str, Any], n_episodes: int, steps: int) -> None:
     """Evaluate the checkpoint just written (``n_episodes`` deterministic episodes on the task's env, where a
     violation ends the feasible return) and copy it to ``out/best`` when it beats the best so far. SAC's returns
     swing between checkpoints (a Walker2d expert went from 1040 to 673 over 60k steps), and the demonstrations
     should come from the best policy seen, not the last."""
-    steps = _steps(out)
     if record.get("last_eval", {}).get("num_timesteps") == steps:  # this checkpoint was evaluated already
         return
     score = evaluate_expert(out, n_episodes=n_episodes)["feasible_return_mean"]
@@ -252,10 +251,6 @@ def _keep_best(out: Path, record: dict[str, Any], n_episodes: int) -> None:
         shutil.rmtree(out / BEST)
     tmp.rename(out / BEST)
     record["best"] = dict(record["last_eval"])
-
-
-def _steps(out: Path) -> int:
-    return int(read_json(out / "expert.json")["num_timesteps"])
 
 
 def _resume(out: Path, model: Any, venv: VecNormalize) -> tuple[int, float, dict[str, Any]]:
@@ -313,7 +308,7 @@ def train_expert(
         record["wall_s"] = base_wall + time.perf_counter() - t0
         save_expert(out, model, venv, record)
         if cfg.get("best_eval_episodes", 0) > 0:
-            _keep_best(out, record, int(cfg["best_eval_episodes"]))
+            _keep_best(out, record, int(cfg["best_eval_episodes"]), int(model.num_timesteps))
             write_json_atomic(out / "expert.json", {**record, "num_timesteps": int(model.num_timesteps)})
 
     with tqdm(

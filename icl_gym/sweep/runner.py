@@ -176,7 +176,7 @@ def pending_runs(spec: SweepSpec, out: Path) -> list[RunKey]:
             continue
         result = read_json(p, SweepError, "result file")
         if key.task not in checksums:
-            checksums[key.task] = load_demos(key.task).metadata.get("checksum")
+            checksums[key.task] = load_demos(key.task, check_spaces=False).metadata.get("checksum")  # only its checksum
         used = (result.get("demos") or {}).get("checksum")
         if used != checksums[key.task]:
             raise SweepError(
