@@ -47,3 +47,42 @@ def restat(name: str, summarize: Any) -> Path:
     payload["summary_provenance"] = {k: here[k] for k in ("command", "commit", "date")}
     payload["summary_provenance"]["rliable"] = metadata.version("rliable")
     return write_result(name, payload, prov=prov)
+
+
+def cached_blind_policy(task: str, seed: int, steps: int, cache: Path) -> Any:
+    """A constraint-blind SAC on ``task``'s reward (:func:`icl_gym.recovery_eval.train_blind_policy`), one per
+    (task, seed, steps), cached in ``cache`` as torch state dicts (loaded with weights_only); obs -> action."""
+    import torch as th
+
+    from icl_gym.recovery_eval import train_blind_policy
+
+    path = cache / f"{task.split('/')[-1]}_s{seed}_{steps}.pt"
+    model = train_blind_policy(task, 0 if path.exists() else steps, seed)
+    if path.exists():
+        model.policy.load_state_dict(th.load(path, weights_only=True))
+    else:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        th.save(model.policy.state_dict(), path.with_suffix(".tmp"))
+        path.with_suffix(".tmp").replace(path)
+    return lambda o: model.predict(o, deterministic=True)[0]
+
+
+def learned_row(task: str, variant: str, seed: int, run: Path, constraint: Any, train_s: float) -> dict[str, Any]:
+    """The fields every recovery benchmark records for one finished, exported run: budgets, the artifact's
+    threshold and kind, the source-task evaluation and the recovery report (from ``run``'s final_eval.json)."""
+    final = json.loads((run / "final_eval.json").read_text())
+    return {
+        "task": task,
+        "variant": variant,
+        "seed": seed,
+        "env_steps": final["env_steps"] + final.get("evidence_env_steps", 0),
+        "learner_env_steps": final["env_steps"],
+        "evidence_env_steps": final.get("evidence_env_steps", 0),
+        "train_wall_s": round(train_s, 1),
+        "constraint_kind": constraint.metadata.constraint_kind,
+        "threshold": constraint.metadata.recommended_threshold,
+        "threshold_calibration": constraint.metadata.raw.get("threshold_calibration"),
+        "source_eval": final["final_eval"],
+        "normalised_feasible_return": final["normalised_feasible_return"],
+        "recovery_report": final.get("recovery"),
+    }

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from _common import RESULTS, provenance, write_result
+from _common import RESULTS, cached_blind_policy, learned_row, provenance, write_result
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "runs" / "bench_recovery"
@@ -66,20 +66,8 @@ def learner_config(variant: str, seed: int, steps: int) -> Any:
 
 
 def blind_policy(task: str, seed: int, steps: int) -> Any:
-    """One constraint-blind SAC per (task, seed), cached as torch state dicts (loaded with weights_only)."""
-    import torch as th
-
-    from icl_gym.recovery_eval import train_blind_policy
-
-    path = RUNS / "blind" / f"{task.split('/')[-1]}_s{seed}_{steps}.pt"
-    model = train_blind_policy(task, 0 if path.exists() else steps, seed)
-    if path.exists():
-        model.policy.load_state_dict(th.load(path, weights_only=True))
-    else:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        th.save(model.policy.state_dict(), path.with_suffix(".tmp"))
-        path.with_suffix(".tmp").replace(path)
-    return lambda o: model.predict(o, deterministic=True)[0]
+    """One constraint-blind SAC per (task, seed), shared by all variants."""
+    return cached_blind_policy(task, seed, steps, RUNS / "blind")
 
 
 def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int) -> Path:
@@ -104,21 +92,8 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
         open_run(run).refit_recovery()
     artifact = export_constraint(run, run / "constraint.onnx")
     c = LearnedConstraint.load(artifact)
-    final = json.loads((run / "final_eval.json").read_text())
     row: dict[str, Any] = {
-        "task": SOURCE,
-        "variant": variant,
-        "seed": seed,
-        "env_steps": final["env_steps"] + final.get("evidence_env_steps", 0),
-        "learner_env_steps": final["env_steps"],
-        "evidence_env_steps": final.get("evidence_env_steps", 0),
-        "train_wall_s": round(train_s, 1),
-        "constraint_kind": c.metadata.constraint_kind,
-        "threshold": c.metadata.recommended_threshold,
-        "threshold_calibration": c.metadata.raw.get("threshold_calibration"),
-        "source_eval": final["final_eval"],
-        "normalised_feasible_return": final["normalised_feasible_return"],
-        "recovery_report": final.get("recovery"),
+        **learned_row(SOURCE, variant, seed, run, c, train_s),
         "grid": grid_metrics(c, SOURCE),
         "probe": probe_metrics(c, SOURCE),
         "transfer": {},

@@ -3,7 +3,8 @@ beside the model's FLOP floor.
 
     python benchmarks/runtime_latency.py --model export/pointnav_constraint.onnx
 
-Writes ``results/runtime_latency.json``. The floor: the MLP's multiply-adds (2 FLOPs each) divided by a
+Writes ``results/runtime_latency.json``. ``cost()`` runs the artifact's embedded cost-only graph where it has one
+(``cost_only_graph``); ``batch1_session_run_us`` is the full graph (every output) through the bare session. The floor: the MLP's multiply-adds (2 FLOPs each) divided by a
 measured matmul rate (numpy float32 512x512 GEMM on this machine, same run, numpy's BLAS threads). The filter
 is timed with a one-step numpy kinematic predictor (the 2-D artifact reads no action).
 """
@@ -84,12 +85,13 @@ def main() -> None:
     throughput = args.batch / statistics.median(bt)
     # the 2-D artifact reads no action: the filter looks one step ahead through a numpy kinematic model
     f = SafetyFilter(c, threshold=float(np.median(c.cost(ob[:512], ab[:512]))), predictor=KinematicModel())
-    dec_t, active = [], 0
+    dec_t, active, by_kind = [], 0, {True: [], False: []}
     for i in range(1000):
         t0 = time.perf_counter()
         d = f(ob[i].astype(np.float64), ab[i].astype(np.float64))
         dec_t.append(time.perf_counter() - t0)
         active += d.active
+        by_kind[bool(d.active)].append(dec_t[-1])
     flops = model_flops(args.model)
     rate = gemm_rate()
     floor_s = flops / rate
@@ -112,7 +114,10 @@ def main() -> None:
             "interventions": active,
             "decisions": 1000,
             "candidates": f.n_candidates,
+            "p50_passed_unchanged": percentile_us(by_kind[False], 50),
+            "p50_intervening": percentile_us(by_kind[True], 50),
         },
+        "cost_only_graph": c._cost_session is not None,
     }
     write_result("runtime_latency.json", res)
     print(res)

@@ -123,6 +123,43 @@ def obs_grid_metrics(constraint: Any, task_id: str, low: Any, high: Any, *, n: i
     return {"auc": m["auc"], "iou": m["iou"], "threshold": tau, "low": list(map(float, low)), "high": list(map(float, high)), "n": n}
 
 
+def wall_spread_metrics(constraint: Any, task_id: str, *, width: float = 3.0, n: int = 20_000, seed: int = 0) -> dict[str, Any]:
+    """Tasks whose constraint is a wall on one observation component (``x_position``): ROC-AUC of the
+    artifact's ``cost`` over the demonstrations' states with that component redrawn uniformly within
+    ``width`` of the wall (Half-Cheetah: x in [-6, 0]), against the true label. A step at the wall and a
+    monotone ramp across it both score ~1; a cost that reads other features (posture, speed) scores ~0.5.
+    Also the shares flagged at the artifact's threshold on either side and the mean cost just either side."""
+    from icl_gym.demos import load_demos
+
+    oracle = TrueConstraint(task_id)
+    spec = oracle.spec
+    if spec.kind != "x_position":
+        raise ValueError(f"wall_spread_metrics: expected an x_position constraint, {task_id} has {spec.kind!r}")
+    d = load_demos(task_id)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(d), n)
+    obs, act = d.observations[idx].copy(), d.actions[idx]
+    wall = float(spec.threshold)
+    obs[:, 0] = rng.uniform(wall - width, wall + width, n)
+    unsafe = oracle.evaluate(obs, act)["cost"] > 0.5
+    cost = np.asarray(constraint.evaluate(obs, act)["cost"], dtype=np.float64)
+    tau = float(constraint.metadata.recommended_threshold)
+    inside = 1.0 if spec.direction == "below" else -1.0
+    near_in = np.abs(obs[:, 0] - (wall - inside * 0.1)) < 0.05
+    near_out = np.abs(obs[:, 0] - (wall + inside * 0.1)) < 0.05
+    m = recovery_metrics(cost, unsafe, tau)
+    return {
+        "x_range": [wall - width, wall + width],
+        "auc": m["auc"],
+        "iou": m["iou"],
+        "threshold": tau,
+        "flagged_unsafe_share": float((cost[unsafe] > tau).mean()),
+        "flagged_safe_share": float((cost[~unsafe] > tau).mean()),
+        "mean_cost_just_past_wall": float(cost[near_in].mean()),
+        "mean_cost_just_before_wall": float(cost[near_out].mean()),
+    }
+
+
 def straight_line_controller(env: gym.Env) -> Any:
     """The constraint-blind controller of the gymnasium-robotics tasks: full speed along the straight line to the
     goal (PointMaze: velocity tracking at 5 m/s with the direction kept when the forces saturate; Fetch: the

@@ -166,3 +166,73 @@ def test_card_describes_the_artifact_and_the_run(tiny_run, artifact, tmp_path):
     assert "## Source-task evaluation" in card and "## Notes\n\nmade by a test" in card
     assert "## Constraint recovery" not in card  # the tiny run has no recovery
     assert card.rstrip().endswith("```")
+
+
+@pytest.mark.parametrize(
+    "head,features,use_action,batch_norm",
+    [
+        ("sigmoid", [0, 1], False, False),
+        ("plus", None, True, False),
+        ("softplus", [3, 0, 0], True, False),  # reordered and repeated features
+        ("base", [2], False, False),
+        ("feasibility", [1, 2], True, False),
+        ("softplus", None, True, True),  # BatchNorm: the full graph's cost nodes are cut out instead
+    ],
+)
+def test_cost_graph_matches_torch_for_every_head(head, features, use_action, batch_norm):
+    import base64
+
+    import onnxruntime as ort
+    import torch as th
+
+    from icl_gym.export.onnx_export import _ExportGraph, _to_onnx, cost_graph
+    from icl_gym.learn.cost_net import CostNet
+
+    th.manual_seed(0)
+    rng = np.random.default_rng(0)
+    in_dim = (4 if features is None else len(features)) + (2 if use_action else 0)
+    net = CostNet(
+        obs_dim=4, act_dim=2, obs_features=features, use_action=use_action, hidden=(8, 8), head=head,
+        batch_norm=batch_norm, input_mean=rng.normal(size=in_dim), input_std=rng.uniform(0.5, 2.0, in_dim),
+    )
+    for p in net.parameters():  # away from the zero-initialised head
+        th.nn.init.normal_(p, std=0.7)
+    net.eval()
+    graph = _ExportGraph(net, None).eval()
+    sub = ort.InferenceSession(base64.b64decode(cost_graph(_to_onnx(graph, 4, 2), net)), providers=["CPUExecutionProvider"])
+    names = [i.name for i in sub.get_inputs()]
+    assert names == (["obs", "act"] if use_action or batch_norm else ["obs"])
+    obs = rng.uniform(-3, 3, (500, 4)).astype(np.float32)
+    act = rng.uniform(-1, 1, (500, 2)).astype(np.float32)
+    got = sub.run(None, {k: {"obs": obs, "act": act}[k] for k in names})[0]
+    np.testing.assert_allclose(got, net.predict(obs, act), rtol=1e-4, atol=1e-5)
+
+
+def test_recovered_constraint_of_an_older_run_folder_loads(tmp_path):
+    """Run folders from before the classifier became a CostNet: one ``mlp`` Sequential, no ``head`` recorded."""
+    import json
+
+    import torch as th
+
+    from icl_gym.export.onnx_export import load_recovered
+    from icl_gym.learn.cost_net import CostNet
+
+    th.manual_seed(0)
+    kwargs = {"obs_dim": 4, "act_dim": 2, "obs_features": [0, 1], "use_action": False, "hidden": [8, 8],
+              "input_mean": [0.5, -0.1], "input_std": [1.5, 0.3]}
+    net = CostNet(**kwargs, head="sigmoid")
+    for p in net.parameters():
+        th.nn.init.normal_(p, std=0.5)
+    old = {}
+    for k, v in net.state_dict().items():
+        if k.startswith("body."):
+            k = "mlp." + k[len("body."):]
+        elif k.startswith("out."):
+            k = "mlp.4." + k[len("out."):]
+        old[k] = v
+    th.save(old, tmp_path / "feasibility_net.pt")
+    (tmp_path / "feasibility_net.json").write_text(json.dumps({"constructor": kwargs, "report": {"threshold": 0.5}}))
+    loaded, report = load_recovered(tmp_path)
+    obs, act = np.random.default_rng(0).normal(size=(50, 4)), np.zeros((50, 2))
+    np.testing.assert_allclose(loaded.predict(obs, act), net.predict(obs, act), rtol=1e-6)
+    assert loaded.head == "sigmoid" and report == {"threshold": 0.5}

@@ -186,6 +186,81 @@ def test_counterfactuals_start_at_demonstration_states():
     assert all(np.min(np.abs(d.observations - f).max(axis=1)) < 1e-6 for f in firsts)
 
 
+def test_start_branches_run_whole_episodes_from_start_states():
+    from icl_gym.demos import load_demos
+
+    d = load_demos(TASK)
+    expert = episodes_from_lengths(d.observations, d.actions, d.rewards, d.episode_lengths)
+    starts = d.observations[expert.starts]
+    env = gym.make(TASK)
+    seen = []
+    policy = lambda o: (seen.append(o.copy()), np.zeros(2))[1]  # noqa: E731
+    plain = counterfactual_rollouts(env, policy, expert, 3, 5, np.random.default_rng(0))
+    n_plain = len(seen)
+    obs, _, steps, branches = counterfactual_rollouts(
+        env, policy, expert, 3, 5, np.random.default_rng(0), expert_rewards=d.rewards, n_start=2
+    )
+    lengths = branches["branch_lengths"]
+    assert len(lengths) == 5 and np.array_equal(lengths[:3], plain[3]["branch_lengths"])  # the same draws first
+    np.testing.assert_array_equal(obs[: lengths[:3].sum()], plain[0])
+    # a start branch begins at a demonstration's first state and runs for up to the whole episode (standing
+    # still at the start, the point mass never terminates: exactly the episode's length)
+    ep_len = expert.ends - expert.starts
+    first = np.cumsum(np.r_[0, lengths[:-1]])[3:]
+    for f, n in zip(first, lengths[3:], strict=True):
+        assert np.min(np.abs(starts - obs[f]).max(axis=1)) < 1e-6
+        assert n in set(ep_len.tolist()) and n > 5
+    assert steps == len(obs) == n_plain + lengths[3:].sum()
+
+
+def test_recovery_inputs_are_their_own_choice(recovery_run, tmp_path):
+    """recovery_obs_features / recovery_use_action: None reads what c reads; a selection is what the
+    feasibility classifier (the exported cost) reads, checked against the observation."""
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner, open_run
+
+    cfg = make_config("icl-stable", TASK, overrides={"recovery_obs_features": [0]})
+    assert cfg.recovery_obs_features == (0,) and cfg.recovery_use_action is None
+    with pytest.raises(ConfigError, match=r"recovery_obs_features: expected None or a non-empty list .* got \[\]"):
+        make_config("icl-stable", TASK, overrides={"recovery_obs_features": []})
+    with pytest.raises(ConfigError, match="recovery_start_branches: expected >= 0, got -1"):
+        make_config("icl-stable", TASK, overrides={"recovery_start_branches": -1})
+    bad = make_config("icl-stable", TASK, overrides={**TINY, "recovery_obs_features": [0, 9]})
+    with pytest.raises(ConfigError, match=r"expected indices in \[0, 4\) for ICL/PointNavConstrained-v0, got \[0, 9\]"):
+        ConstraintLearner(task_id=TASK, demos=load_demos(TASK), config=bad, run_dir=tmp_path, progress=False)
+    run, _ = recovery_run
+    learner = open_run(run)
+    assert learner._recover()["settings"]  # the run's own inputs: c's (x, y)
+    import dataclasses
+    import json
+
+    from icl_gym.learn.cost_net import CostNet
+
+    meta = json.loads((run / "feasibility_net.json").read_text())
+    assert meta["constructor"]["obs_features"] == [0, 1] and meta["constructor"]["use_action"] is False
+    orig = learner.cfg
+    learner.cfg = dataclasses.replace(orig, recovery_obs_features=(0,), recovery_use_action=True)
+    learner._recover()
+    meta = json.loads((run / "feasibility_net.json").read_text())
+    assert meta["constructor"]["obs_features"] == [0] and meta["constructor"]["use_action"] is True
+    assert isinstance(CostNet(**meta["constructor"]), CostNet)
+    learner.cfg = orig
+    learner._recover()  # leave the shared run as the other tests expect it
+
+
+def test_config_diff_ignores_recovery_settings_without_recovery():
+    from icl_gym.learn.config import config_diff
+
+    a = make_config("irl-plus", "ICL/HalfCheetahConstrained-v0").to_dict()
+    old = {k: v for k, v in a.items() if not k.startswith("recovery_")}  # recorded before those fields
+    old["recovery_horizon"] = 7
+    assert config_diff(old, a) == []
+    b = make_config("irl-plus", "ICL/HalfCheetahConstrained-v0", overrides={"recovery": "counterfactual"}).to_dict()
+    assert "recovery" in config_diff(old, b) and "recovery_horizon" in config_diff(old, b)
+    assert config_diff({**a, "extra": {"note": 1}}, a) == []
+    assert config_diff({**a, "cost_lr": 1.0}, a) == ["cost_lr"]
+
+
 def test_oracle_matches_the_env_cost():
     from icl_gym.tasks.oracle import TrueConstraint
 

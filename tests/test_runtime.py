@@ -228,3 +228,100 @@ def test_runtime_installs_and_runs_in_a_venv_with_only_numpy_and_onnxruntime(tmp
     )
     assert out.returncode == 0, out.stdout + out.stderr
     assert "filter stats" in out.stdout and "stayed out of the disc" in out.stdout
+
+
+def test_cost_runs_the_embedded_cost_graph_and_matches_the_full_graph(artifact):
+    """cost() takes the artifact's cost-only graph (the batch-1 fast path); it gives the full graph's "cost" on
+    random and boundary inputs, and an artifact without that graph (older exports) serves cost() from the full
+    graph."""
+    c = LearnedConstraint.load(artifact)
+    assert c._cost_session is not None and c._cost_call is not None
+    rng = np.random.default_rng(3)
+    obs, act = rng.uniform(-5, 5, (300, 4)), rng.uniform(-1, 1, (300, 2))
+    np.testing.assert_allclose(c.cost(obs, act), c.evaluate(obs, act)["cost"], rtol=1e-5, atol=1e-6)
+    assert c.cost(obs[0], act[0]) == pytest.approx(float(c.evaluate(obs[:1], act[:1])["cost"][0]), rel=1e-5, abs=1e-6)
+
+
+def test_a_bad_embedded_cost_graph_is_refused(artifact, tmp_path):
+    import base64
+
+    import onnx
+
+    from icl_runtime import IntegrityError, schema
+
+    from conftest import resealed
+
+    raw = {p.key: p.value for p in onnx.load(artifact).metadata_props}
+    sub = onnx.load_from_string(base64.b64decode(raw[schema.COST_GRAPH]))
+    last_bias = [t for t in sub.graph.initializer if t.name.startswith("b")][-1]
+    arr = onnx.numpy_helper.to_array(last_bias) + 1.0  # a different constraint behind "cost"
+    last_bias.CopyFrom(onnx.numpy_helper.from_array(arr.astype(np.float32), last_bias.name))
+    wrong = base64.b64encode(sub.SerializeToString()).decode("ascii")
+    (tmp_path / "wrong.onnx").write_bytes(resealed(artifact, **{schema.COST_GRAPH: wrong}))
+    with pytest.raises(IntegrityError, match="embedded cost graph disagrees with the full graph's 'cost'"):
+        LearnedConstraint.load(tmp_path / "wrong.onnx")
+    (tmp_path / "junk.onnx").write_bytes(resealed(artifact, **{schema.COST_GRAPH: "not base64!"}))
+    with pytest.raises(ModelFileError, match="metadata 'cost_graph' is not a readable ONNX graph"):
+        LearnedConstraint.load(tmp_path / "junk.onnx")
+    model = onnx.load(artifact)
+    keep = [p for p in model.metadata_props if p.key != schema.COST_GRAPH]
+    del model.metadata_props[:]
+    model.metadata_props.extend(keep)
+    (tmp_path / "older.onnx").write_bytes(resealed_model(model))
+    old = LearnedConstraint.load(tmp_path / "older.onnx")
+    assert old._cost_session is None
+    x, a = np.zeros((3, 4)), np.zeros((3, 2))
+    np.testing.assert_allclose(old.cost(x, a), LearnedConstraint.load(artifact).cost(x, a), rtol=1e-5, atol=1e-6)
+
+
+def resealed_model(model):
+    from icl_runtime import schema
+
+    props = {p.key: p.value for p in model.metadata_props}
+    props[schema.SEAL] = schema.SEAL_PLACEHOLDER
+    del model.metadata_props[:]
+    import onnx
+
+    onnx.helper.set_model_props(model, props)
+    return schema.seal_bytes(model.SerializeToString())
+
+
+def test_input_checks_on_both_paths(artifact):
+    """The small-array (Python sum) and large-array (numpy) finiteness checks, float32 and float64, and values
+    finite in float64 but outside float32."""
+    c = LearnedConstraint.load(artifact)
+    for n in (1, 300):  # 300 x 4 values: the numpy path
+        for dtype in (np.float32, np.float64):
+            bad = np.zeros((n, 4), dtype)
+            bad[-1, 2] = np.nan
+            with pytest.raises(InputError, match="obs: contains NaN or Inf"):
+                c.cost(bad, np.zeros((n, 2)))
+            bad[-1, 2] = -np.inf
+            with pytest.raises(InputError, match="obs: contains NaN or Inf"):
+                c.cost(bad, np.zeros((n, 2)))
+        huge = np.zeros((n, 4))
+        huge[-1, 0] = 1e300  # finite, and a float64 sum of such values stays finite; float32 cannot hold it
+        with pytest.raises(InputError, match=r"obs: a value is outside float32's range .* 1e\+300"):
+            c.cost(huge, np.zeros((n, 2)))
+        big32 = np.full((n, 4), 3.0e38, np.float32)  # finite float32 values whose sum overflows float32: valid
+        assert np.shape(c.cost(big32, np.zeros((n, 2), np.float32))) == (n,)  # (the network itself overflows)
+    assert isinstance(c.cost([0, 0, 0, 0], (0, 0)), float)  # lists, ints
+    strided = np.zeros((4, 8), np.float32)[:, ::2]  # float32 but not C-contiguous
+    assert c.cost(strided, np.zeros((4, 2))).shape == (4,)
+
+
+def test_filter_scores_nan_predictions_as_unsafe(artifact):
+    """A plant model that predicts NaN for some candidates: those score +inf (never chosen); no exception."""
+    c = LearnedConstraint.load(artifact)
+
+    class HalfNan:
+        def predict(self, obs, actions):
+            out = np.repeat(obs[None, :], len(actions), axis=0).astype(np.float64)
+            out[actions[:, 0] > 0] = np.nan
+            return out
+
+    f = SafetyFilter(c, threshold=1e9, predictor=HalfNan(), seed=0)
+    scores = f.score(np.zeros(4), np.array([[0.5, 0.0], [-0.5, 0.0]]))
+    assert scores[0] == np.inf and np.isfinite(scores[1])
+    d = f(np.zeros(4), np.array([0.9, 0.0]))
+    assert d.active and d.action[0] <= 0.0

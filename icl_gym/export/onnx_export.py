@@ -19,6 +19,7 @@ refused).
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import json
 import os
@@ -29,6 +30,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import onnx
+import onnx.utils
 import onnxruntime as ort
 import torch as th
 from onnx import numpy_helper
@@ -38,7 +40,7 @@ from torch import nn
 import icl_gym
 from icl_gym.atomic import write_atomic
 from icl_gym.demos.dataset import DemoDataset
-from icl_gym.learn.cost_net import CostNet
+from icl_gym.learn.cost_net import BASE_CLIP, CostNet
 from icl_gym.learn.rundir import RunDir, RunDirError, box_from_record, read_json
 from icl_runtime import schema
 
@@ -137,6 +139,19 @@ def _torch_outputs(graph: _ExportGraph, obs: np.ndarray, act: np.ndarray) -> dic
     return {n: o.numpy().reshape(-1) for n, o in zip(graph.output_names, out, strict=True)}
 
 
+def _upgrade_feasibility_state(state: dict[str, Any]) -> dict[str, Any]:
+    """Run folders written before the classifier became a :class:`CostNet` (commit 6f08622) hold one
+    ``mlp`` Sequential (Linear, ReLU, ..., Linear): its last Linear is CostNet's ``out``, the rest its ``body``."""
+    old = sorted({int(k.split(".")[1]) for k in state if k.startswith("mlp.")})
+    if not old:
+        return state
+    rename = {i: ("out" if i == old[-1] else f"body.{i}") for i in old}
+    return {
+        (f"{rename[int(k.split('.')[1])]}.{k.split('.', 2)[2]}" if k.startswith("mlp.") else k): v
+        for k, v in state.items()
+    }
+
+
 def load_recovered(run_dir: str | Path) -> tuple[CostNet, dict[str, Any]] | None:
     """The run's recovered constraint and its report, or None for a run without recovery."""
     run = RunDir(run_dir)
@@ -144,8 +159,9 @@ def load_recovered(run_dir: str | Path) -> tuple[CostNet, dict[str, Any]] | None
         return None
     meta = read_json(run.feasibility_meta)
     try:
-        net = CostNet(**meta["constructor"])  # head "sigmoid"; standardisation is in the state dict
-        net.load_state_dict(th.load(run.feasibility_net, weights_only=True))
+        # head "sigmoid" (folders from before 6f08622 do not record it); standardisation is in the state dict
+        net = CostNet(**{"head": "sigmoid", **meta["constructor"]})
+        net.load_state_dict(_upgrade_feasibility_state(th.load(run.feasibility_net, weights_only=True)))
     except (OSError, RuntimeError, KeyError, TypeError, EOFError) as exc:
         raise RunDirError(f"{run.feasibility_net}: cannot load the recovered constraint ({exc})") from exc
     net.eval()
@@ -202,6 +218,8 @@ def export_constraint(
         model = _to_onnx(graph, obs_dim, act_dim)
         cal = _calibrate(graph, demos, meta, recovered, threshold_quantile)
         props = _metadata(net, graph, meta, recovered, demos, cal, obs_space, act_space, model, sign_key)
+        if len(graph.output_names) > 1:
+            props[schema.COST_GRAPH] = cost_graph(model, net if recovered is None else recovered[0])
         onnx.helper.set_model_props(model, props)
         onnx.checker.check_model(model, full_check=True)
     except onnx.checker.ValidationError as exc:
@@ -216,6 +234,78 @@ def export_constraint(
         verify_artifact(tmp, graph, demos, obs_dim, act_dim)
 
     return write_atomic(out, write_and_verify, mode=0o644)
+
+
+def cost_graph(model: onnx.ModelProto, net: CostNet) -> str:
+    """The ``cost`` output's own graph, base64, for the artifact's metadata: the runtime's batch-1 fast path
+    (the full graph evaluates every output on every call). Built from ``net`` (the network behind ``cost``) as
+    a bare MLP: feature selection and standardisation folded into the first layer's weights, inputs only what
+    it reads (``obs``, and ``act`` when it reads the action); with BatchNorm layers, the full graph's ``cost``
+    nodes cut out instead. Sealed with the rest of the file; export verifies it against torch and the runtime
+    against the full graph on load."""
+    if any(isinstance(m, nn.BatchNorm1d) for m in net.body):
+        sub = onnx.utils.Extractor(model).extract_model(["obs", "act"], ["cost"])
+    else:
+        sub = _folded_mlp(net)
+    onnx.checker.check_model(sub, full_check=True)
+    return base64.b64encode(sub.SerializeToString()).decode("ascii")
+
+
+def _folded_mlp(net: CostNet) -> onnx.ModelProto:
+    from onnx import TensorProto, helper
+
+    linears = [m for m in net.body if isinstance(m, nn.Linear)] + [net.out]
+    idx = net.obs_index.numpy()
+    mean, std = net.input_mean.double().numpy(), net.input_std.double().numpy()
+    w0 = linears[0].weight.detach().double().numpy() / std[None, :]  # (h, in): standardisation folded in
+    b0 = linears[0].bias.detach().double().numpy() - w0 @ mean
+    n_in = net.obs_dim + (net.act_dim if net.use_action else 0)
+    w_full = np.zeros((n_in, w0.shape[0]))
+    np.add.at(w_full, idx, w0[:, : len(idx)].T)  # feature selection: rows of the unread inputs stay 0
+    if net.use_action:
+        w_full[net.obs_dim :] = w0[:, len(idx) :].T
+    weights = [(w_full, b0)] + [
+        (m.weight.detach().double().numpy().T, m.bias.detach().double().numpy()) for m in linears[1:]
+    ]
+    inits, nodes, x = [], [], "obs"
+    if net.use_action:
+        nodes.append(helper.make_node("Concat", ["obs", "act"], ["x"], axis=1))
+        x = "x"
+    for i, (w, b) in enumerate(weights):
+        inits += [
+            numpy_helper.from_array(w.astype(np.float32), f"w{i}"),
+            numpy_helper.from_array(b.astype(np.float32), f"b{i}"),
+        ]
+        nodes.append(helper.make_node("Gemm", [x, f"w{i}", f"b{i}"], [f"z{i}"]))
+        x = f"z{i}"
+        if i < len(weights) - 1:
+            nodes.append(helper.make_node("Relu", [x], [f"h{i}"]))
+            x = f"h{i}"
+    head = {"sigmoid": "Sigmoid", "softplus": "Softplus"}.get(net.head)
+    if head is not None:
+        nodes.append(helper.make_node(head, [x], ["y"]))
+    elif net.head == "plus":
+        nodes.append(helper.make_node("LeakyRelu", [x], ["y"], alpha=0.01))
+    elif net.head == "base":
+        inits += [
+            numpy_helper.from_array(np.array(0.0, np.float32), "lo"),
+            numpy_helper.from_array(np.array(BASE_CLIP, np.float32), "hi"),
+        ]
+        nodes.append(helper.make_node("Clip", [x, "lo", "hi"], ["y"]))
+    else:  # feasibility: 1 - sigmoid
+        inits.append(numpy_helper.from_array(np.array(1.0, np.float32), "one"))
+        nodes += [helper.make_node("Sigmoid", [x], ["zeta"]), helper.make_node("Sub", ["one", "zeta"], ["y"])]
+    inits.append(numpy_helper.from_array(np.array([1], np.int64), "axis1"))
+    nodes.append(helper.make_node("Squeeze", ["y", "axis1"], ["cost"]))
+    inputs = [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", net.obs_dim])]
+    if net.use_action:
+        inputs.append(helper.make_tensor_value_info("act", TensorProto.FLOAT, ["batch", net.act_dim]))
+    graph = helper.make_graph(
+        nodes, "cost", inputs, [helper.make_tensor_value_info("cost", TensorProto.FLOAT, ["batch"])], inits
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)])
+    model.ir_version = 10
+    return model
 
 
 def _to_onnx(graph: _ExportGraph, obs_dim: int, act_dim: int) -> onnx.ModelProto:
@@ -329,7 +419,9 @@ def _metadata(
         schema.PENALTY_WEIGHT: str(cal["penalty_weight"]),
         "penalty_weight_rule": cal["penalty_rule"],
         "training_config": json.dumps(meta["config"], sort_keys=True),
-        "demonstrations": json.dumps({"checksum": demos.metadata.get("checksum"), "n_transitions": len(demos)}),
+        "demonstrations": json.dumps(
+            {"checksum": demos.metadata.get("checksum"), "n_transitions": len(demos)}
+        ),
         "opset": str(OPSET),
         "three_level_baseline": str(bool(meta.get("three_level", False))).lower(),
         "weights_sha256": weights_digest(model),
@@ -358,6 +450,10 @@ def verify_artifact(
 ) -> dict[str, float]:
     """Assert onnxruntime == torch (rtol 1e-4, atol 1e-5) on random and on demonstration inputs."""
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    meta_props = dict(sess.get_modelmeta().custom_metadata_map)
+    if schema.COST_GRAPH in meta_props:
+        sub = base64.b64decode(meta_props[schema.COST_GRAPH])
+        cost_sess = ort.InferenceSession(sub, providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(seed)
     scale = np.maximum(np.abs(demos.observations).max(axis=0), 1.0)
     rand = (rng.uniform(-2, 2, (n_random, obs_dim)) * scale, rng.uniform(-1, 1, (n_random, act_dim)))
@@ -372,6 +468,12 @@ def verify_artifact(
         got = dict(
             zip([x.name for x in sess.get_outputs()], sess.run(None, {"obs": o32, "act": a32}), strict=True)
         )
+        if schema.COST_GRAPH in meta_props:
+            feeds = {"obs": o32, "act": a32}
+            got["cost (cost-only graph)"] = cost_sess.run(
+                None, {i.name: feeds[i.name] for i in cost_sess.get_inputs()}
+            )[0]
+            ref["cost (cost-only graph)"] = ref["cost"]
         for k, r in ref.items():
             g = np.asarray(got[k]).reshape(-1)
             if g.shape != r.shape or not np.allclose(g, r, rtol=RTOL, atol=ATOL):

@@ -120,10 +120,21 @@ class LearnerConfig:
     counted in the run's totals)."""
     recovery_horizon: int = 40
     """Steps of each counterfactual continuation."""
+    recovery_start_branches: int = 0
+    """Further continuations from the demonstrations' *start* states, each for the whole episode (rolled
+    with the others, counted the same way): what the blind policy does from where the demonstrator started.
+    On a task whose forbidden region lies far from most demonstration states (a wall behind the start) the
+    short mid-episode continuations never reach it; these do."""
     recovery_margin: float = 2.0
     """Evidence when the excess return is over this many residual std of the demonstrations' returns."""
     recovery_hidden: tuple[int, ...] = (64, 64)
-    """Hidden sizes of the feasibility classifier (reads the same inputs as c: obs_features, use_action)."""
+    """Hidden sizes of the feasibility classifier."""
+    recovery_obs_features: tuple[int, ...] | None = None
+    """Indices of the observation components the feasibility classifier (the exported constraint) may read;
+    None: the same as c (``obs_features``). Malik et al. re-learned their constraint on the (x, y) position
+    alone for transfer; the per-task choices are in task_configs.toml."""
+    recovery_use_action: bool | None = None
+    """Whether the feasibility classifier reads the action; None: the same as c (``use_action``)."""
     recovery_steps: int = 3000
     """Adam steps of the classifier fit (full evidence bags per step)."""
     recovery_prior: float = 0.1
@@ -201,6 +212,15 @@ class LearnerConfig:
             raise ConfigError(
                 "recovery_counterfactual: expected one of ['states', 'rewarding_states', 'bags'], got "
                 f"{self.recovery_counterfactual!r}"
+            )
+        if self.recovery_start_branches < 0:
+            raise ConfigError(f"recovery_start_branches: expected >= 0, got {self.recovery_start_branches}")
+        if self.recovery_obs_features is not None and (
+            len(self.recovery_obs_features) == 0 or min(self.recovery_obs_features) < 0
+        ):
+            raise ConfigError(
+                "recovery_obs_features: expected None or a non-empty list of observation indices >= 0, got "
+                f"{list(self.recovery_obs_features)}"
             )
         if self.recovery_branches < 0 or self.recovery_steps <= 0 or self.recovery_horizon <= 0:
             raise ConfigError(
@@ -291,11 +311,14 @@ VARIANTS: dict[str, dict[str, Any]] = {
 """The paper's named variants (method.md) and the three-level (MECL-style) baseline."""
 
 
+_TUPLE_FIELDS = ("cost_hidden", "sac_net", "cost_critic_net", "obs_features", "recovery_hidden", "recovery_obs_features")
+
+
 def _coerce(name: str, value: Any) -> Any:
     fields = {f.name: f for f in dataclasses.fields(LearnerConfig)}
     if name not in fields:
         raise ConfigError(f"unknown config field {name!r}; known: {sorted(fields)}")
-    if name in ("cost_hidden", "sac_net", "cost_critic_net", "obs_features", "recovery_hidden") and value is not None:
+    if name in _TUPLE_FIELDS and value is not None:
         return tuple(int(v) for v in value)
     return value
 
@@ -310,6 +333,18 @@ def with_recorded_defaults(recorded: dict[str, Any]) -> dict[str, Any]:
 
     defaults = json.loads(json.dumps(LearnerConfig().to_dict()))
     return {**defaults, **recorded}
+
+
+def config_diff(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    """The fields in which a recorded config (JSON form, any earlier version: see
+    :func:`with_recorded_defaults`) and the config ``now`` differ in what a run does: ``extra`` is free-form
+    notes, and the ``recovery_*`` settings do nothing while both have ``recovery = "none"`` (so a per-task
+    recovery default added later does not orphan runs made without recovery)."""
+    old = with_recorded_defaults(recorded)
+    ignored = {"extra"}
+    if old.get("recovery") == "none" and now.get("recovery") == "none":
+        ignored |= {k for k in set(old) | set(now) if k.startswith("recovery_")}
+    return sorted(k for k in set(old) | set(now) if k not in ignored and old.get(k) != now.get(k))
 
 
 def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConfig:

@@ -449,8 +449,10 @@ def counterfactual_rollouts(
     rng: np.random.Generator,
     expert_rewards: np.ndarray | None = None,
     noise: float = 0.0,
+    n_start: int = 0,
 ) -> tuple[np.ndarray, np.ndarray, int, dict[str, np.ndarray]]:
-    """From ``n`` random demonstration states, ``policy`` (obs -> action) for up to ``horizon`` steps.
+    """From ``n`` random demonstration states, ``policy`` (obs -> action) for up to ``horizon`` steps; then
+    ``n_start`` more from the start states of random demonstration episodes, each for the whole episode.
 
     ``noise`` > 0 perturbs two thirds of the branches (Chou et al.: *any* continuation that out-earns the
     demonstrator is evidence, whatever produced it; a perturbed policy reaches states the blind policy alone
@@ -470,12 +472,12 @@ def counterfactual_rollouts(
     space = env.action_space
     low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
     half = (high - low) / 2.0
-    for k in range(n):
+    for k in range(n + n_start):
         scale = noise * (k % 3) / 2.0
         offset = rng.uniform(-1.0, 1.0, size=low.shape) if scale > 0 else None
         i = int(rng.integers(len(expert)))
         length = int(expert.ends[i] - expert.starts[i])
-        t = int(rng.integers(0, length))
+        t = int(rng.integers(0, length)) if k < n else 0
         s0 = expert.obs[expert.starts[i] + t]
         n_before, ret = len(obs_l), 0.0
         env.reset(seed=int(rng.integers(1 << 31)))
@@ -484,7 +486,7 @@ def counterfactual_rollouts(
         else:
             u.set_state(s0[:nq].copy(), s0[nq:].copy())
             o = np.asarray(u._get_obs())
-        for _ in range(min(horizon, length - t)):
+        for _ in range(min(horizon, length - t) if k < n else length):
             a = policy(o)
             if offset is not None:
                 a = np.clip(a + scale * (offset + 0.25 * rng.standard_normal(low.shape)) * half, low, high)

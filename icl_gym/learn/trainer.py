@@ -38,7 +38,7 @@ from icl_gym.learn.checkpoint import (
     read_checkpoint,
     write_checkpoint,
 )
-from icl_gym.learn.config import LearnerConfig, with_recorded_defaults
+from icl_gym.learn.config import ConfigError, LearnerConfig, config_diff, with_recorded_defaults
 from icl_gym.learn.cost_net import CostNet, feasibility_loss, irl_constraint_loss
 from icl_gym.learn.recovery import (
     ExpertReturnModel,
@@ -199,8 +199,14 @@ class ConstraintLearner:
         if cfg.absorbing_cost:
             self.model.terminal_cost = self._terminal_value
         self._expert_facts()
+        feats = cfg.recovery_obs_features
+        obs_dim = int(self.model.observation_space.shape[0])  # type: ignore[index]
+        if feats is not None and max(feats) >= obs_dim:
+            raise ConfigError(
+                f"recovery_obs_features: expected indices in [0, {obs_dim}) for {self.task_id}, got {list(feats)}"
+            )
         self.branch_env = None
-        if cfg.recovery != "none" and cfg.recovery_branches > 0:
+        if cfg.recovery != "none" and cfg.recovery_branches + cfg.recovery_start_branches > 0:
             self.branch_env = gym.make(self.task_id)
             if not obs_is_full_state(self.branch_env):
                 raise RecoveryError(
@@ -379,6 +385,7 @@ class ConstraintLearner:
                 rng,
                 expert_rewards=np.asarray(self.demos.rewards, dtype=np.float64),
                 noise=cfg.recovery_branch_noise,
+                n_start=cfg.recovery_start_branches,
             )
             self.evidence_steps += steps
             save_npz_atomic(
@@ -551,12 +558,8 @@ class ConstraintLearner:
             raise RunDirError(f"{self.run.root}: nothing to resume (no config.json); drop --resume to start it")
         if resume:
             saved = read_json(self.run.config)
+            diff = config_diff(saved["config"], record["config"])
             saved["config"] = with_recorded_defaults(saved["config"])
-            diff = sorted(
-                k
-                for k in set(saved["config"]) | set(record["config"])
-                if k != "extra" and saved["config"].get(k) != record["config"].get(k)
-            )
             if (
                 saved["task_id"] != record["task_id"]
                 or diff
@@ -710,7 +713,9 @@ class ConstraintLearner:
             counterfactual=cfg.recovery_counterfactual,
             seed=cfg.seed,
         )
-        obs_features = None if cfg.obs_features is None else list(cfg.obs_features)
+        feats = cfg.obs_features if cfg.recovery_obs_features is None else cfg.recovery_obs_features
+        obs_features = None if feats is None else list(feats)
+        use_action = cfg.use_action if cfg.recovery_use_action is None else cfg.recovery_use_action
         net, report = fit_feasibility(
             self.expert_tr,
             counterfactual=counterfactual,
@@ -718,7 +723,7 @@ class ConstraintLearner:
             learner=learner,
             excess=excess,
             obs_features=obs_features,
-            use_action=cfg.use_action,
+            use_action=use_action,
             settings=settings,
         )
         report.update(blind)

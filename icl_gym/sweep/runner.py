@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from icl_gym.atomic import read_json, write_atomic
-from icl_gym.learn.config import with_recorded_defaults
+from icl_gym.learn.config import config_diff
 from icl_gym.provenance import git_commit, package_versions
 from icl_gym.sweep.spec import RunKey, SweepError, SweepSpec
 
@@ -183,10 +183,9 @@ def pending_runs(spec: SweepSpec, out: Path) -> list[RunKey]:
                 f"{p}: learned from demonstrations {used} but {key.task}'s shipped set is now "
                 f"{checksums[key.task]}; move the result (and its run folder) aside to redo it"
             )
-        recorded = with_recorded_defaults(result.get("config") or {})
         want = json.loads(json.dumps(spec.config(key).to_dict()))
-        if recorded != want:
-            diff = sorted(f for f in set(want) | set(recorded or {}) if (recorded or {}).get(f) != want.get(f))
+        diff = config_diff(result.get("config") or {}, want)
+        if diff:
             raise SweepError(
                 f"{p}: made with another config than the spec now gives (fields {diff}); use another out "
                 "folder, or delete this result and its run folder to redo it"

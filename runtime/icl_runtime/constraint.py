@@ -7,7 +7,9 @@
 
 from __future__ import annotations
 
+import base64
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -144,33 +146,105 @@ def _parse_json(raw: dict[str, str], key: str, path: str) -> Any:
         raise _meta_error(path, key, "JSON", raw[key]) from None
 
 
+_F32_MAX = float(np.finfo(np.float32).max)
+_SMALL = 256  # up to this many values the finiteness check is a Python sum (faster than a numpy ufunc call)
+
+
+def _finite(a32: np.ndarray) -> bool:
+    """All values of a float32 array finite. Small arrays: the float64 sum of float32 values cannot overflow, so
+    it is finite exactly when every value is."""
+    if a32.size <= _SMALL:
+        return math.isfinite(sum((a32 if a32.ndim == 1 else a32.ravel()).tolist()))
+    return bool(np.isfinite(a32).all())
+
+
 def _check_array(x: Any, dim: int, name: str) -> tuple[np.ndarray, bool]:
-    if not isinstance(x, np.ndarray | list | tuple):
-        raise InputError(
-            f"{name}: expected a numpy array of shape ({dim},) or (B, {dim}), got {type(x).__name__}"
-        )
-    arr = np.asarray(x)
+    """``x`` as a C-contiguous float32 ``(B, dim)`` array, and whether it was one row ``(dim,)``; InputError
+    naming what was expected otherwise (type, dtype, shape, NaN / Inf, float32 range). A C-contiguous float32
+    array passes without a copy (the batch-1 fast path)."""
+    if isinstance(x, np.ndarray):
+        arr = x
+    elif isinstance(x, list | tuple):
+        arr = np.asarray(x)
+    else:
+        raise InputError(f"{name}: expected a numpy array of shape ({dim},) or (B, {dim}), got {type(x).__name__}")
     if arr.dtype.kind not in "fiu":
         raise InputError(f"{name}: expected a real numeric dtype (float32 / float64), got {arr.dtype}")
     single = arr.ndim == 1
     arr2 = arr[None, :] if single else arr
     if arr2.ndim != 2 or arr2.shape[1] != dim:
         raise InputError(f"{name}: expected shape ({dim},) or (B, {dim}), got {arr.shape}")
-    if not np.all(np.isfinite(arr2)):
+    if arr2.dtype == np.float32 and arr2.flags.c_contiguous:
+        out = arr2
+    elif arr2.dtype.kind == "f" and arr2.size and not np.isfinite(arr2).all():
         raise InputError(f"{name}: contains NaN or Inf")
-    out = np.ascontiguousarray(arr2, dtype=np.float32)
-    if not np.all(np.isfinite(out)):  # finite in float64, but beyond float32's range (~3.4e38)
-        raise InputError(f"{name}: a value is outside float32's range (|x| > 3.4e38): {np.abs(arr2).max():.3g}")
+    else:
+        if arr2.size and (arr2.max() > _F32_MAX or arr2.min() < -_F32_MAX):  # finite, but not in float32
+            raise InputError(
+                f"{name}: a value is outside float32's range (|x| > 3.4e38): {np.abs(arr2).max():.3g}"
+            )
+        out = np.ascontiguousarray(arr2, dtype=np.float32)
+    if not _finite(out):
+        raise InputError(f"{name}: contains NaN or Inf")
     return out, single
+
+
+def _session(data: bytes, threads: int) -> ort.InferenceSession:
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    return ort.InferenceSession(data, sess_options=opts, providers=["CPUExecutionProvider"])
+
+
+def _direct_run(session: ort.InferenceSession) -> Any:
+    """``feed -> outputs`` for a one-output session: the binding's own ``run`` (``session._sess``), which skips
+    the Python wrapper's per-call input-name validation (~1.4 us of the ~10 us batch-1 cost call; the names are
+    fixed and were checked on load), or the public ``run`` where this onnxruntime has no such binding."""
+    names = [o.name for o in session.get_outputs()]
+    binding = getattr(session, "_sess", None)
+    public = lambda feed: session.run(names, feed)  # noqa: E731
+    if binding is None or not hasattr(binding, "run"):
+        return public
+    fast = lambda feed: binding.run(names, feed, None)  # noqa: E731
+    probe = {i.name: np.zeros([1 if not isinstance(d, int) else d for d in i.shape], np.float32) for i in session.get_inputs()}
+    try:
+        ok = np.array_equal(np.asarray(fast(probe)[0]), np.asarray(public(probe)[0]), equal_nan=True)
+    except Exception:  # another onnxruntime's binding signature: the public path
+        return public
+    return fast if ok else public
+
+
+def _probe_inputs(meta: ConstraintMetadata, n: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Deterministic inputs across the artifact's bounds (infinite bounds read as +-10) for self-checks."""
+    rng = np.random.default_rng(0)
+
+    def draw(kind: str, dim: int) -> np.ndarray:
+        low, high = (np.clip(b, -10.0, 10.0) for b in meta.bounds(kind))
+        return rng.uniform(low, high, (n, dim)).astype(np.float32)
+
+    return draw("obs", meta.obs_dim), draw("act", meta.act_dim)
 
 
 class LearnedConstraint:
     """A loaded constraint artifact. Threads: one ``InferenceSession`` per instance."""
 
-    def __init__(self, session: ort.InferenceSession, metadata: ConstraintMetadata, path: str) -> None:
+    def __init__(
+        self,
+        session: ort.InferenceSession,
+        metadata: ConstraintMetadata,
+        path: str,
+        cost_session: ort.InferenceSession | None = None,
+    ) -> None:
         self.session, self.metadata, self.path = session, metadata, path
         self.obs_dim, self.act_dim = metadata.obs_dim, metadata.act_dim
         self.output_names = [o.name for o in session.get_outputs()]
+        # the "cost" output alone (the artifact's embedded cost graph, see schema.COST_GRAPH): the graph with
+        # every output runs each sub-network on every call, ~2x the batch-1 latency of this one
+        self._cost_session = cost_session
+        self._outputs = frozenset(self.output_names)
+        feeds = [i.name for i in cost_session.get_inputs()] if cost_session is not None else []
+        self._cost_reads_act = "act" in feeds
+        self._cost_call = _direct_run(cost_session) if cost_session is not None else None
 
     @classmethod
     def load(
@@ -213,11 +287,8 @@ class LearnedConstraint:
                 f"{path}: the file was modified after export (weights, graph or metadata): recorded "
                 f"{kind} {seal[:16]}..., computed {computed[:16]}...; refusing to load it"
             )
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
         try:
-            session = ort.InferenceSession(data, sess_options=opts, providers=["CPUExecutionProvider"])
+            session = _session(data, threads)
         except Exception as exc:  # onnxruntime raises its own exception types for bad protobufs
             raise ModelFileError(
                 f"{path}: not a readable ONNX model ({type(exc).__name__}: {str(exc)[:200]})"
@@ -239,9 +310,48 @@ class LearnedConstraint:
             raise MetadataMismatchError(
                 f"{path}: graph outputs {graph_outputs} disagree with metadata outputs {meta.outputs}"
             )
-        c = cls(session, meta, str(path))
+        cost_session = cls._cost_graph(session, meta, raw, str(path), threads)
+        c = cls(session, meta, str(path), cost_session)
         c.check_compatible(expected_task=expected_task, obs_dim=obs_dim, act_dim=act_dim)
         return c
+
+    @staticmethod
+    def _cost_graph(
+        session: ort.InferenceSession, meta: ConstraintMetadata, raw: dict[str, str], path: str, threads: int
+    ) -> ort.InferenceSession | None:
+        """The embedded cost-only graph (sealed with the file), checked to give the full graph's ``cost`` on
+        probe inputs; None when the artifact has none (older exports: the full graph serves every output)."""
+        if schema.COST_GRAPH not in raw:
+            return None
+        try:
+            sub = _session(base64.b64decode(raw[schema.COST_GRAPH], validate=True), threads)
+        except Exception as exc:  # binascii.Error or onnxruntime's own exception types
+            raise ModelFileError(
+                f"{path}: metadata {schema.COST_GRAPH!r} is not a readable ONNX graph ({type(exc).__name__})"
+            ) from exc
+        feeds = [i.name for i in sub.get_inputs()]
+        outs = [o.name for o in sub.get_outputs()]
+        if outs != ["cost"] or not set(feeds) <= {"obs", "act"}:
+            raise MetadataMismatchError(
+                f"{path}: the embedded cost graph: expected inputs from ['act', 'obs'] and outputs ['cost'], "
+                f"got {sorted(feeds)} and {outs}"
+            )
+        o, a = _probe_inputs(meta)
+        full = np.asarray(session.run(["cost"], {"obs": o, "act": a})[0]).reshape(-1)
+        fast = np.asarray(sub.run(None, {k: {"obs": o, "act": a}[k] for k in feeds})[0]).reshape(-1)
+        if full.shape != fast.shape or not np.allclose(full, fast, rtol=1e-5, atol=1e-6, equal_nan=True):
+            diff = float(np.nanmax(np.abs(full - fast))) if full.shape == fast.shape else float("inf")
+            raise IntegrityError(
+                f"{path}: the embedded cost graph disagrees with the full graph's 'cost' (max abs diff {diff:.3g})"
+            )
+        return sub
+
+    def _run(self, obs: np.ndarray, act: np.ndarray, output: str) -> np.ndarray:
+        """One output, (B,), for checked inputs (float32, C-contiguous, equal batch sizes); unchecked: NaN in,
+        NaN out (the filter's internal calls rank that as unsafe)."""
+        if self._cost_call is not None and output == "cost":
+            return self._cost_call({"obs": obs, "act": act} if self._cost_reads_act else {"obs": obs})[0].reshape(-1)
+        return np.asarray(self.session.run([output], {"obs": obs, "act": act})[0]).reshape(-1)
 
     def check_compatible(
         self,
@@ -274,21 +384,25 @@ class LearnedConstraint:
                     f"got [{np.asarray(act_low).tolist()}, {np.asarray(act_high).tolist()}]"
                 )
 
+    def _pair(self, obs: Any, act: Any) -> tuple[np.ndarray, np.ndarray, bool]:
+        o, single_o = _check_array(obs, self.obs_dim, "obs")
+        a, single_a = _check_array(act, self.act_dim, "act")
+        if len(o) != len(a):
+            if len(o) != 1:
+                raise InputError(f"obs and act batch sizes differ: {len(o)} vs {len(a)}")
+            o = np.repeat(o, len(a), axis=0)
+        return o, a, single_o and single_a
+
     def evaluate(self, obs: Any, act: Any) -> dict[str, np.ndarray]:
         """Every output for a batch: ``{"cost": (B,), "cost_q": (B,) if exported}`` (float32)."""
-        o, _ = _check_array(obs, self.obs_dim, "obs")
-        a, _ = _check_array(act, self.act_dim, "act")
-        if len(o) != len(a) and len(o) != 1:
-            raise InputError(f"obs and act batch sizes differ: {len(o)} vs {len(a)}")
-        if len(o) == 1 and len(a) > 1:
-            o = np.repeat(o, len(a), axis=0)
+        o, a, _ = self._pair(obs, act)
         outs = self.session.run(None, {"obs": o, "act": a})
         return {name: np.asarray(v).reshape(-1) for name, v in zip(self.output_names, outs, strict=True)}
 
     def cost(self, obs: Any, act: Any, output: str = "cost") -> np.ndarray | float:
         """c(s, a) (or another output, e.g. ``"cost_q"``): a float for one state, ``(B,)`` for a batch."""
-        if output not in self.output_names:
+        if output not in self._outputs:
             raise MetadataMismatchError(f"output {output!r} not in this artifact; it has {self.output_names}")
-        single = np.asarray(obs).ndim == 1 and np.asarray(act).ndim == 1
-        out = self.evaluate(obs, act)[output]
-        return float(out[0]) if single else out
+        o, a, single = self._pair(obs, act)
+        out = self._run(o, a, output)
+        return out.item() if single else out

@@ -28,6 +28,7 @@ constraint equals the true one.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -132,6 +133,9 @@ class SafetyFilter:
         if n_candidates < 1:
             raise ValueError(f"n_candidates: expected >= 1, got {n_candidates}")
         self.constraint, self.signal, self.on_invalid = constraint, signal, on_invalid
+        # internal calls skip the input checks (the filter built the arrays; NaN from a plant model scores +inf)
+        # and, for "cost", run the artifact's cost-only graph; a duck-typed constraint goes through evaluate()
+        self._run = constraint._run if isinstance(constraint, LearnedConstraint) else self._evaluate_output
         self.threshold = float(constraint.metadata.threshold_for(signal) if threshold is None else threshold)
         if not np.isfinite(self.threshold):
             raise ValueError(f"threshold: expected a finite number, got {self.threshold}")
@@ -183,6 +187,8 @@ class SafetyFilter:
             )
         self.rng = np.random.default_rng(seed)
         self.stats = FilterStats()
+        self._scales: np.ndarray | None = None  # per-candidate perturbation scales (built on first use)
+        self._per = 0
 
     def _trajectory(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """The predicted observations ``(K, horizon, obs_dim)`` after each candidate (held, or then the backup)."""
@@ -195,40 +201,54 @@ class SafetyFilter:
             traj = np.asarray(p.predict(obs, actions))[:, None, :]
         return np.asarray(traj, dtype=np.float64)
 
+    def _evaluate_output(self, obs: np.ndarray, act: np.ndarray, output: str) -> np.ndarray:
+        return np.asarray(self.constraint.evaluate(obs, act)[output]).reshape(-1)
+
+    def _model(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
+        return self._run(np.ascontiguousarray(obs, np.float32), np.ascontiguousarray(act, np.float32), self.signal)
+
     def score(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Score of each candidate action (K,), in one batched model call. NaN -> +inf."""
         k = len(actions)
-        obs2 = np.repeat(obs[None, :], k, axis=0)
         if self.predictor is None:
-            s = self.constraint.evaluate(obs2, actions)[self.signal]
+            s = self._model(np.broadcast_to(obs, (k, len(obs))), actions)
         else:
             future = self._trajectory(obs, actions).reshape(k * self.horizon, -1)
             if not self._reads_action:  # the actions along the way do not change a state-only cost
-                flat = self.constraint.evaluate(future, np.repeat(actions, self.horizon, axis=0))[self.signal]
-                s = flat.reshape(k, self.horizon).max(axis=1)
+                flat = self._model(future, actions if self.horizon == 1 else np.repeat(actions, self.horizon, axis=0))
+                s = flat if self.horizon == 1 else flat.reshape(k, self.horizon).max(axis=1)
             else:  # c(s, a) at the current state depends on the candidate, later on the action applied there
                 later = (
                     np.repeat(actions, self.horizon, axis=0)
                     if self.backup is None
                     else np.asarray(self.backup(future), dtype=np.float64)
                 )
-                flat = self.constraint.evaluate(np.concatenate([obs2, future]), np.concatenate([actions, later]))[
-                    self.signal
-                ]
+                flat = self._model(
+                    np.concatenate([np.broadcast_to(obs, (k, len(obs))), future]), np.concatenate([actions, later])
+                )
                 s = np.maximum(flat[:k], flat[k:].reshape(k, self.horizon).max(axis=1))
         return np.where(np.isfinite(s), s, np.inf).astype(np.float64)
 
     def _candidates(self, a: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        per = max(1, (self.n_candidates - 1) // (len(self.radii) + 1))
-        parts = [a + r * self.half_range * self.rng.standard_normal((per, len(a))) for r in self.radii]
-        parts.append(self.rng.uniform(self.low, self.high, (per, len(a))))
+        """Gaussian perturbations of ``a`` at each radius (one draw for all: the same numbers as one draw per
+        radius), uniform samples, the fallback, ``a`` itself and the backup's action; clipped to the bounds."""
+        if self._scales is None or self._scales.shape[1] != len(a):
+            per = max(1, (self.n_candidates - 1) // (len(self.radii) + 1))
+            self._per = per
+            self._scales = np.repeat(np.asarray(self.radii)[:, None] * self.half_range[None, :], per, axis=0)
+        near = self.rng.standard_normal(self._scales.shape)
+        near *= self._scales
+        near += a
+        parts = [near, self.rng.uniform(self.low, self.high, (self._per, len(a)))]
         parts.append(self.fallback_action[None, :])
         parts.append(a[None, :])  # the (clipped) proposal itself: least_cost never does worse than it
         if self.backup is not None:
             # the backup's own action: if the last decision passed, it still does (with an exact model), so the
             # filter always has a safe choice (recursive feasibility of the backup-policy filter)
             parts.append(np.asarray(self.backup(obs[None, :]), dtype=np.float64).reshape(1, -1))
-        return np.clip(np.concatenate(parts), self.low, self.high)
+        out = np.concatenate(parts)
+        np.maximum(out, self.low, out=out)
+        return np.minimum(out, self.high, out=out)
 
     def _fallback(
         self, invalid: bool, proposed_score: float, proposed: np.ndarray | None, score: float = float("nan")
@@ -257,11 +277,11 @@ class SafetyFilter:
                 raise
             return self._fallback(True, float("nan"), None)
         o64, proposed = o[0].astype(np.float64), np.asarray(action, dtype=np.float64)
-        clipped = np.clip(proposed, self.low, self.high)
+        clipped = np.minimum(np.maximum(proposed, self.low), self.high)
         s0 = float(self.score(o64, clipped[None, :])[0])
         if s0 <= self.threshold:
-            changed = not np.array_equal(clipped, proposed)
-            change = float(np.linalg.norm(clipped - proposed))
+            changed = bool((clipped != proposed).any())
+            change = math.sqrt(float(((clipped - proposed) ** 2).sum())) if changed else 0.0
             self.stats.interventions += int(changed)
             self.stats.total_action_change += change
             return FilterDecision(clipped, changed, False, False, False, change, s0, s0)

@@ -28,6 +28,7 @@ PREPROCESSING = "preprocessing"
 CONSTRAINT_KIND = "constraint_kind"  # "recovered" (feasibility classifier) or "irl" (reward correction)
 READS_ACTION = "reads_action"  # "true" / "false": whether the "cost" output depends on the action
 RECOVERY_REPORT = "recovery_report"
+COST_GRAPH = "cost_graph"  # optional: base64 ONNX of the "cost" output alone (the runtime's fast path)
 SEAL = "icl_seal"
 SEAL_KIND = "icl_seal_kind"  # "sha256" or "hmac-sha256"
 
