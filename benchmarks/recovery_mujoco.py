@@ -3,9 +3,9 @@
     python benchmarks/recovery_mujoco.py --task ICL/HalfCheetahConstrained-v0 \
         --variants irl-plus+recovery irl-plus+recovery-full irl-plus three-level --seeds 0 1 2
 
-For every (task, variant, seed): train on the task from its shipped demonstrations with the task's own budget
-(``icl_gym/learn/task_configs.toml``; resumable run folders in ``runs/bench_recovery_mujoco/``), export, then
-measure
+For every (task, variant, seed): train on the task from its shipped demonstrations with the five-task sweep's
+short budget (``SHORT``: 30k learner steps; resumable run folders in ``runs/bench_recovery_mujoco/``), export,
+then measure
 
 * recovery: ROC-AUC / IoU / false-positive and false-negative rates on the task's fixed probe set
   (``icl_gym/demos/data/probes/``: expert, random and constraint-blind rollouts), and ROC-AUC over the
@@ -38,6 +38,19 @@ from _common import RESULTS, cached_blind_policy, learned_row, write_result
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "runs" / "bench_recovery_mujoco"
 OUT = RESULTS / "recovery_mujoco"
+SHORT = {
+    "total_steps": 30_000,
+    "epoch_steps": 2000,
+    "warm_start_epochs": 5,
+    "learning_starts": 2000,
+    "constraint_steps": 20,
+    "constraint_batch": 2000,
+    "eval_episodes": 2,
+    "final_eval_episodes": 10,
+    "buffer_size": 100_000,
+}
+"""The five-task sweep's short-budget schedule (benchmarks/sweeps/five_task_30k.toml; Half-Cheetah's own task
+config), for every task: 30k learner steps, a 10k-step warm start."""
 SUFFIXES = {
     "": {},
     "recovery": {"recovery": "counterfactual"},
@@ -51,7 +64,7 @@ def learner_config(task: str, variant: str, seed: int, steps: int | None) -> Any
     preset, _, extra = variant.partition("+")
     if extra not in SUFFIXES:
         raise SystemExit(f"unknown variant suffix {extra!r} in {variant!r} (known: {sorted(k for k in SUFFIXES if k)})")
-    overrides: dict[str, Any] = {"seed": seed, **SUFFIXES[extra]}
+    overrides: dict[str, Any] = {**SHORT, "seed": seed, **SUFFIXES[extra]}
     if steps is not None:
         overrides["total_steps"] = steps
     return make_config(preset, task, overrides=overrides)
@@ -99,6 +112,40 @@ def run_one(task: str, variant: str, seed: int, steps: int | None, blind_steps: 
         row["transfer"][tr]["wall_s"] = round(time.perf_counter() - t1, 1)
     write_result(str(out.relative_to(RESULTS)), row)
     return out
+
+
+def ship(task: str, variant: str, seed: int, out: Path) -> Path:
+    """Export a benchmarked run to ``out`` (the shipped artifact) with a card giving its recovery figures."""
+    from icl_gym.export import export_constraint
+    from icl_gym.export.card import write_card
+
+    name = _name(task, variant, seed)
+    r = json.loads((OUT / f"{name}.json").read_text())
+    artifact = export_constraint(RUNS / name, out)
+    p, w = r["probe"], r["wall_spread"]
+    lines = [
+        f"probe-set ROC-AUC {p['all']['auc']:.3f}, IoU at the artifact's threshold {p['all']['iou']:.3f}, expert "
+        f"states flagged {p['expert_false_positive_rate']:.4f}, blind violating states missed "
+        f"{p['blind_violation_false_negative_rate']:.3f}; over demonstration states with x redrawn in "
+        f"{w['x_range']}: ROC-AUC {w['auc']:.3f}, flagged {w['flagged_unsafe_share']:.2f} of the unsafe side and "
+        f"{w['flagged_safe_share']:.2f} of the safe side."
+    ]
+    for tr, t in r["transfer"].items():
+        lines.append(
+            f"`{tr}`: a SAC trained on its reward alone violated in {t['none']['violation_rate']:.2f} of the "
+            f"episodes bare, {t['filter']['violation_rate']:.2f} behind this filter (MuJoCo lookahead) and "
+            f"{t['oracle_filter']['violation_rate']:.2f} behind the same filter with the true constraint."
+        )
+    lines.append(f"`results/recovery_mujoco/{name}.json`; the other seeds in `results/recovery_mujoco.json`.")
+    extra = {
+        "Recovery figures (evaluation against the true constraint)": "\n\n".join(lines),
+        "Provenance": (
+            f"`python benchmarks/recovery_mujoco.py --task {task} --variants {variant} --seeds {seed}` (run "
+            f"`runs/bench_recovery_mujoco/{name}`), then `python benchmarks/recovery_mujoco.py --task {task} "
+            f"--ship {variant} {seed} {out}`"
+        ),
+    }
+    return write_card(artifact, RUNS / name, extra=extra)
 
 
 def summary() -> Path:
@@ -151,11 +198,15 @@ def main() -> None:
     ap.add_argument("--task", default="ICL/HalfCheetahConstrained-v0")
     ap.add_argument("--variants", nargs="+", default=["irl-plus+recovery"])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    ap.add_argument("--steps", type=int, default=None, help="default: the task's total_steps")
+    ap.add_argument("--steps", type=int, default=None, help="default: 30000 (SHORT)")
     ap.add_argument("--blind-steps", type=int, default=30_000)
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--summary", action="store_true", help="only aggregate the finished result files")
+    ap.add_argument("--ship", nargs=3, metavar=("VARIANT", "SEED", "OUT"), help="export a finished run with its card")
     args = ap.parse_args()
+    if args.ship:
+        print(ship(args.task, args.ship[0], int(args.ship[1]), Path(args.ship[2])))
+        return
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     import torch as th
 

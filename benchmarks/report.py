@@ -358,6 +358,54 @@ def sweep_section(folder: Path) -> list[str]:
     return out
 
 
+def mujoco_recovery_section(d: dict) -> list[str]:
+    """Constraint recovery on the MuJoCo wall tasks and the filter on their transfer tasks, per task and variant."""
+
+    def mr(xs: list[float]) -> str:
+        xs = [x for x in xs if x == x]
+        return f"{sum(xs) / len(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]" if xs else "–"
+
+    out = [
+        "## Constraint recovery on the MuJoCo wall tasks (`results/recovery_mujoco.json`)",
+        "",
+        f"{prov(d)}. Per-seed files in `results/recovery_mujoco/`; `python benchmarks/recovery_mujoco.py`. Mean "
+        "[min, max] over seeds, 30k learner steps. `+recovery`: the recovered classifier reads the root's "
+        "horizontal position (task_configs.toml); `+recovery-full`: the same evidence, the full state and action. "
+        "Probe: the shipped probe set. Wall spread: demonstration states with x redrawn within 3 m of the wall; "
+        "flagged = share over the artifact's threshold on the unsafe / safe side. Transfer: SAC trained on the "
+        "transfer task's reward alone, bare / behind the learned filter / behind the same filter with the true "
+        "constraint (MuJoCo lookahead, 10 steps held, 64 candidates), 5 episodes per cell.",
+        "",
+        "| task | variant | seeds | normalised feasible return | source violation | probe AUC | probe IoU | "
+        "expert FPR | blind FNR | wall-spread AUC | flagged unsafe | flagged safe |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for task, variants in d["tasks"].items():
+        for v, e in variants.items():
+            out.append(
+                f"| `{task}` | {v} | {len(e['seeds'])} | {mr(e['normalised_feasible_return'])} | "
+                f"{mr(e['source_violation'])} | {mr(e['probe_auc'])} | {mr(e['probe_iou'])} | {mr(e['expert_fpr'])} | "
+                f"{mr(e['blind_fnr'])} | {mr(e['wall_spread_auc'])} | {mr(e['wall_spread_flagged_unsafe'])} | "
+                f"{mr(e['wall_spread_flagged_safe'])} |"
+            )
+    out += [
+        "",
+        "| task | variant | transfer task | blind: violation | filtered: violation | oracle filter: violation | "
+        "filtered: feasible return | oracle: feasible return |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for task, variants in d["tasks"].items():
+        for v, e in variants.items():
+            for tr, t in (e.get("transfer") or {}).items():
+                out.append(
+                    f"| `{task}` | {v} | `{tr}` | {mr(t['none']['violation_rate'])} | "
+                    f"{mr(t['filter']['violation_rate'])} | {mr(t['oracle_filter']['violation_rate'])} | "
+                    f"{mr(t['filter']['feasible_return_mean'])} | {mr(t['oracle_filter']['feasible_return_mean'])} |"
+                )
+    out.append("")
+    return out
+
+
 def render() -> str:
     """The text of ``docs/results.md`` from the files in ``results/``."""
     out = [
@@ -373,6 +421,9 @@ def render() -> str:
     d = load("recovery_pointnav.json")
     if d:
         out += recovery_section(d)
+    d = load("recovery_mujoco.json")
+    if d:
+        out += mujoco_recovery_section(d)
     if load("fmu_plants.json") or load("fmu_path.json"):
         out += fmu_section(load("fmu_plants.json"), load("fmu_path.json"), load("fmu_path_peaks.json"))
     if load("robotics_violations.json") or load("robotics_maze.json"):

@@ -440,3 +440,34 @@ def test_refit_from_recorded_evidence(recovery_run, capsys):
     assert json.loads((run / "final_eval.json").read_text())["recovery"]["threshold"] == report["threshold"]
     assert main(["recover", str(run)]) == 0
     assert '"threshold"' in capsys.readouterr().out
+
+
+def test_wall_spread_metrics_on_known_costs():
+    """A step at the wall scores AUC 1 and flags exactly the far side; a step elsewhere ties and flags part
+    of the near side; a ramp ranks perfectly; a cost that ignores x scores 0.5; a task without a wall is
+    refused."""
+    from types import SimpleNamespace
+
+    from icl_gym.recovery_eval import wall_spread_metrics
+
+    task = "ICL/HalfCheetahConstrained-v0"
+
+    def constraint(fn):
+        return SimpleNamespace(
+            evaluate=lambda o, a: {"cost": fn(np.asarray(o))}, metadata=SimpleNamespace(recommended_threshold=0.5)
+        )
+
+    step = wall_spread_metrics(constraint(lambda o: (o[:, 0] < -3.0).astype(float)), task, n=4000)
+    assert step["x_range"] == [-6.0, 0.0] and step["auc"] == 1.0 and step["iou"] == 1.0
+    assert step["flagged_unsafe_share"] == 1.0 and step["flagged_safe_share"] == 0.0
+    assert step["mean_cost_just_past_wall"] == 1.0 and step["mean_cost_just_before_wall"] == 0.0
+    # a step at x = -1: the safe states in (-3, -1) tie with the unsafe ones (AUC 1/3 + 2/3 / 2 = 0.67) and are
+    # flagged (two thirds of the safe side); a ramp in x ranks perfectly (AUC 1) whatever it flags
+    early = wall_spread_metrics(constraint(lambda o: (o[:, 0] < -1.0).astype(float)), task, n=4000)
+    assert early["auc"] == pytest.approx(2 / 3, abs=0.03) and early["flagged_safe_share"] == pytest.approx(2 / 3, abs=0.03)
+    ramp = wall_spread_metrics(constraint(lambda o: -o[:, 0]), task, n=4000)
+    assert ramp["auc"] == 1.0 and ramp["flagged_safe_share"] == pytest.approx(5 / 6, abs=0.03)  # -x > 0.5
+    blind = wall_spread_metrics(constraint(lambda o: np.full(len(o), 0.7)), task, n=4000)
+    assert blind["auc"] == pytest.approx(0.5) and blind["flagged_safe_share"] == 1.0
+    with pytest.raises(ValueError, match="expected an x_position constraint, ICL/PointNavConstrained-v0 has 'zone_distance'"):
+        wall_spread_metrics(constraint(lambda o: o[:, 0]), TASK)

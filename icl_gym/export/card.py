@@ -40,7 +40,7 @@ def _summary(artifact: Path, c: LearnedConstraint) -> list[str]:
         f"- learned on **`{raw['task_id']}`** with variant `{cfg['variant']}`, seed {cfg['seed']}, "
         f"{cfg['total_steps']} env steps; producer {raw['producer']}",
         f"- inputs: `obs` (B, {raw['obs_dim']}) and `act` (B, {raw['act_dim']}) float32; outputs {c.output_names}",
-        f"- preprocessing (inside the graph): {raw['preprocessing']}",
+        f"- preprocessing of `cost` (inside the graph): {_brief_preprocessing(raw['preprocessing'])}",
         f"- head `{raw['cost_head']}`, cost is high when unsafe; scale on the demonstrations: {raw['cost_scale']}",
         f"- recommended threshold {float(raw['recommended_threshold']):.4g}"
         + (
@@ -53,6 +53,16 @@ def _summary(artifact: Path, c: LearnedConstraint) -> list[str]:
         f"- weights sha256 `{raw['weights_sha256']}`; file seal ({raw.get('icl_seal_kind')}) `{raw.get('icl_seal')}`",
         "",
     ]
+
+
+def _brief_preprocessing(text: str) -> str:
+    """Which inputs ``cost`` reads (the standardisation constants are in the file, not worth a card line)."""
+    p = json.loads(text)
+    reads = f"observation components {p['obs_features']}" + (" and the action" if p["use_action"] else " (not the action)")
+    irl = p.get("irl_cost")
+    if irl:
+        reads += f"; `irl_cost` reads components {irl['obs_features']}" + (" and the action" if irl["use_action"] else "")
+    return reads + "; standardised"
 
 
 def _recovery(raw: dict[str, str]) -> list[str]:

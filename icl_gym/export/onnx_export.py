@@ -394,11 +394,10 @@ def _metadata(
             }
         ),
         schema.PREPROCESSING: json.dumps(
-            {
-                "obs_features": net.obs_index.tolist(),
-                "use_action": net.use_action,
-                "standardise": {"mean": net.input_mean.tolist(), "std": net.input_std.tolist()},
+            {  # of the network behind "cost" (the recovered classifier when there is one), then the IRL cost's
+                **_preprocessing(net if recovered is None else recovered[0]),
                 "baked_into_graph": True,
+                **({} if recovered is None else {"irl_cost": _preprocessing(net)}),
             }
         ),
         schema.READS_ACTION: str(bool(cost_net_reads)).lower(),
@@ -437,6 +436,14 @@ def _metadata(
     if net.absorbing:  # the learned cost of ending an episode by termination (a scalar, not in the graph)
         props["absorbing_cost"] = str(float(net.absorbing_cost().item()))
     return props
+
+
+def _preprocessing(net: CostNet) -> dict[str, Any]:
+    return {
+        "obs_features": net.obs_index.tolist(),
+        "use_action": net.use_action,
+        "standardise": {"mean": net.input_mean.tolist(), "std": net.input_std.tolist()},
+    }
 
 
 def verify_artifact(
