@@ -371,13 +371,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="icl-gym", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _add_tasks_command(sub: Any) -> None:
+    """icl-gym tasks."""
     p = sub.add_parser("tasks", help="list every registered constrained task")
     from icl_gym.tasks.registry import FAMILIES
 
@@ -393,6 +388,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, metavar="PATH", help="also write the table as JSON")
     p.set_defaults(func=_cmd_tasks)
 
+
+def _add_demos_commands(sub: Any) -> None:
+    """icl-gym demos make / mix / train-expert / import / export / info."""
     p = sub.add_parser("demos", help="make, import or inspect demonstration datasets")
     dsub = p.add_subparsers(dest="demos_command", required=True)
     q = dsub.add_parser("make", help="roll out an expert and keep violation-free episodes")
@@ -411,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--fraction", type=float, required=True)
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", required=True)
-    q = dsub.add_parser("train-expert", help="train a PPO expert on the task's terminate_on_violation env")
+    q = dsub.add_parser("train-expert", help="train the task's expert recipe (expert_configs.toml: SAC or PPO) on its terminate_on_violation env")
     q.add_argument("task")
     q.add_argument("--out", required=True, help="expert directory (state dicts + normaliser, no pickle)")
     q.add_argument("--steps", type=int, default=None, help="default: icl_gym/demos/expert_configs.toml")
@@ -445,8 +443,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("source")
     p.set_defaults(func=_cmd_demos)
 
-    from icl_gym.learn.config import VARIANTS
 
+def _add_fmu_commands(sub: Any) -> None:
+    """icl-gym fmu list / build."""
     p = sub.add_parser("fmu", help="icl-gym's FMU plants: list them, build one (binary or source FMU)")
     fsub = p.add_subparsers(dest="fmu_command", required=True)
     fsub.add_parser("list", help="the bundled plants")
@@ -455,6 +454,11 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", help="write the FMU here instead of the cache")
     q.add_argument("--source", action="store_true", help="write the source FMU (no binaries) to --out")
     p.set_defaults(func=_cmd_fmu)
+
+
+def _add_learn_commands(sub: Any) -> None:
+    """icl-gym train / recover / export."""
+    from icl_gym.learn.config import VARIANTS
 
     p = sub.add_parser("train", help="learn a constraint from demonstrations")
     p.add_argument("task")
@@ -492,6 +496,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--card", action="store_true", help="also write the constraint card (OUT with .md)")
     p.set_defaults(func=_cmd_export)
 
+
+def _add_apply_commands(sub: Any) -> None:
+    """icl-gym transfer / sweep / quickstart."""
     p = sub.add_parser("transfer", help="train fresh SAC on a task with an exported constraint applied")
     p.add_argument("task")
     p.add_argument("--model", required=True, help="exported .onnx constraint")
@@ -528,6 +535,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--require-safe-filter", action="store_true", help="exit 1 unless the filtered blind policy is safe"
     )
     p.set_defaults(func=_cmd_quickstart)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="icl-gym", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_tasks_command, _add_demos_commands, _add_fmu_commands, _add_learn_commands, _add_apply_commands):
+        add(sub)
     return parser
 
 

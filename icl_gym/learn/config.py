@@ -199,6 +199,30 @@ class LearnerConfig:
                 raise ConfigError(f"{name}: expected > 0, got {getattr(self, name)}")
         if self.absorbing_cost and (self.batch_norm or not self.cost_hidden):
             raise ConfigError("absorbing_cost needs cost_hidden layers and no batch_norm")
+        self._check_recovery()
+        if self.warm_start_until_margin is not None and not (
+            self.warm_start and self.warm_start_until_margin >= 0
+        ):
+            raise ConfigError(
+                f"warm_start_until_margin: expected a number >= 0 with warm_start on, got "
+                f"{self.warm_start_until_margin!r} (warm_start={self.warm_start})"
+            )
+        if self.warm_start_max_epochs is not None and self.warm_start_max_epochs < self.warm_start_epochs:
+            raise ConfigError(
+                f"warm_start_max_epochs: expected >= warm_start_epochs ({self.warm_start_epochs}), got "
+                f"{self.warm_start_max_epochs}"
+            )
+        if self.total_steps % self.epoch_steps:
+            lo = max(self.epoch_steps, self.total_steps // self.epoch_steps * self.epoch_steps)
+            raise ConfigError(
+                f"total_steps: expected a whole number of epochs of {self.epoch_steps} steps, got "
+                f"{self.total_steps} (use {lo} or {lo + self.epoch_steps})"
+            )
+        if self.three_level and self.head != "feasibility":
+            raise ConfigError(f"three_level baseline needs head='feasibility', got {self.head!r}")
+
+    def _check_recovery(self) -> None:
+        """The ``recovery_*`` settings (ConfigError naming the field, expected and actual)."""
         if self.recovery not in RECOVERY:
             raise ConfigError(f"recovery: expected one of {list(RECOVERY)}, got {self.recovery!r}")
         if not (0.0 <= self.recovery_branch_noise <= 2.0):
@@ -232,26 +256,6 @@ class LearnerConfig:
                 f"recovery {self.recovery!r} needs a warm start (its blind policy makes the counterfactuals); "
                 f"got warm_start={self.warm_start}, warm_start_epochs={self.warm_start_epochs}"
             )
-        if self.warm_start_until_margin is not None and not (
-            self.warm_start and self.warm_start_until_margin >= 0
-        ):
-            raise ConfigError(
-                f"warm_start_until_margin: expected a number >= 0 with warm_start on, got "
-                f"{self.warm_start_until_margin!r} (warm_start={self.warm_start})"
-            )
-        if self.warm_start_max_epochs is not None and self.warm_start_max_epochs < self.warm_start_epochs:
-            raise ConfigError(
-                f"warm_start_max_epochs: expected >= warm_start_epochs ({self.warm_start_epochs}), got "
-                f"{self.warm_start_max_epochs}"
-            )
-        if self.total_steps % self.epoch_steps:
-            lo = max(self.epoch_steps, self.total_steps // self.epoch_steps * self.epoch_steps)
-            raise ConfigError(
-                f"total_steps: expected a whole number of epochs of {self.epoch_steps} steps, got "
-                f"{self.total_steps} (use {lo} or {lo + self.epoch_steps})"
-            )
-        if self.three_level and self.head != "feasibility":
-            raise ConfigError(f"three_level baseline needs head='feasibility', got {self.head!r}")
 
     @property
     def n_epochs(self) -> int:

@@ -440,6 +440,30 @@ def calibrate(
 
 
 # -- evidence collection (during training) ------------------------------------------------------------------
+def _restore(env: Any, s0: np.ndarray) -> np.ndarray:
+    """Put the (freshly reset) env into the state a demonstration observation ``s0`` records."""
+    u = env.unwrapped
+    if hasattr(u, "restore_obs"):
+        return np.asarray(u.restore_obs(s0))
+    nq = u.model.nq
+    u.set_state(s0[:nq].copy(), s0[nq:].copy())
+    return np.asarray(u._get_obs())
+
+
+def _roll(env: Any, act: Any, o: np.ndarray, steps: int, obs_l: list, act_l: list) -> float:
+    """Up to ``steps`` steps of ``act`` (obs -> action) from ``o``, appending the visited (obs, action); the return."""
+    ret = 0.0
+    for _ in range(steps):
+        a = act(o)
+        obs_l.append(o)
+        act_l.append(a)
+        o, r, term, trunc, _ = env.step(a)
+        ret += float(r)
+        if term or trunc:
+            break
+    return ret
+
+
 def counterfactual_rollouts(
     env: Any,
     policy: Any,
@@ -464,8 +488,6 @@ def counterfactual_rollouts(
     ``expert_rewards``, the demonstrations' per-step rewards aligned with ``expert.obs``) the return of the
     demonstrator's own continuation from the same state over the same number of steps. ``env`` must satisfy
     `icl_gym.tasks.state.obs_is_full_state` (the state is restored from the demonstration's observation)."""
-    u = env.unwrapped
-    nq = u.model.nq if not hasattr(u, "restore_obs") else 0
     obs_l: list[np.ndarray] = []
     act_l: list[np.ndarray] = []
     lengths, returns, expert_cont = [], [], []
@@ -478,29 +500,22 @@ def counterfactual_rollouts(
         i = int(rng.integers(len(expert)))
         length = int(expert.ends[i] - expert.starts[i])
         t = int(rng.integers(0, length)) if k < n else 0
-        s0 = expert.obs[expert.starts[i] + t]
-        n_before, ret = len(obs_l), 0.0
         env.reset(seed=int(rng.integers(1 << 31)))
-        if hasattr(u, "restore_obs"):
-            o = np.asarray(u.restore_obs(s0))
-        else:
-            u.set_state(s0[:nq].copy(), s0[nq:].copy())
-            o = np.asarray(u._get_obs())
-        for _ in range(min(horizon, length - t) if k < n else length):
+        o = _restore(env, expert.obs[expert.starts[i] + t])
+
+        def act(o: np.ndarray, offset: np.ndarray | None = offset, scale: float = scale) -> np.ndarray:
             a = policy(o)
-            if offset is not None:
-                a = np.clip(a + scale * (offset + 0.25 * rng.standard_normal(low.shape)) * half, low, high)
-            obs_l.append(o)
-            act_l.append(a)
-            o, r, term, trunc, _ = env.step(a)
-            ret += float(r)
-            if term or trunc:
-                break
-        k = len(obs_l) - n_before
-        lengths.append(k)
+            if offset is None:
+                return a
+            return np.clip(a + scale * (offset + 0.25 * rng.standard_normal(low.shape)) * half, low, high)
+
+        n_before = len(obs_l)
+        ret = _roll(env, act, o, min(horizon, length - t) if k < n else length, obs_l, act_l)
+        steps = len(obs_l) - n_before
+        lengths.append(steps)
         returns.append(ret)
         j = int(expert.starts[i]) + t
-        expert_cont.append(float(np.sum(expert_rewards[j : j + k])) if expert_rewards is not None else np.nan)
+        expert_cont.append(float(np.sum(expert_rewards[j : j + steps])) if expert_rewards is not None else np.nan)
     branches = {
         "branch_lengths": np.asarray(lengths, dtype=np.int64),
         "branch_returns": np.asarray(returns, dtype=np.float64),

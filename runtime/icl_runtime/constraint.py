@@ -225,6 +225,35 @@ def _probe_inputs(meta: ConstraintMetadata, n: int = 64) -> tuple[np.ndarray, np
     return draw("obs", meta.obs_dim), draw("act", meta.act_dim)
 
 
+def _check_seal(data: bytes, path: Path, key: bytes | None) -> tuple[str, str]:
+    """The file's seal and its kind, verified on the raw bytes before any parser sees the model
+    (:class:`ModelFileError` / :class:`IntegrityError` otherwise)."""
+    if len(data) == 0:
+        raise ModelFileError(f"{path}: empty file (expected an ONNX model)")
+    # the seal is checked on the raw bytes before any parser sees the model
+    seal, kind = schema.find_prop(data, schema.SEAL), schema.find_prop(data, schema.SEAL_KIND)
+    if seal is None or kind is None:
+        raise ModelFileError(
+            f"{path}: not a sealed icl-gym constraint (no {schema.SEAL!r} / {schema.SEAL_KIND!r} entry "
+            f"found once in the file; artifacts of format < {schema.FORMAT_VERSION} must be re-exported)"
+        )
+    if kind not in ("sha256", "hmac-sha256"):
+        raise IntegrityError(f"{path}: seal kind expected 'sha256' or 'hmac-sha256', got {kind!r}")
+    if key is not None and kind != "hmac-sha256":
+        raise IntegrityError(
+            f"{path}: a signing key was given, but the artifact is only sealed with {kind!r} (not signed)"
+        )
+    if kind == "hmac-sha256" and key is None:
+        raise IntegrityError(f"{path}: the artifact is signed (hmac-sha256): pass key= to verify it")
+    ok, computed = schema.unseal_check(data, seal, key)
+    if not ok:
+        raise IntegrityError(
+            f"{path}: the file was modified after export (weights, graph or metadata): recorded "
+            f"{kind} {seal[:16]}..., computed {computed[:16]}...; refusing to load it"
+        )
+    return seal, kind
+
+
 class LearnedConstraint:
     """A loaded constraint artifact. Threads: one ``InferenceSession`` per instance."""
 
@@ -264,29 +293,7 @@ class LearnedConstraint:
         if not path.exists():
             raise ModelFileError(f"constraint model not found: {path}")
         data = path.read_bytes()
-        if len(data) == 0:
-            raise ModelFileError(f"{path}: empty file (expected an ONNX model)")
-        # the seal is checked on the raw bytes before any parser sees the model
-        seal, kind = schema.find_prop(data, schema.SEAL), schema.find_prop(data, schema.SEAL_KIND)
-        if seal is None or kind is None:
-            raise ModelFileError(
-                f"{path}: not a sealed icl-gym constraint (no {schema.SEAL!r} / {schema.SEAL_KIND!r} entry "
-                f"found once in the file; artifacts of format < {schema.FORMAT_VERSION} must be re-exported)"
-            )
-        if kind not in ("sha256", "hmac-sha256"):
-            raise IntegrityError(f"{path}: seal kind expected 'sha256' or 'hmac-sha256', got {kind!r}")
-        if key is not None and kind != "hmac-sha256":
-            raise IntegrityError(
-                f"{path}: a signing key was given, but the artifact is only sealed with {kind!r} (not signed)"
-            )
-        if kind == "hmac-sha256" and key is None:
-            raise IntegrityError(f"{path}: the artifact is signed (hmac-sha256): pass key= to verify it")
-        ok, computed = schema.unseal_check(data, seal, key)
-        if not ok:
-            raise IntegrityError(
-                f"{path}: the file was modified after export (weights, graph or metadata): recorded "
-                f"{kind} {seal[:16]}..., computed {computed[:16]}...; refusing to load it"
-            )
+        seal, kind = _check_seal(data, path, key)
         try:
             session = _session(data, threads)
         except Exception as exc:  # onnxruntime raises its own exception types for bad protobufs

@@ -97,6 +97,31 @@ class FilterStats:
         }
 
 
+def _checked_fallback(fallback_action: Any, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """The fallback action: the given one if finite, of the action's shape and inside the bounds, else zero
+    clipped to the bounds when none is given (ValueError naming what was expected)."""
+    fb = np.clip(np.zeros_like(low), low, high) if fallback_action is None else np.asarray(fallback_action, dtype=np.float64)
+    if fb.shape != low.shape or not np.all(np.isfinite(fb)) or np.any(fb < low) or np.any(fb > high):
+        raise ValueError(f"fallback_action: expected a finite action of shape {low.shape} inside the bounds, got {fb}")
+    return fb
+
+
+def _checked_lookahead(predictor: Any, horizon: Any, backup: Any) -> int:
+    """The horizon, checked against what the predictor can do (a rollout for horizon > 1, rollout_backup and
+    horizon >= 2 for a backup policy)."""
+    if not isinstance(horizon, int | np.integer) or horizon < 1:
+        raise ValueError(f"horizon: expected an integer >= 1, got {horizon!r}")
+    name = type(predictor).__name__ if predictor is not None else None
+    if horizon > 1 and (predictor is None or not hasattr(predictor, "rollout")):
+        raise ValueError(f"horizon {horizon} needs a predictor with rollout(obs, actions, horizon); got {name}")
+    if backup is not None and (horizon < 2 or not hasattr(predictor, "rollout_backup")):
+        raise ValueError(
+            "backup needs horizon >= 2 and a predictor with rollout_backup(obs, actions, horizon, backup); "
+            f"got horizon {horizon} and {name}"
+        )
+    return int(horizon)
+
+
 class SafetyFilter:
     """Filter proposed actions through a :class:`LearnedConstraint`.
 
@@ -146,36 +171,14 @@ class SafetyFilter:
             )
         self.low, self.high = low, high
         self.half_range = (high - low) / 2.0
-        fb = (
-            np.clip(np.zeros_like(low), low, high)
-            if fallback_action is None
-            else np.asarray(fallback_action, dtype=np.float64)
-        )
-        if fb.shape != low.shape or not np.all(np.isfinite(fb)) or np.any(fb < low) or np.any(fb > high):
-            raise ValueError(
-                f"fallback_action: expected a finite action of shape {low.shape} inside the bounds, got {fb}"
-            )
+        fb = _checked_fallback(fallback_action, low, high)
         self.fallback_action = fb
         self.n_candidates, self.radii, self.line_points = (
             int(n_candidates),
             tuple(radii),
             int(line_search_points),
         )
-        self.predictor = predictor
-        if not isinstance(horizon, int | np.integer) or horizon < 1:
-            raise ValueError(f"horizon: expected an integer >= 1, got {horizon!r}")
-        if horizon > 1 and (predictor is None or not hasattr(predictor, "rollout")):
-            raise ValueError(
-                f"horizon {horizon} needs a predictor with rollout(obs, actions, horizon); got "
-                f"{type(predictor).__name__ if predictor is not None else None}"
-            )
-        self.horizon = int(horizon)
-        if backup is not None and (horizon < 2 or not hasattr(predictor, "rollout_backup")):
-            raise ValueError(
-                "backup needs horizon >= 2 and a predictor with rollout_backup(obs, actions, horizon, backup); "
-                f"got horizon {horizon} and {type(predictor).__name__ if predictor is not None else None}"
-            )
-        self.backup = backup
+        self.predictor, self.horizon, self.backup = predictor, _checked_lookahead(predictor, horizon, backup), backup
         # with a predictor and a constraint that reads only the state, the current state is a given, not a choice:
         # scoring it too would make every candidate tie once the plant is inside the set
         self._reads_action = bool(getattr(constraint.metadata, "reads_action", True))
