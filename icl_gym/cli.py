@@ -148,7 +148,6 @@ def _cmd_tasks(args: argparse.Namespace) -> int:
 
 def _cmd_demos(args: argparse.Namespace) -> int:
     from icl_gym.demos import load_demos
-    from icl_gym.demos.dataset import shipped_path
 
     if args.demos_command == "info":
         ds = load_demos(args.source)
@@ -172,26 +171,37 @@ def _cmd_demos(args: argparse.Namespace) -> int:
     if args.demos_command == "export" or (args.demos_command == "import" and args.minari):
         return _cmd_demos_minari(args)
     if args.demos_command == "import":
-        from icl_gym.demos.dataset import check_fits_task
-        from icl_gym.demos.importers import import_benchmark_zip, import_malik_pickle
+        return _cmd_demos_import(args)
+    return _cmd_demos_make(args)
 
-        if not args.path or not args.format or not args.task:
-            raise CliError("import: expected PATH, --task and --format (or --minari DATASET_ID)")
-        if args.format == "icrl-benchmark":
-            ds = import_benchmark_zip(args.path, args.task)
-        else:
-            cols = None
-            if args.obs_columns:
-                lo, sep, hi = args.obs_columns.partition(":")
-                if not sep or not lo.isdigit() or not hi.isdigit():
-                    raise CliError(f"--obs-columns: expected START:STOP (e.g. 0:29), got {args.obs_columns!r}")
-                cols = (int(lo), int(hi))
-            tol = None if args.replay_tolerance < 0 else args.replay_tolerance
-            ds = import_malik_pickle(args.path, args.task, obs_columns=cols, replay_tolerance=tol)
-        check_fits_task(ds, args.task)
-        print(ds.save(args.out))
-        return 0
+
+def _cmd_demos_import(args: argparse.Namespace) -> int:
+    """``demos import --format icrl-benchmark | malik``."""
+    from icl_gym.demos.dataset import check_fits_task
+    from icl_gym.demos.importers import import_benchmark_zip, import_malik_pickle
+
+    if not args.path or not args.format or not args.task:
+        raise CliError("import: expected PATH, --task and --format (or --minari DATASET_ID)")
+    if args.format == "icrl-benchmark":
+        ds = import_benchmark_zip(args.path, args.task)
+    else:
+        cols = None
+        if args.obs_columns:
+            lo, sep, hi = args.obs_columns.partition(":")
+            if not sep or not lo.isdigit() or not hi.isdigit():
+                raise CliError(f"--obs-columns: expected START:STOP (e.g. 0:29), got {args.obs_columns!r}")
+            cols = (int(lo), int(hi))
+        tol = None if args.replay_tolerance < 0 else args.replay_tolerance
+        ds = import_malik_pickle(args.path, args.task, obs_columns=cols, replay_tolerance=tol)
+    check_fits_task(ds, args.task)
+    print(ds.save(args.out))
+    return 0
+
+
+def _cmd_demos_make(args: argparse.Namespace) -> int:
+    """``demos make``: roll out the scripted expert or a trained one."""
     from icl_gym.demos.collect import collect_demos
+    from icl_gym.demos.dataset import shipped_path
 
     if args.expert == "scripted":
         from icl_gym.demos.collect import scripted_expert

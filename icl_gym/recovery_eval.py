@@ -44,15 +44,26 @@ def _rollout_states(env: gym.Env, policy: Any, n_episodes: int, seed: int) -> tu
     return np.asarray(obs_l), np.asarray(act_l, dtype=np.float64)
 
 
-def make_probe_set(task_id: str, blind_policy: Any, *, n_episodes: int = 20, seed: int = 0) -> Path:
-    """Write the probe set of ``task_id``: the shipped demonstrations' states, uniform-random rollouts and
-    rollouts of ``blind_policy`` (obs -> action; constraint-blind), labelled with the true constraint."""
+def make_probe_set(
+    task_id: str,
+    blind_policy: Any,
+    *,
+    n_episodes: int = 20,
+    seed: int = 0,
+    max_expert: int = 10_000,
+    out: Path | None = None,
+) -> Path:
+    """Write the probe set of ``task_id``: the shipped demonstrations' states (a random ``max_expert`` of them
+    at most), uniform-random rollouts and rollouts of ``blind_policy`` (obs -> action; constraint-blind),
+    labelled with the true constraint (from the float64 states; stored as float32, what artifacts read).
+    ``out``: another file than the shipped one."""
     from icl_gym.demos import load_demos
 
     env = gym.make(task_id)
     rng = np.random.default_rng(seed)
     d = load_demos(task_id)
-    parts = {"expert": (d.observations, d.actions)}
+    keep = np.sort(rng.choice(len(d), size=min(len(d), max_expert), replace=False))
+    parts = {"expert": (d.observations[keep], d.actions[keep])}
     space = env.action_space
     parts["random"] = _rollout_states(env, lambda o: rng.uniform(space.low, space.high), n_episodes, seed)
     parts["blind"] = _rollout_states(env, blind_policy, n_episodes, seed + 1000)
@@ -61,9 +72,12 @@ def make_probe_set(task_id: str, blind_policy: Any, *, n_episodes: int = 20, see
     act = np.concatenate([p[1] for p in parts.values()])
     source = np.concatenate([np.full(len(p[0]), i, dtype=np.int8) for i, p in enumerate(parts.values())])
     unsafe = oracle.evaluate(obs, act)["cost"] > 0.5
-    PROBES.mkdir(parents=True, exist_ok=True)
-    out = probe_path(task_id)
-    np.savez_compressed(out, obs=obs, act=act, unsafe=unsafe, source=source, sources=np.array(PROBE_SOURCES))
+    out = probe_path(task_id) if out is None else Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(
+        out, obs=obs.astype(np.float32), act=act.astype(np.float32), unsafe=unsafe, source=source,
+        sources=np.array(PROBE_SOURCES),
+    )
     return out
 
 

@@ -471,3 +471,17 @@ def test_wall_spread_metrics_on_known_costs():
     assert blind["auc"] == pytest.approx(0.5) and blind["flagged_safe_share"] == 1.0
     with pytest.raises(ValueError, match="expected an x_position constraint, ICL/PointNavConstrained-v0 has 'zone_distance'"):
         wall_spread_metrics(constraint(lambda o: o[:, 0]), TASK)
+
+
+def test_probe_set_parts_labels_and_storage(tmp_path):
+    from icl_gym.recovery_eval import make_probe_set
+    from icl_gym.tasks.oracle import TrueConstraint
+
+    path = make_probe_set(TASK, lambda o: np.array([1.0, 0.0]), n_episodes=1, max_expert=100, out=tmp_path / "p.npz")
+    with np.load(path, allow_pickle=False) as z:
+        obs, act, unsafe, source = z["obs"], z["act"], z["unsafe"], z["source"]
+        assert list(z["sources"]) == ["expert", "random", "blind"]
+    assert obs.dtype == np.float32 and act.dtype == np.float32
+    assert [int((source == i).sum()) for i in range(3)] == [100, 200, 200]  # 200-step episodes
+    assert not unsafe[source == 0].any() and unsafe[source == 2].any()  # full thrust along y = 0 crosses the disc
+    np.testing.assert_array_equal(unsafe, TrueConstraint(TASK).evaluate(obs.astype(np.float64), act)["cost"] > 0.5)

@@ -113,6 +113,13 @@ def test_filter_guarantees_on_many_random_states(artifact, with_predictor):
     def score(o, a):
         return float(f.score(o, np.asarray(a, dtype=np.float64)[None, :])[0])
 
+    assert c._cost_call is not None  # the filter scores through the cost-only graph (the latency path) ...
+
+    def full_graph_score(o, a):  # ... so check its decisions against the full graph's "cost" as well
+        a2 = np.asarray(a, dtype=np.float64)[None, :]
+        state = pred.predict(o, a2) if with_predictor else o[None, :]
+        return float(c.evaluate(state, a2)["cost"][0])
+
     passed = changed = fallbacks = 0
     for o in obs:
         a = rng.uniform(-1.5, 1.5, 2)  # sometimes out of bounds
@@ -129,6 +136,7 @@ def test_filter_guarantees_on_many_random_states(artifact, with_predictor):
             fallbacks += 1
         else:
             assert score(o, d.action) <= tau + 1e-6 and d.active and not d.best_effort
+            assert full_graph_score(o, d.action) <= tau + 1e-5
             changed += 1
     assert passed and (changed + fallbacks)
     if with_predictor:

@@ -25,6 +25,40 @@ def _meta_error(path: str, key: str, expected: str, got: Any) -> MetadataMismatc
     return MetadataMismatchError(f"{path}: metadata {key!r}: expected {expected}, got {str(got)[:120]!r}")
 
 
+def _parse_thresholds(raw: dict[str, str], outputs: list[str], path: str) -> dict[str, float]:
+    """The recommended threshold of each output that has one; ``cost`` must have one, all finite."""
+    thresholds = {}
+    for o in outputs:
+        key = schema.threshold_key(o)
+        if key not in raw:
+            continue
+        try:
+            t = float(raw[key])
+        except ValueError:
+            raise _meta_error(path, key, "a number", raw[key]) from None
+        if not np.isfinite(t):
+            raise _meta_error(path, key, "a finite number", raw[key])
+        thresholds[o] = t
+    if "cost" not in thresholds:
+        raise _meta_error(path, schema.THRESHOLD, "a finite number", raw.get(schema.THRESHOLD))
+    return thresholds
+
+
+def _parse_bounds(raw: dict[str, str], key: str, n: int, path: str) -> tuple[np.ndarray, np.ndarray]:
+    """``{"low": [...], "high": [...]}`` with ``n`` numbers (or null: unbounded) per side, low <= high."""
+    b = _parse_json(raw, key, path)
+    try:
+        low = np.array([-np.inf if v is None else float(v) for v in b["low"]], dtype=np.float64)
+        high = np.array([np.inf if v is None else float(v) for v in b["high"]], dtype=np.float64)
+    except (TypeError, KeyError, ValueError):
+        raise _meta_error(path, key, '{"low": [...], "high": [...]} of numbers or null', raw[key]) from None
+    if low.shape != (n,) or high.shape != (n,) or np.any(np.isnan(low)) or np.any(np.isnan(high)):
+        raise _meta_error(path, key, f"{n} bounds per side", raw[key])
+    if np.any(low > high):
+        raise _meta_error(path, key, "low <= high", raw[key])
+    return low, high
+
+
 @dataclass(frozen=True)
 class ConstraintMetadata:
     """What the artifact says about itself (``metadata_props``), parsed and checked once on load.
@@ -67,33 +101,11 @@ class ConstraintMetadata:
             raise _meta_error(path, schema.OUTPUTS, "a non-empty JSON list of names", raw[schema.OUTPUTS])
         if "cost" not in outputs:
             raise _meta_error(path, schema.OUTPUTS, "a list containing 'cost'", outputs)
-        thresholds = {}
-        for o in outputs:
-            key = schema.threshold_key(o)
-            if key not in raw:
-                continue
-            try:
-                t = float(raw[key])
-            except ValueError:
-                raise _meta_error(path, key, "a number", raw[key]) from None
-            if not np.isfinite(t):
-                raise _meta_error(path, key, "a finite number", raw[key])
-            thresholds[o] = t
-        if "cost" not in thresholds:
-            raise _meta_error(path, schema.THRESHOLD, "a finite number", raw.get(schema.THRESHOLD))
-        bounds = {}
-        for which, key, n in (("obs", schema.OBS_BOUNDS, dims[schema.OBS_DIM]), ("act", schema.ACT_BOUNDS, dims[schema.ACT_DIM])):
-            b = _parse_json(raw, key, path)
-            try:
-                low = np.array([-np.inf if v is None else float(v) for v in b["low"]], dtype=np.float64)
-                high = np.array([np.inf if v is None else float(v) for v in b["high"]], dtype=np.float64)
-            except (TypeError, KeyError, ValueError):
-                raise _meta_error(path, key, '{"low": [...], "high": [...]} of numbers or null', raw[key]) from None
-            if low.shape != (n,) or high.shape != (n,) or np.any(np.isnan(low)) or np.any(np.isnan(high)):
-                raise _meta_error(path, key, f"{n} bounds per side", raw[key])
-            if np.any(low > high):
-                raise _meta_error(path, key, "low <= high", raw[key])
-            bounds[which] = (low, high)
+        thresholds = _parse_thresholds(raw, outputs, path)
+        bounds = {
+            "obs": _parse_bounds(raw, schema.OBS_BOUNDS, dims[schema.OBS_DIM], path),
+            "act": _parse_bounds(raw, schema.ACT_BOUNDS, dims[schema.ACT_DIM], path),
+        }
         try:
             penalty = float(raw.get(schema.PENALTY_WEIGHT, "1.0"))
         except ValueError:
