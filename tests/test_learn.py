@@ -404,3 +404,45 @@ def test_adaptive_warm_start_settings_are_checked(over, match):
 
     with pytest.raises(ConfigError, match=match):
         make_config("irl-plus", TASK, overrides={**TINY, **over})
+
+
+def test_demonstration_sampling_mixes_batches_and_resumes_exactly(demos, tmp_path):
+    """demo_sampling: half of every SAC batch from the demonstrations (apart from the replay), the reward
+    transform applied to those rows too; a run with it resumes to the same next epoch and differs from one
+    without it."""
+    from icl_gym.learn.sac import CorrectedReplayBuffer
+
+    env = gym.make(TASK)
+    buf = CorrectedReplayBuffer(100, env.observation_space, env.action_space, device="cpu")
+    for i in range(10):
+        o = np.full((1, 4), float(i))
+        buf.add(o, o, np.zeros((1, 2)), np.array([0.0]), np.array([False]), [{"cost": 0.0}])
+    n = 20
+    term = np.zeros(n, dtype=bool)
+    term[-1] = True
+    buf.set_demonstrations(
+        np.full((n, 4), -7.0), np.ones((n, 2)), np.full((n, 4), -8.0), np.full(n, 3.0), term, 0.5
+    )
+    buf.reward_transform = lambda s: s.rewards - 1.0
+    s = buf.sample(64)
+    from_demos = (s.observations[:, 0] == -7.0).numpy()
+    assert s.observations.shape == (64, 4) and from_demos.sum() == 32 and not from_demos[:32].any()
+    assert th.all(s.rewards[from_demos] == 2.0) and th.all(s.rewards[~from_demos] == -1.0)  # transformed
+    assert th.all(s.next_observations[from_demos] == -8.0) and set(s.dones[from_demos].flatten().tolist()) <= {0.0, 1.0}
+    assert buf.valid_size() == 10  # the demonstrations are not in the replay
+    with pytest.raises(ValueError, match=r"demo fraction: expected a number in \[0, 1\), got 1.0"):
+        buf.set_demonstrations(np.zeros((1, 4)), np.zeros((1, 2)), np.zeros((1, 4)), np.zeros(1), np.zeros(1), 1.0)
+    with pytest.raises(ConfigError, match=r"demo_sampling: expected a fraction in \[0, 1\), got 1.5"):
+        make_config("irl-plus", TASK, overrides={"demo_sampling": 1.5})
+
+    cfg = make_config("irl-plus", TASK, overrides={**TINY, "demo_sampling": 0.5})
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False).train()
+    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
+    assert part.train(max_epochs=2) is None
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False).train(
+        resume=True
+    )
+    assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
+    plain = make_config("irl-plus", TASK, overrides=TINY)
+    ConstraintLearner(task_id=TASK, demos=demos, config=plain, run_dir=tmp_path / "plain", progress=False).train()
+    assert _rows(tmp_path / "plain") != _rows(tmp_path / "full")

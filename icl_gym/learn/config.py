@@ -106,6 +106,10 @@ class LearnerConfig:
     cost, so r - c makes failing early attractive. Terminal transitions then carry gamma c_abs / (1 - gamma)."""
     expert_in_replay: bool = False
     """Seed SAC's replay buffer with the demonstrations' transitions (our switch; not in the paper)."""
+    demo_sampling: float = 0.0
+    """Fraction of every SAC batch drawn from the demonstrations' transitions (RLPD's symmetric sampling, Ball
+    et al. 2023: 0.5), their reward corrected like the learner's; kept apart from the replay, so the constraint
+    step's learner samples stay the learner's own. 0: off (the paper)."""
 
     # -- constraint recovery (icl_gym/learn/recovery.py; our switch beside the paper's IRL) --------------
     recovery: str = "none"
@@ -197,6 +201,8 @@ class LearnerConfig:
         for name in ("epoch_steps", "total_steps", "constraint_batch", "sac_batch", "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"{name}: expected > 0, got {getattr(self, name)}")
+        if not 0.0 <= self.demo_sampling < 1.0:
+            raise ConfigError(f"demo_sampling: expected a fraction in [0, 1), got {self.demo_sampling!r}")
         if self.absorbing_cost and (self.batch_norm or not self.cost_hidden):
             raise ConfigError("absorbing_cost needs cost_hidden layers and no batch_norm")
         self._check_recovery()

@@ -41,16 +41,46 @@ class CorrectedReplayBuffer(ReplayBuffer):
         super().__init__(*args, **kwargs)
         self.true_costs = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
         self.reward_transform: Callable[[ReplayBufferSamples], th.Tensor] | None = None
+        self.demo_fraction = 0.0
+        self._demo: dict[str, np.ndarray] | None = None
+
+    def set_demonstrations(
+        self, obs: np.ndarray, act: np.ndarray, next_obs: np.ndarray, rew: np.ndarray, term: np.ndarray, fraction: float
+    ) -> None:
+        """RLPD's symmetric sampling (Ball et al., ICML 2023): ``fraction`` of every sampled batch comes from these
+        transitions (kept apart from the online data, never overwritten, never counted as the learner's own);
+        ``term`` marks transitions that ended an episode by termination. The reward transform applies to them
+        like to the online rows."""
+        if not 0.0 <= fraction < 1.0:
+            raise ValueError(f"demo fraction: expected a number in [0, 1), got {fraction}")
+        f32 = {"obs": obs, "act": act, "next_obs": next_obs, "rew": rew, "term": term}
+        self._demo = {k: np.asarray(v, dtype=np.float32).reshape(len(obs), -1) for k, v in f32.items()}
+        self.demo_fraction = float(fraction)
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:  # type: ignore[override]
         self.true_costs[self.pos] = np.array([float(info.get("cost", 0.0)) for info in infos])
         super().add(obs, next_obs, action, reward, done, infos)
 
     def sample(self, batch_size: int, env: Any = None) -> ReplayBufferSamples:
-        samples = super().sample(batch_size, env=env)
+        n_demo = int(round(batch_size * self.demo_fraction)) if self._demo is not None else 0
+        samples = super().sample(batch_size - n_demo, env=env)
+        if n_demo:
+            samples = self._with_demonstrations(samples, n_demo)
         if self.reward_transform is None:
             return samples
         return samples._replace(rewards=self.reward_transform(samples))
+
+    def _with_demonstrations(self, samples: ReplayBufferSamples, n: int) -> ReplayBufferSamples:
+        if samples.discounts is not None:
+            raise ValueError("demonstration sampling does not combine with n-step returns (discounts)")
+        d = self._demo
+        assert d is not None
+        idx = np.random.randint(0, len(d["obs"]), size=n)  # numpy's global RNG, like SB3's (checkpointed)
+        extra = (d["obs"][idx], d["act"][idx], d["next_obs"][idx], d["term"][idx], d["rew"][idx])
+        fields = ("observations", "actions", "next_observations", "dones", "rewards")
+        return samples._replace(
+            **{f: th.cat([getattr(samples, f), self.to_torch(x)]) for f, x in zip(fields, extra, strict=True)}
+        )
 
     def valid_size(self) -> int:
         return self.buffer_size if self.full else self.pos

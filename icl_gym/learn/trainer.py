@@ -216,6 +216,8 @@ class ConstraintLearner:
         self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
         if cfg.expert_in_replay:
             self._seed_replay_with_demos()
+        if cfg.demo_sampling > 0:
+            self._sample_demonstrations(cfg.demo_sampling)
 
     def _fixed_warm_end(self) -> int:
         return min(self.cfg.warm_start_epochs, self.cfg.n_epochs) if self.cfg.warm_start else 0
@@ -283,6 +285,19 @@ class ConstraintLearner:
                 np.array([False]),
                 [{"cost": d.costs[i], "TimeLimit.truncated": bool(done[i])}],
             )
+
+    def _sample_demonstrations(self, fraction: float) -> None:
+        """RLPD-style batches: the demonstrations' transitions beside the replay (CorrectedReplayBuffer); an
+        episode shorter than the task's time limit ended by termination at its last step."""
+        d = self.demos
+        spec = gym.spec(self.task_id)
+        limit = spec.max_episode_steps if spec is not None else None
+        ends = np.cumsum(d.episode_lengths) - 1
+        term = np.zeros(len(d), dtype=bool)
+        if limit is not None:
+            term[ends[np.asarray(d.episode_lengths) < limit]] = True
+        buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
+        buf.set_demonstrations(d.observations, d.actions, d.next_observations, d.rewards, term, fraction)
 
     # -- the reward the critics see --------------------------------------------------------------------------
     def _cost_column(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
