@@ -81,12 +81,14 @@ def learner_section(name: str, d: dict) -> list[str]:
     return out + [""]
 
 
+def mr(xs: list[float]) -> str:
+    """Mean [min, max] over seeds, NaN left out (a ratio whose reference is <= 0)."""
+    xs = [x for x in xs if x == x]
+    return f"{sum(xs) / len(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]" if xs else "–"
+
+
 def recovery_section(d: dict) -> list[str]:
     """Constraint recovery and the filter on the 2-D transfer tasks, per variant (means over seeds, and ranges)."""
-
-    def mr(xs: list[float]) -> str:
-        xs = [x for x in xs if x == x]  # NaN: a ratio whose reference is <= 0
-        return f"{sum(xs) / len(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]" if xs else "–"
 
     out = [
         "## Constraint recovery and the safety filter on the 2-D task (`results/recovery_pointnav.json`)",
@@ -360,10 +362,6 @@ def sweep_section(folder: Path) -> list[str]:
 
 def mujoco_recovery_section(d: dict) -> list[str]:
     """Constraint recovery on the MuJoCo wall tasks and the filter on their transfer tasks, per task and variant."""
-
-    def mr(xs: list[float]) -> str:
-        xs = [x for x in xs if x == x]
-        return f"{sum(xs) / len(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]" if xs else "–"
 
     out = [
         "## Constraint recovery on the MuJoCo wall tasks (`results/recovery_mujoco.json`)",
