@@ -31,8 +31,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from _common import RESULTS, cached_blind_policy, learned_row, write_result
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -152,8 +150,12 @@ def summary() -> Path:
     """Per (task, variant): the per-seed figures side by side, in seed order."""
     table: dict[str, dict[str, Any]] = {}
     files = sorted(OUT.glob("*.json"))
-    for f in files:
-        r = json.loads(f.read_text())
+    rows = [json.loads(f.read_text()) for f in files]
+    group: dict[tuple[str, str], int] = {}  # (task, variant) in file order, then each one's seeds in order
+    for r in rows:
+        group.setdefault((r["task"], r["variant"]), len(group))
+    rows.sort(key=lambda r: (group[(r["task"], r["variant"])], r["seed"]))
+    for r in rows:
         t = table.setdefault(r["task"], {}).setdefault(r["variant"], {"seeds": []})
         t["seeds"].append(r["seed"])
         probe, spread = r["probe"], r["wall_spread"]
@@ -178,19 +180,7 @@ def summary() -> Path:
             cell.setdefault("filter", {}).setdefault("feasible_return_vs_oracle", []).append(
                 rows["filter"]["feasible_return_vs_oracle"]
             )
-    for variants in table.values():
-        for t in variants.values():
-            order = np.argsort(t["seeds"])
-            _reorder(t, order)
     return write_result("recovery_mujoco.json", {"tasks": table, "runs": len(files)})
-
-
-def _reorder(d: dict[str, Any], order: np.ndarray) -> None:
-    for k, v in d.items():
-        if isinstance(v, dict):
-            _reorder(v, order)
-        elif isinstance(v, list):
-            d[k] = [v[i] for i in order]
 
 
 def main() -> None:

@@ -186,19 +186,16 @@ def _check_array(x: Any, dim: int, name: str) -> tuple[np.ndarray, bool]:
     arr2 = arr[None, :] if single else arr
     if arr2.ndim != 2 or arr2.shape[1] != dim:
         raise InputError(f"{name}: expected shape ({dim},) or (B, {dim}), got {arr.shape}")
-    if arr2.dtype == np.float32 and arr2.flags.c_contiguous:
-        out = arr2
-    elif arr2.dtype.kind == "f" and arr2.size and not np.isfinite(arr2).all():
+    if arr2.dtype == np.float32 and arr2.flags.c_contiguous:  # the fast path: no copy, one check
+        if not _finite(arr2):
+            raise InputError(f"{name}: contains NaN or Inf")
+        return arr2, single
+    if arr2.dtype.kind == "f" and arr2.size and not np.isfinite(arr2).all():
         raise InputError(f"{name}: contains NaN or Inf")
-    else:
-        if arr2.size and (arr2.max() > _F32_MAX or arr2.min() < -_F32_MAX):  # finite, but not in float32
-            raise InputError(
-                f"{name}: a value is outside float32's range (|x| > 3.4e38): {np.abs(arr2).max():.3g}"
-            )
-        out = np.ascontiguousarray(arr2, dtype=np.float32)
-    if not _finite(out):
-        raise InputError(f"{name}: contains NaN or Inf")
-    return out, single
+    # finite here; within float32's range, the cast below cannot make an Inf, so nothing to check after it
+    if arr2.size and (arr2.max() > _F32_MAX or arr2.min() < -_F32_MAX):
+        raise InputError(f"{name}: a value is outside float32's range (|x| > 3.4e38): {np.abs(arr2).max():.3g}")
+    return np.ascontiguousarray(arr2, dtype=np.float32), single
 
 
 def _session(data: bytes, threads: int) -> ort.InferenceSession:

@@ -190,8 +190,9 @@ class SafetyFilter:
             )
         self.rng = np.random.default_rng(seed)
         self.stats = FilterStats()
-        self._scales: np.ndarray | None = None  # per-candidate perturbation scales (built on first use)
-        self._per = 0
+        # candidates per radius (and uniform ones), and each perturbed candidate's scale per action component
+        self._per = max(1, (self.n_candidates - 1) // (len(self.radii) + 1))
+        self._scales = np.repeat(np.asarray(self.radii)[:, None] * self.half_range[None, :], self._per, axis=0)
 
     def _trajectory(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """The predicted observations ``(K, horizon, obs_dim)`` after each candidate (held, or then the backup)."""
@@ -235,10 +236,6 @@ class SafetyFilter:
     def _candidates(self, a: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """Gaussian perturbations of ``a`` at each radius (one draw for all: the same numbers as one draw per
         radius), uniform samples, the fallback, ``a`` itself and the backup's action; clipped to the bounds."""
-        if self._scales is None or self._scales.shape[1] != len(a):
-            per = max(1, (self.n_candidates - 1) // (len(self.radii) + 1))
-            self._per = per
-            self._scales = np.repeat(np.asarray(self.radii)[:, None] * self.half_range[None, :], per, axis=0)
         near = self.rng.standard_normal(self._scales.shape)
         near *= self._scales
         near += a
