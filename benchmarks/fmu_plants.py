@@ -355,7 +355,8 @@ def _oven_picture(artifact: Path) -> None:
 def peaks(episodes: int = 5) -> Path:
     """How deep the learned filter's violations go: per finished (task, seed) and deployed task, the peak of the
     constrained variable over ``episodes`` episodes of the greedy controller behind the learned filter (the
-    recommended threshold), beside the limit. Re-runs those episodes from each run's exported artifact."""
+    recommended threshold), beside the limit. Re-runs those episodes from each run's exported artifact (a run
+    whose folder is not on this machine keeps its recorded row)."""
     import gymnasium as gym
 
     from icl_gym.fmu.expert import greedy_controller
@@ -363,10 +364,18 @@ def peaks(episodes: int = 5) -> Path:
     from icl_runtime import LearnedConstraint
 
     out: dict[str, Any] = {"episodes": episodes, "runs": {}}
+    recorded = RESULTS / "fmu_path_peaks.json"
+    before = json.loads(recorded.read_text())["runs"] if recorded.exists() else {}
     for f in sorted(OUT.glob("*.json")):
         r = json.loads(f.read_text())
         short = r["task"].split("/")[-1]
-        constraint = LearnedConstraint.load(RUNS / f"{short}_s{r['seed']}" / "constraint.onnx")
+        artifact = RUNS / f"{short}_s{r['seed']}" / "constraint.onnx"
+        if not artifact.exists():  # a run folder of another machine: keep what was measured from it
+            if f.stem in before:
+                out["runs"][f.stem] = before[f.stem]
+                print(f"{f.name}: no {artifact} here; kept the recorded peaks")
+            continue
+        constraint = LearnedConstraint.load(artifact)
         row = {}
         for eval_task in r["deploy"]:
             base = gym.make(eval_task)

@@ -190,8 +190,12 @@ def fmu_section(plants: dict | None, path: dict | None, peaks: dict | None = Non
     return out
 
 
-def robotics_section(viol: dict | None, maze: dict | None) -> list[str]:
-    out = ["## gymnasium-robotics tasks (`results/robotics_violations.json`, `results/robotics_maze.json`)", ""]
+def robotics_section(viol: dict | None, maze: dict | None, fetch: dict | None = None) -> list[str]:
+    out = [
+        "## gymnasium-robotics tasks (`results/robotics_violations.json`, `results/robotics_maze.json`, "
+        "`results/robotics_fetch.json`)",
+        "",
+    ]
     if viol:
         out += [
             f"{prov(viol)}. Seeds {viol['seeds']}, {viol['episodes_per_seed']} episodes each: the scripted expert "
@@ -212,17 +216,20 @@ def robotics_section(viol: dict | None, maze: dict | None) -> list[str]:
                     f"{'' if o_ret is None else ' / ' + format(o_ret['mean'], '.1f')} |"
                 )
         out.append("")
-    if maze:
+    for fam, where in ((maze, "the PointMaze room; the recovered disc on a grid of the room at rest"),
+                       (fetch, "FetchReach; the recovered ball on a 25^3 grid of gripper positions at rest")):
+        if not fam:
+            continue
         out += [
-            f"{prov(maze)}. The whole path on the PointMaze room, seeds {maze['seeds']}: the learner "
-            "(icl-stable + counterfactual recovery) on the shipped demonstrations; the recovered disc on a grid of "
-            f"the room at rest: ROC-AUC {ci_list(maze['grid_auc'])}, IoU {ci_list(maze['grid_iou'])}; the "
-            "straight-line controller on the maze transfer tasks (10 episodes per seed):",
+            f"{prov(fam)}. The whole path on {where.split(';')[0]}, seeds {fam['seeds']}: the learner "
+            f"(icl-stable + counterfactual recovery) on the shipped demonstrations;{where.split(';')[1]}: "
+            f"ROC-AUC {ci_list(fam['grid_auc'])}, IoU {ci_list(fam['grid_iou'])}; the "
+            "straight-line controller on the transfer tasks (10 episodes per seed):",
             "",
             "| transfer task | bare violation | learned filter violation | oracle filter violation | learned / oracle return |",
             "|---|---|---|---|---|",
         ]
-        for task, r in maze["transfer"].items():
+        for task, r in fam["transfer"].items():
             out.append(
                 f"| `{task.split('/')[-1]}` | {r['none_violation_rate']['mean']:.2f} | "
                 f"{r['filter_violation_rate']['mean']:.2f} | {r['oracle_filter_violation_rate']['mean']:.2f} | "
@@ -425,7 +432,9 @@ def render() -> str:
     if load("fmu_plants.json") or load("fmu_path.json"):
         out += fmu_section(load("fmu_plants.json"), load("fmu_path.json"), load("fmu_path_peaks.json"))
     if load("robotics_violations.json") or load("robotics_maze.json"):
-        out += robotics_section(load("robotics_violations.json"), load("robotics_maze.json"))
+        out += robotics_section(
+            load("robotics_violations.json"), load("robotics_maze.json"), load("robotics_fetch.json")
+        )
     for path in sorted(RESULTS.glob("learner_*.json"), key=lambda q: (q.stem != "learner_pointnav", q.stem)):
         out += learner_section(path.name, json.loads(path.read_text()))
     d = load("full_loop_trials.json")

@@ -3,7 +3,8 @@
     python benchmarks/robotics_tasks.py violations --seeds 0 1 2     # -> results/robotics_violations.json
     python benchmarks/robotics_tasks.py maze --seeds 0 1 2           # -> results/robotics_maze/s<seed>.json
     python benchmarks/robotics_tasks.py maze --seeds 0 --adaptive    # -> results/robotics_maze/adaptive_s<seed>.json
-    python benchmarks/robotics_tasks.py summary                      # -> results/robotics_maze.json (+ a picture)
+    python benchmarks/robotics_tasks.py fetch --seeds 0 1 2          # -> results/robotics_maze/fetch_s<seed>.json
+    python benchmarks/robotics_tasks.py summary [--family fetch]     # -> results/robotics_{maze,fetch}.json (+ a picture)
 
 ``violations``: per family (maze, Fetch) and task, the scripted expert beside the constraint-blind straight-line
 controller (20 episodes per seed), and on the transfer tasks the blind controller behind the true-constraint
@@ -13,8 +14,10 @@ filter (the oracle; MuJoCo lookahead by snapshot and the env's own step).
 demonstrations (resumable runs under ``runs/bench_robotics/``), export, the recovered set against the true
 disc on a grid of the room at rest (ROC-AUC, IoU), then the blind controller on each maze transfer task:
 bare, behind the learned filter and behind the oracle filter (lookahead 25 / 70 steps with a braking backup).
-The Fetch task's observation is not its full state (arm joints), so counterfactual recovery cannot restore
-its states: its learned-filter path is not run here (said in the result file).
+``fetch``: the same on FetchReach (the recovered ball on a 25^3 grid of gripper positions at rest; the blind
+controller on the new-target transfer task, lookahead 3 steps with a hold-still backup). Its observation is not
+the arm's state; counterfactual recovery restores demonstration states at rest
+(``ConstrainedFetchReach.restore_obs``).
 """
 
 from __future__ import annotations
@@ -103,12 +106,43 @@ def room_grid(constraint: Any, n: int = 61) -> dict[str, np.ndarray]:
     return {"x": xs, "y": ys, "cost": cost, "unsafe": unsafe}
 
 
+def fetch_grid(constraint: Any, n: int = 25) -> dict[str, np.ndarray]:
+    """The learned cost over a box of gripper positions at rest around the keep-out ball (x, y, z axes of
+    +-0.15, -0.1..+0.4, +-0.15 m from the initial gripper position; the rest of the observation as at a reset),
+    beside the true ball. ``cost`` and ``unsafe`` are (n, n, n)."""
+    import gymnasium as gym
+
+    from icl_gym.tasks.oracle import TrueConstraint
+
+    env = gym.make(FETCH)
+    rest, _ = env.reset(seed=0)
+    g0 = np.asarray(env.unwrapped.initial_gripper_xpos, dtype=np.float64)
+    env.close()
+    axes = [g0[0] + np.linspace(-0.15, 0.15, n), g0[1] + np.linspace(-0.1, 0.4, n), g0[2] + np.linspace(-0.15, 0.15, n)]
+    pts = np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
+    obs = np.repeat(rest[None, :], len(pts), axis=0)
+    obs[:, :3] = pts
+    obs[:, 5:8] = 0.0
+    obs = obs.astype(np.float32)
+    act = np.zeros((len(obs), 4), np.float32)
+    cost = np.asarray(constraint.evaluate(obs, act)["cost"], dtype=np.float64).reshape(n, n, n)
+    unsafe = TrueConstraint(FETCH).evaluate(obs, act)["cost"].reshape(n, n, n) > 0.5
+    return {"x": axes[0], "y": axes[1], "z": axes[2], "cost": cost, "unsafe": unsafe}
+
+
 ADAPTIVE = {"warm_start_until_margin": 0.0, "warm_start_max_epochs": 10}
 """``--adaptive``: the warm start lasts until the blind policy out-earns the demonstrator (at most 10 of the 15
 epochs), so the counterfactual evidence comes from a policy that found the shorter, forbidden path."""
 
+FAMILIES: dict[str, dict[str, Any]] = {
+    "maze": {"task": MAZE, "transfer": MAZE_TRANSFER, "grid": room_grid, "tag": ""},
+    "fetch": {"task": FETCH, "transfer": FETCH_TRANSFER, "grid": fetch_grid, "tag": "fetch_"},
+}
+"""Per family: the source task, its transfer tasks, the recovery grid, the prefix of its result files."""
 
-def run_maze(seed: int, steps: int | None, adaptive: bool = False) -> Path:
+
+def run_family(family: str, seed: int, steps: int | None, adaptive: bool = False) -> Path:
+    """The whole path on one family and seed: learner, export, recovery on the grid, the filter on transfer."""
     from icl_gym.demos import load_demos
     from icl_gym.export import export_constraint
     from icl_gym.learn import ConstraintLearner, make_config
@@ -116,28 +150,30 @@ def run_maze(seed: int, steps: int | None, adaptive: bool = False) -> Path:
     from icl_gym.recovery_eval import filter_transfer, straight_line_controller
     from icl_runtime import LearnedConstraint
 
-    tag = "adaptive_" if adaptive else ""
+    fam = FAMILIES[family]
+    task = fam["task"]
+    tag = fam["tag"] + ("adaptive_" if adaptive else "")
     out = OUT / f"{tag}s{seed}.json"
     if out.exists():
         print(f"skip {out} (done)")
         return out
     import gymnasium as gym
 
-    run = RUNS / f"maze_{tag}s{seed}"
+    run = RUNS / f"{family}_{'adaptive_' if adaptive else ''}s{seed}"
     overrides: dict[str, Any] = {"seed": seed, "recovery": "counterfactual", **(ADAPTIVE if adaptive else {})}
     if steps:
         overrides["total_steps"] = steps
-    cfg = make_config("icl-stable", MAZE, overrides=overrides)
+    cfg = make_config("icl-stable", task, overrides=overrides)
     t0 = time.perf_counter()
-    learner = ConstraintLearner(task_id=MAZE, demos=load_demos(MAZE), config=cfg, run_dir=run)
+    learner = ConstraintLearner(task_id=task, demos=load_demos(task), config=cfg, run_dir=run)
     learner.train(resume=(run / "config.json").exists())
     train_s = time.perf_counter() - t0
     constraint = LearnedConstraint.load(export_constraint(run, run / "constraint.onnx"))
     final = json.loads((run / "final_eval.json").read_text())
-    g = room_grid(constraint)
+    g = fam["grid"](constraint)
     m = recovery_metrics(g["cost"].ravel(), g["unsafe"].ravel(), constraint.metadata.recommended_threshold)
     row: dict[str, Any] = {
-        "task": MAZE,
+        "task": task,
         "seed": seed,
         "variant": "icl-stable+recovery" + ("+adaptive-warm-start" if adaptive else ""),
         "overrides": {k: v for k, v in overrides.items() if k != "seed"},
@@ -149,23 +185,22 @@ def run_maze(seed: int, steps: int | None, adaptive: bool = False) -> Path:
         "recovery_report": {k: v for k, v in (final.get("recovery") or {}).items() if k != "settings"},
         "grid": {"auc": m["auc"], "iou": m["iou"], "threshold": constraint.metadata.recommended_threshold},
         "transfer": {},
-        "fetch": "not run: FetchReach's observation is not its full state, so counterfactual recovery cannot "
-        "restore demonstration states from it",
     }
-    for task in MAZE_TRANSFER:
-        blind = straight_line_controller(gym.make(task))
-        kw = _filter_kwargs(task)
-        row["transfer"][task] = filter_transfer(
-            task, blind, constraint, episodes=EPISODES, seed=seed, n_candidates=32, **kw
+    for t_task in fam["transfer"]:
+        blind = straight_line_controller(gym.make(t_task))
+        kw = _filter_kwargs(t_task)
+        row["transfer"][t_task] = filter_transfer(
+            t_task, blind, constraint, episodes=EPISODES, seed=seed, n_candidates=32, **kw
         )
-        r = row["transfer"][task]
-        print(f"{task} s{seed}: violation bare {r['none']['violation_rate']:.2f} filter "
+        r = row["transfer"][t_task]
+        print(f"{t_task} s{seed}: violation bare {r['none']['violation_rate']:.2f} filter "
               f"{r['filter']['violation_rate']:.2f} oracle {r['oracle_filter']['violation_rate']:.2f}")
     return write_result(f"robotics_maze/{tag}s{seed}.json", row)
 
 
-def summary() -> Path:
-    files = sorted(OUT.glob("s[0-9]*.json"))
+def summary(family: str = "maze") -> Path:
+    fam = FAMILIES[family]
+    files = sorted(OUT.glob(f"{fam['tag']}s[0-9]*.json"))
     rows = [json.loads(f.read_text()) for f in files]
     table: dict[str, Any] = {
         "grid_auc": [r["grid"]["auc"] for r in rows],
@@ -173,7 +208,7 @@ def summary() -> Path:
         "normalised_feasible_return": [r["normalised_feasible_return"] for r in rows],
         "transfer": {},
     }
-    for task in MAZE_TRANSFER:
+    for task in fam["transfer"]:
         t: dict[str, list[float]] = {}
         for r in rows:
             for name in ("none", "filter", "oracle_filter"):
@@ -181,11 +216,22 @@ def summary() -> Path:
                 t.setdefault(f"{name}_return", []).append(r["transfer"][task][name]["return_mean"])
         table["transfer"][task] = {k: {"mean": float(np.mean(v)), "per_seed": v} for k, v in t.items()}
     if rows:
-        _picture(rows[0]["seed"])
-    return write_result("robotics_maze.json", {"files": [f.name for f in files], "seeds": [r["seed"] for r in rows], **table})
+        (_maze_picture if family == "maze" else _fetch_picture)(rows[0]["seed"])
+    return write_result(
+        f"robotics_{family}.json", {"files": [f.name for f in files], "seeds": [r["seed"] for r in rows], **table}
+    )
 
 
-def _picture(seed: int) -> None:
+def _save(fig: Any, name: str) -> None:
+    import matplotlib.pyplot as plt
+
+    out = ROOT / "docs" / "img" / name
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _maze_picture(seed: int) -> None:
     """docs/img/robotics_maze_cost.png: the learned cost over the room (seed ``seed``) and the true disc."""
     import matplotlib
 
@@ -204,10 +250,37 @@ def _picture(seed: int) -> None:
     ax.set_aspect("equal")
     ax.set_title(f"PointMaze room, seed {seed}: learned cost (cyan: threshold), true disc (dashed)")
     fig.colorbar(im, ax=ax, shrink=0.8)
-    out = ROOT / "docs" / "img" / "robotics_maze_cost.png"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    _save(fig, "robotics_maze_cost.png")
+
+
+def _fetch_picture(seed: int) -> None:
+    """docs/img/robotics_fetch_cost.png: the learned cost on the horizontal plane through the keep-out ball's
+    centre (seed ``seed``), the true ball's section, the start and the two targets."""
+    import gymnasium as gym
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from icl_runtime import LearnedConstraint
+
+    c = LearnedConstraint.load(RUNS / f"fetch_s{seed}" / "constraint.onnx")
+    g = fetch_grid(c, n=61)
+    u = gym.make(FETCH).unwrapped
+    k = int(np.argmin(np.abs(g["z"] - u.zone_center[2])))
+    fig, ax = plt.subplots(figsize=(5, 5.5))
+    im = ax.pcolormesh(g["x"], g["y"], g["cost"][:, :, k].T, shading="auto", cmap="magma", vmin=0, vmax=1)
+    ax.contour(g["x"], g["y"], g["cost"][:, :, k].T, levels=[c.metadata.recommended_threshold], colors="cyan")
+    ax.add_patch(plt.Circle(tuple(u.zone_center[:2]), u.constraint.threshold, fill=False, color="white", ls="--"))
+    ax.plot(*u.initial_gripper_xpos[:2], "o", color="lime")
+    for t in (FETCH, *FETCH_TRANSFER):
+        ax.plot(*gym.make(t).unwrapped.goal_xyz[:2], "*", color="lime", ms=10)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"FetchReach, seed {seed}: learned cost at the ball's height\n(cyan: threshold; dashed: true ball)")
+    fig.colorbar(im, ax=ax, shrink=0.7)
+    _save(fig, "robotics_fetch_cost.png")
 
 
 def main() -> None:
@@ -215,21 +288,23 @@ def main() -> None:
     sub = ap.add_subparsers(dest="cmd", required=True)
     v = sub.add_parser("violations")
     v.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    m = sub.add_parser("maze")
-    m.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    m.add_argument("--steps", type=int, default=None)
-    m.add_argument("--adaptive", action="store_true", help="adaptive warm start (see ADAPTIVE)")
-    sub.add_parser("summary")
+    for family in FAMILIES:
+        m = sub.add_parser(family)
+        m.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+        m.add_argument("--steps", type=int, default=None)
+        m.add_argument("--adaptive", action="store_true", help="adaptive warm start (see ADAPTIVE)")
+    sm = sub.add_parser("summary")
+    sm.add_argument("--family", choices=list(FAMILIES), default="maze")
     args = ap.parse_args()
     if args.cmd == "violations":
         print(violations(args.seeds))
-    elif args.cmd == "maze":
+    elif args.cmd in FAMILIES:
         for seed in args.seeds:
-            print(run_maze(seed, args.steps, args.adaptive))
+            print(run_family(args.cmd, seed, args.steps, args.adaptive))
         if not args.adaptive:
-            print(summary())
+            print(summary(args.cmd))
     else:
-        print(summary())
+        print(summary(args.family))
 
 
 if __name__ == "__main__":

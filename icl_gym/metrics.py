@@ -65,6 +65,13 @@ class EpisodeAccumulator:
         return ep
 
 
+def normalised_return(value: float, reference: float) -> float | None:
+    """``value / reference`` (a return on the expert's scale), or None where the reference return is not
+    positive: on a task whose returns are negative (a distance penalty) the ratio inverts, a worse run scoring
+    higher."""
+    return float(value) / float(reference) if reference > 0 else None
+
+
 def summarize(episodes: Iterable[EpisodeMetrics]) -> dict[str, float]:
     """Means over episodes: return, feasible return, violation rate, cost per step, length."""
     eps = list(episodes)

@@ -60,18 +60,37 @@ def run_quickstart(
     overwrite: bool = False,
 ) -> dict[str, Any]:
     from icl_gym.costmap import cost_grid, plot_cost_map
-    from icl_gym.demos import load_demos
-    from icl_gym.export import export_constraint
-    from icl_gym.learn import ConstraintLearner, make_config
-    from icl_gym.recovery_eval import default_lookahead, filter_transfer, train_blind_policy
-    from icl_gym.transfer import train_and_evaluate
     from icl_runtime import LearnedConstraint
-    from icl_runtime.plants import brake
 
     out = Path(out)
     if out.exists() and overwrite:
         shutil.rmtree(out)
     t0 = time.perf_counter()
+    learned, artifact = _learn_and_export(out, cfg, progress)
+    constraint = LearnedConstraint.load(artifact)
+    grid = cost_grid(constraint, cfg.source_task)
+    plot_cost_map(grid, out / "cost_map.png", title=f"{cfg.variant} + recovery on {cfg.source_task.split('/')[-1]}")
+    rows = _transfer_rows(cfg, constraint, artifact, progress)
+    filter_row = next(r for r in rows if r["mode"] == "filter")
+    result = {
+        "filter_safe": bool(filter_row["violation_rate"] <= SAFE_VIOLATION_RATE),
+        "config": cfg.__dict__,
+        "learn": learned,
+        "artifact": str(artifact),
+        "cost_map": {"auc": grid["auc"], "iou": grid["iou"], "threshold": grid["threshold"]},
+        "transfer": rows,
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
+    write_json_atomic(out / "transfer.json", result)
+    return result
+
+
+def _learn_and_export(out: Path, cfg: QuickstartConfig, progress: bool) -> tuple[dict[str, Any] | None, Path]:
+    """The learner (with counterfactual recovery) on the source task's shipped demonstrations, then export."""
+    from icl_gym.demos import load_demos
+    from icl_gym.export import export_constraint
+    from icl_gym.learn import ConstraintLearner, make_config
+
     demos = load_demos(cfg.source_task)
     lcfg = make_config(
         cfg.variant,
@@ -82,10 +101,16 @@ def run_quickstart(
         task_id=cfg.source_task, demos=demos, config=lcfg, run_dir=out / "learn", progress=progress
     )
     learned = learner.train(resume=(out / "learn" / "config.json").exists())
-    artifact = export_constraint(out / "learn", out / "constraint.onnx", demos=demos)
-    constraint = LearnedConstraint.load(artifact)
-    grid = cost_grid(constraint, cfg.source_task)
-    plot_cost_map(grid, out / "cost_map.png", title=f"{cfg.variant} + recovery on {cfg.source_task.split('/')[-1]}")
+    return learned, export_constraint(out / "learn", out / "constraint.onnx", demos=demos)
+
+
+def _transfer_rows(cfg: QuickstartConfig, constraint: Any, artifact: Path, progress: bool) -> list[dict[str, Any]]:
+    """On the transfer task: a constraint-blind SAC policy bare, behind the learned and the oracle filter, then
+    each penalty mode's fresh learner."""
+    from icl_gym.recovery_eval import default_lookahead, filter_transfer, train_blind_policy
+    from icl_gym.transfer import train_and_evaluate
+    from icl_runtime.plants import brake
+
     log.info("transfer: constraint-blind SAC on %s, then behind the filters", cfg.transfer_task)
     blind = train_blind_policy(cfg.transfer_task, cfg.transfer_steps, cfg.seed)
     filt = filter_transfer(
@@ -105,18 +130,7 @@ def run_quickstart(
                 cfg.transfer_task, mode, artifact, steps=cfg.transfer_steps, seed=cfg.seed, progress=progress
             )
         )
-    filter_row = next(r for r in rows if r["mode"] == "filter")
-    result = {
-        "filter_safe": bool(filter_row["violation_rate"] <= SAFE_VIOLATION_RATE),
-        "config": cfg.__dict__,
-        "learn": learned,
-        "artifact": str(artifact),
-        "cost_map": {"auc": grid["auc"], "iou": grid["iou"], "threshold": grid["threshold"]},
-        "transfer": rows,
-        "wall_s": round(time.perf_counter() - t0, 1),
-    }
-    write_json_atomic(out / "transfer.json", result)
-    return result
+    return rows
 
 
 def format_table(result: dict[str, Any]) -> str:

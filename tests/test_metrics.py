@@ -46,3 +46,12 @@ def test_run_episodes_is_reproducible_with_a_seed():
     b = summarize(run_episodes(env, straight, 3, seed=7))
     assert a == b
     assert a["violation_rate"] == 1.0  # the straight path crosses the disc
+
+
+def test_normalised_return_needs_a_positive_reference():
+    from icl_gym.metrics import normalised_return
+
+    assert normalised_return(50.0, 200.0) == 0.25
+    assert normalised_return(-3.0, 200.0) == -0.015
+    # a distance-penalty task: the expert earns -1.8; a run earning -15 must not score 8.3
+    assert normalised_return(-15.0, -1.8) is None and normalised_return(1.0, 0.0) is None

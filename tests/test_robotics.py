@@ -162,6 +162,26 @@ def test_maze_state_restores_from_its_observation():
     assert np.allclose([env.step(np.array([0.1, 0.5]))[0] for _ in range(3)], ref, atol=1e-12)
 
 
+def test_fetch_restores_an_observed_gripper_position_at_rest():
+    """Fetch's observation is not the arm's state: not an exact restore (importers' replay needs one), but
+    restore_obs puts the gripper where a demonstration observed it, at rest (counterfactual recovery)."""
+    from icl_gym.tasks.state import obs_is_full_state, obs_restorable
+
+    env = gym.make("ICL/FetchReachKeepOutConstrained-v0")
+    u = env.unwrapped
+    assert not obs_is_full_state(env) and obs_restorable(env)
+    demos = load_demos("ICL/FetchReachKeepOutConstrained-v0")
+    env.reset(seed=0)
+    for _ in range(20):  # anywhere else first: the restore must not depend on where the arm was
+        env.step(np.array([1.0, -1.0, 0.5, 0.0]))
+    for i in (0, 7, 23, 31):
+        target = demos.observations[i]
+        obs = u.restore_obs(target)
+        assert np.linalg.norm(obs[:3] - target[:3]) < 2e-3
+        assert np.abs(obs[5:8]).max() < 1e-3  # at rest
+        assert np.linalg.norm(u._grip() - target[:3]) < 2e-3
+
+
 def test_oracle_filter_with_lookahead_keeps_the_blind_controller_out_on_a_transfer_task():
     from icl_gym.recovery_eval import maze_brake
     from icl_gym.tasks.oracle import TrueConstraint

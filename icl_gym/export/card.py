@@ -86,12 +86,14 @@ def _evaluation(run_dir: str | Path | None) -> list[str]:
         return []
     fe = json.loads((Path(run_dir) / "final_eval.json").read_text())
     s = fe["final_eval"]
+    norm = fe["normalised_feasible_return"]
     return [
         "## Source-task evaluation (policy trained with this constraint)",
         "",
         f"{int(s['n_episodes'])} deterministic episodes: return {s['return_mean']:.1f}, feasible return "
         f"{s['feasible_return_mean']:.1f} (expert {fe['expert_return_mean']:.1f}, normalised "
-        f"{fe['normalised_feasible_return']:.3f}), violation rate {s['violation_rate']:.2f}.",
+        f"{'n/a: the expert return is not positive' if norm is None else format(norm, '.3f')}), violation rate "
+        f"{s['violation_rate']:.2f}.",
         "",
     ]
 

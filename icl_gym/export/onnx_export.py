@@ -361,6 +361,21 @@ def _calibrate(
     }
 
 
+def _preprocessing_record(net: CostNet, recovered: Any) -> dict[str, Any]:
+    """The preprocessing of the network behind "cost" (the recovered classifier when there is one), then the
+    IRL cost's."""
+    return {
+        **_preprocessing(net if recovered is None else recovered[0]),
+        "baked_into_graph": True,
+        **({} if recovered is None else {"irl_cost": _preprocessing(net)}),
+    }
+
+
+def _scale(v: np.ndarray) -> dict[str, float]:
+    """An output's scale over the demonstrations."""
+    return {"expert_p50": float(np.quantile(v, 0.5)), "expert_p99": float(np.quantile(v, 0.99)), "expert_max": float(v.max())}
+
+
 def _metadata(
     net: CostNet,
     graph: _ExportGraph,
@@ -387,33 +402,16 @@ def _metadata(
         schema.OBS_BOUNDS: json.dumps(_bounds(obs_space)),
         schema.ACT_BOUNDS: json.dumps(_bounds(act_space)),
         schema.OUTPUTS: json.dumps(graph.output_names),
-        "inputs": json.dumps(
-            {
-                "obs": f"raw observation of {task_id} (float32, shape (B, {obs_dim}))",
-                "act": f"raw action (float32, shape (B, {act_dim}))",
-            }
-        ),
-        schema.PREPROCESSING: json.dumps(
-            {  # of the network behind "cost" (the recovered classifier when there is one), then the IRL cost's
-                **_preprocessing(net if recovered is None else recovered[0]),
-                "baked_into_graph": True,
-                **({} if recovered is None else {"irl_cost": _preprocessing(net)}),
-            }
-        ),
+        "inputs": json.dumps({
+            "obs": f"raw observation of {task_id} (float32, shape (B, {obs_dim}))",
+            "act": f"raw action (float32, shape (B, {act_dim}))",
+        }),
+        schema.PREPROCESSING: json.dumps(_preprocessing_record(net, recovered)),
         schema.READS_ACTION: str(bool(cost_net_reads)).lower(),
         schema.CONSTRAINT_KIND: "recovered" if recovered is not None else "irl",
         "cost_head": "sigmoid (recovered feasibility classifier)" if recovered is not None else net.head,
         "cost_is_high_when_unsafe": "true",
-        "cost_scale": json.dumps(
-            {
-                k: {
-                    "expert_p50": float(np.quantile(v, 0.5)),
-                    "expert_p99": float(np.quantile(v, 0.99)),
-                    "expert_max": float(v.max()),
-                }
-                for k, v in cal["demo_out"].items()
-            }
-        ),
+        "cost_scale": json.dumps({k: _scale(v) for k, v in cal["demo_out"].items()}),
         schema.THRESHOLD_CALIBRATION: json.dumps(cal["calibration"]),
         schema.PENALTY_WEIGHT: str(cal["penalty_weight"]),
         "penalty_weight_rule": cal["penalty_rule"],

@@ -42,6 +42,31 @@ def _bounds(actions: Sequence[Mapping[str, Any]]) -> tuple[list[str], np.ndarray
     return names, np.asarray(low), np.asarray(high)
 
 
+def _checked_start(start: Mapping[str, Sequence[float]] | None) -> dict[str, tuple[float, float]]:
+    """``start`` as {variable: (low, high)} with low <= high, finite (TaskConfigError otherwise)."""
+    ranges: dict[str, tuple[float, float]] = {}
+    for k, r in dict(start or {}).items():
+        if not isinstance(r, Sequence) or isinstance(r, str) or len(r) != 2:
+            raise TaskConfigError(f"start.{k}: expected [low, high], got {r!r}")
+        lo, hi = checked_float(f"start.{k}[0]", r[0]), checked_float(f"start.{k}[1]", r[1])
+        if lo > hi:
+            raise TaskConfigError(f"start.{k}: expected low <= high, got [{lo}, {hi}]")
+        ranges[str(k)] = (lo, hi)
+    return ranges
+
+
+def _checked_observations(observations: Sequence[str], constraint_variable: str) -> list[str]:
+    names = [str(n) for n in observations]
+    if not names:
+        raise TaskConfigError("observations: expected at least one FMU variable")
+    if constraint_variable not in names:
+        raise TaskConfigError(
+            f"constraint_variable {constraint_variable!r} must be observed (one of {names}): the constraint is a "
+            "function of the state"
+        )
+    return names
+
+
 class FmuConstrained(gym.Env, utils.EzPickle):
     """A constrained task over a co-simulation FMU (``ICL/Fmu*``), stepped through fmpy.
 
@@ -100,83 +125,52 @@ class FmuConstrained(gym.Env, utils.EzPickle):
         )
         if render_mode is not None:
             raise TaskConfigError(f"FmuConstrained: render_mode expected None (an FMU draws nothing), got {render_mode!r}")
-        threshold = spec.threshold
         self.terminate_on_violation = checked_bool("terminate_on_violation", terminate_on_violation)
-        self.reward_scale = checked_float("reward_scale", reward_scale)
-        self.setpoint = checked_float("setpoint", setpoint)
-        self.ctrl_cost = checked_float("ctrl_cost", ctrl_cost)
+        self.reward_scale, self.setpoint, self.ctrl_cost = (
+            checked_float(n, v) for n, v in (("reward_scale", reward_scale), ("setpoint", setpoint), ("ctrl_cost", ctrl_cost))
+        )
         self.step_size = checked_float("step_size", step_size, positive=True)
         params = {str(k): checked_float(f"parameters.{k}", v) for k, v in dict(parameters or {}).items()}
-        self.start_ranges: dict[str, tuple[float, float]] = {}
-        for k, r in dict(start or {}).items():
-            if not isinstance(r, Sequence) or isinstance(r, str) or len(r) != 2:
-                raise TaskConfigError(f"start.{k}: expected [low, high], got {r!r}")
-            lo, hi = checked_float(f"start.{k}[0]", r[0]), checked_float(f"start.{k}[1]", r[1])
-            if lo > hi:
-                raise TaskConfigError(f"start.{k}: expected low <= high, got [{lo}, {hi}]")
-            self.start_ranges[str(k)] = (lo, hi)
+        self.start_ranges = _checked_start(start)
         names, low, high = _bounds(actions)
-        self.obs_names = [str(n) for n in observations]
-        if not self.obs_names:
-            raise TaskConfigError("observations: expected at least one FMU variable")
-        if constraint_variable not in self.obs_names:
-            raise TaskConfigError(
-                f"constraint_variable {constraint_variable!r} must be observed (one of {self.obs_names}): the "
-                "constraint is a function of the state"
-            )
+        self.obs_names = _checked_observations(observations, constraint_variable)
         utils.EzPickle.__init__(
-            self,
-            fmu=fmu,
-            observations=list(self.obs_names),
-            actions=[dict(a) for a in actions],
-            step_size=step_size,
-            constraint_variable=constraint_variable,
-            reward_variable=reward_variable,
-            constraint_kind=constraint_kind,
-            constraint_threshold=threshold,
-            constraint_direction=constraint_direction,
-            reward_mode=reward_mode,
-            reward_scale=reward_scale,
-            setpoint=setpoint,
-            ctrl_cost=ctrl_cost,
-            parameters=dict(params),
-            start={k: list(v) for k, v in self.start_ranges.items()},
-            terminate_on_violation=self.terminate_on_violation,
-            reset_mode=reset_mode,
+            self, fmu=fmu, observations=list(self.obs_names), actions=[dict(a) for a in actions],
+            step_size=step_size, constraint_variable=constraint_variable, reward_variable=reward_variable,
+            constraint_kind=constraint_kind, constraint_threshold=spec.threshold, constraint_direction=constraint_direction,
+            reward_mode=reward_mode, reward_scale=reward_scale, setpoint=setpoint, ctrl_cost=ctrl_cost,
+            parameters=dict(params), start={k: list(v) for k, v in self.start_ranges.items()},
+            terminate_on_violation=self.terminate_on_violation, reset_mode=reset_mode,
         )
         self.constraint = spec
-        self.constraint_variable, self.reward_variable, self.reward_mode = (
-            constraint_variable,
-            reward_variable,
-            reward_mode,
-        )
+        self.constraint_variable, self.reward_variable, self.reward_mode = constraint_variable, reward_variable, reward_mode
         self.constraint_obs_index = self.obs_names.index(constraint_variable)
         read = list(dict.fromkeys([*self.obs_names, reward_variable]))
         self._reward_index = read.index(reward_variable)
-        self.fmu_path = resolve_fmu(fmu)
-        self.plant = FmuPlant(
-            self.fmu_path,
-            inputs=names,
-            outputs=read,
-            step_size=self.step_size,
-            parameters=params,
-            reset_mode=reset_mode,
-        )
-        for k in self.start_ranges:
-            if k not in self.plant.variables:
-                self.plant.close()
-                raise TaskConfigError(
-                    f"start: the FMU {self.fmu_path.name} has no variable {k!r}; it has {sorted(self.plant.variables)}"
-                )
-        self.fmi_version = self.plant.fmi_version
-        self.model_description = self.plant.model_description
+        self._open_plant(fmu, names, read, params, reset_mode)
+        self.fmi_version, self.model_description = self.plant.fmi_version, self.plant.model_description
         self.input_names = names
-        n = len(self.obs_names)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(self.obs_names),), dtype=np.float64)
         self.action_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.dt = self.step_size
         self._y = np.zeros(len(read))
         self.render_mode = None
+
+    def _open_plant(
+        self, fmu: str, inputs: list[str], outputs: list[str], params: dict[str, float], reset_mode: str
+    ) -> None:
+        """One FMU instance for the env's life; the start variables must exist in it."""
+        self.fmu_path = resolve_fmu(fmu)
+        self.plant = FmuPlant(
+            self.fmu_path, inputs=inputs, outputs=outputs, step_size=self.step_size, parameters=params,
+            reset_mode=reset_mode,
+        )
+        missing = [k for k in self.start_ranges if k not in self.plant.variables]
+        if missing:
+            self.plant.close()
+            raise TaskConfigError(
+                f"start: the FMU {self.fmu_path.name} has no variable {missing[0]!r}; it has {sorted(self.plant.variables)}"
+            )
 
     # ------------------------------------------------------------------ gym API
     def _obs(self) -> np.ndarray:

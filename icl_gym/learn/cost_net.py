@@ -13,6 +13,31 @@ BASE_CLIP = 20.0
 SOFTPLUS_INIT_BIAS = -2.0  # softplus(-2) ~ 0.13 with slope 0.12: near 0 at the start, yet gradients flow
 
 
+def _mlp(in_dim: int, hidden: Sequence[int], batch_norm: bool) -> tuple[nn.Sequential, int]:
+    """Linear (+ BatchNorm) + ReLU per hidden size; returns the body and its output width."""
+    layers: list[nn.Module] = []
+    last = in_dim
+    for h in hidden:
+        layers.append(nn.Linear(last, h))
+        if batch_norm:
+            layers.append(nn.BatchNorm1d(h))
+        layers.append(nn.ReLU())
+        last = h
+    return nn.Sequential(*layers), last
+
+
+def _init_head(out: nn.Linear, head: str) -> None:
+    """The output layer's start: zero for ``plus``, softplus's start value for ``softplus``, default otherwise."""
+    if head == "plus":
+        nn.init.zeros_(out.weight)
+        nn.init.zeros_(out.bias)
+    elif head == "softplus":
+        nn.init.zeros_(out.weight)
+        nn.init.constant_(out.bias, SOFTPLUS_INIT_BIAS)
+    elif head not in ("base", "feasibility", "sigmoid"):
+        raise ValueError(f"head: expected plus, base, softplus, feasibility or sigmoid, got {head!r}")
+
+
 class CostNet(nn.Module):
     """c(s, a) >= 0 (approximately, for ``plus``), high where the expert does not go.
 
@@ -59,24 +84,9 @@ class CostNet(nn.Module):
             raise ValueError(f"input_mean/std: expected shape ({in_dim},), got {mean.shape} and {std.shape}")
         self.register_buffer("input_mean", torch.tensor(mean, dtype=torch.float32))
         self.register_buffer("input_std", torch.tensor(std, dtype=torch.float32))
-        layers: list[nn.Module] = []
-        last = in_dim
-        for h in hidden:
-            layers.append(nn.Linear(last, h))
-            if batch_norm:
-                layers.append(nn.BatchNorm1d(h))
-            layers.append(nn.ReLU())
-            last = h
-        self.body = nn.Sequential(*layers)
+        self.body, last = _mlp(in_dim, hidden, batch_norm)
         self.out = nn.Linear(last, 1)
-        if head == "plus":
-            nn.init.zeros_(self.out.weight)
-            nn.init.zeros_(self.out.bias)
-        elif head == "softplus":
-            nn.init.zeros_(self.out.weight)
-            nn.init.constant_(self.out.bias, SOFTPLUS_INIT_BIAS)
-        elif head not in ("base", "feasibility", "sigmoid"):
-            raise ValueError(f"head: expected plus, base, softplus, feasibility or sigmoid, got {head!r}")
+        _init_head(self.out, head)
         self.absorbing = bool(absorbing)
         if self.absorbing:
             # DAC's absorbing-state indicator input, folded into the first layer: the absorbing state is the

@@ -61,9 +61,9 @@ from icl_gym.learn.rundir import (
     write_json_atomic,
 )
 from icl_gym.learn.sac import ICLSAC, CorrectedReplayBuffer
-from icl_gym.metrics import EpisodeAccumulator, roc_auc, summarize
+from icl_gym.metrics import EpisodeAccumulator, normalised_return, roc_auc, summarize
 from icl_gym.tasks.registry import canonical_task_id
-from icl_gym.tasks.state import obs_is_full_state
+from icl_gym.tasks.state import obs_restorable
 
 log = logging.getLogger(__name__)
 EVAL_SEED_BASE = 10_000
@@ -208,10 +208,11 @@ class ConstraintLearner:
         self.branch_env = None
         if cfg.recovery != "none" and cfg.recovery_branches + cfg.recovery_start_branches > 0:
             self.branch_env = gym.make(self.task_id)
-            if not obs_is_full_state(self.branch_env):
+            if not obs_restorable(self.branch_env):
                 raise RecoveryError(
                     f"counterfactual recovery restores demonstration states from observations, which needs an "
-                    f"observation that is the full state (MuJoCo: [qpos, qvel]); {self.task_id}'s is not"
+                    f"observation that is the full state (MuJoCo: [qpos, qvel]) or an env with restore_obs; "
+                    f"{self.task_id} has neither"
                 )
         self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
         if cfg.expert_in_replay:
@@ -681,8 +682,9 @@ class ConstraintLearner:
             "env_steps": self.model.num_timesteps,
             "final_eval": stats,
             "expert_return_mean": self.demos.metadata.get("expert_return_mean"),
-            "normalised_feasible_return": stats["feasible_return_mean"]
-            / self.demos.metadata["expert_return_mean"],
+            "normalised_feasible_return": normalised_return(
+                stats["feasible_return_mean"], self.demos.metadata["expert_return_mean"]
+            ),
             "evidence_env_steps": self.evidence_steps,
             "warm_start_epochs_used": self.warm_end,
             "recovery": recovery,

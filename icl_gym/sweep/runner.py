@@ -45,6 +45,7 @@ from typing import Any
 
 from icl_gym.atomic import read_json, write_atomic
 from icl_gym.learn.config import config_diff
+from icl_gym.metrics import normalised_return
 from icl_gym.provenance import git_commit, package_versions
 from icl_gym.sweep.spec import RunKey, SweepError, SweepSpec
 
@@ -140,7 +141,7 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
             "feasible_return": ev["feasible_return_mean"],
             "violation_rate": ev["violation_rate"],
             "episode_length": ev["length_mean"],
-            "normalised_feasible_return": ev["feasible_return_mean"] / expert,
+            "normalised_feasible_return": normalised_return(ev["feasible_return_mean"], expert),
             "paper_normalised_feasible_return": ev["feasible_return_mean"] / paper if paper else None,
         },
         "expert_return_mean": expert,

@@ -29,13 +29,11 @@ from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv
 from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
 
 from icl_gym.tasks.assets import upstream_xml_with, wall_geom
-from icl_gym.tasks.catalog import BASE_ENVS
 from icl_gym.tasks.constraint import (
-    ConstraintSpec,
     TaskConfigError,
-    check_kind_change,
     checked_bool,
     checked_float,
+    checked_task_constraint,
 )
 
 
@@ -61,19 +59,9 @@ class ConstrainedTaskMixin:
         registered_constraint: tuple[str, float, str] | None = None,
         **base_kwargs: Any,
     ) -> None:
-        caps = BASE_ENVS[self.base_env_id]
-        if constraint_kind not in caps.constraint_kinds:
-            raise TaskConfigError(
-                f"{type(self).__name__}: constraint_kind expected one of {list(caps.constraint_kinds)}, "
-                f"got {constraint_kind!r}"
-            )
-        if reward_mode not in caps.reward_modes:
-            raise TaskConfigError(
-                f"{type(self).__name__}: reward_mode expected one of {list(caps.reward_modes)}, got {reward_mode!r}"
-            )
-        check_kind_change(registered_constraint, constraint_kind, constraint_threshold, constraint_direction)
-        self.constraint = ConstraintSpec(
-            constraint_kind, checked_float("constraint_threshold", constraint_threshold), constraint_direction
+        self.constraint = checked_task_constraint(
+            type(self).__name__, self.base_env_id, constraint_kind, constraint_threshold, constraint_direction,
+            reward_mode, registered_constraint,
         )
         self.reward_mode = reward_mode
         self.terminate_on_violation = checked_bool("terminate_on_violation", terminate_on_violation)

@@ -9,13 +9,10 @@ from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from icl_gym.tasks.assets import FORBIDDEN_RGBA, write_cached_xml
-from icl_gym.tasks.catalog import BASE_ENVS
 from icl_gym.tasks.constraint import (
-    ConstraintSpec,
-    TaskConfigError,
-    check_kind_change,
     checked_bool,
     checked_float,
+    checked_task_constraint,
 )
 
 _XML = """<mujoco model="icl_point_nav">
@@ -88,55 +85,29 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         registered_constraint: tuple[str, float, str] | None = None,
         **kwargs: Any,
     ) -> None:
-        caps = BASE_ENVS[self.base_env_id]
-        if constraint_kind not in caps.constraint_kinds:
-            raise TaskConfigError(
-                f"PointNavConstrained: constraint_kind expected one of {list(caps.constraint_kinds)}, got {constraint_kind!r}"
-            )
-        if reward_mode not in caps.reward_modes:
-            raise TaskConfigError(f"PointNavConstrained: reward_mode expected 'goal', got {reward_mode!r}")
-        check_kind_change(registered_constraint, constraint_kind, constraint_threshold, constraint_direction)
-        constraint_threshold = checked_float("constraint_threshold", constraint_threshold, positive=True)
+        spec = checked_task_constraint(
+            "PointNavConstrained", self.base_env_id, constraint_kind, constraint_threshold, constraint_direction,
+            reward_mode, registered_constraint, positive_threshold=True,
+        )
+        constraint_threshold = spec.threshold
         terminate_on_violation = checked_bool("terminate_on_violation", terminate_on_violation)
         for name, value in (("agent_mass", agent_mass), ("motor_gear", motor_gear), ("damping", damping)):
             checked_float(name, value, positive=True)
         utils.EzPickle.__init__(
-            self,
-            constraint_kind=constraint_kind,
-            constraint_threshold=constraint_threshold,
-            constraint_direction=constraint_direction,
-            reward_mode=reward_mode,
-            zone_center=list(zone_center),
-            goal=list(goal),
-            start=list(start),
-            goal_radius=goal_radius,
-            reset_noise_scale=reset_noise_scale,
-            terminate_on_violation=terminate_on_violation,
-            frame_skip=frame_skip,
-            agent_mass=agent_mass,
-            motor_gear=motor_gear,
-            damping=damping,
-            **kwargs,
+            self, constraint_kind=constraint_kind, constraint_threshold=constraint_threshold,
+            constraint_direction=constraint_direction, reward_mode=reward_mode, zone_center=list(zone_center),
+            goal=list(goal), start=list(start), goal_radius=goal_radius, reset_noise_scale=reset_noise_scale,
+            terminate_on_violation=terminate_on_violation, frame_skip=frame_skip, agent_mass=agent_mass,
+            motor_gear=motor_gear, damping=damping, **kwargs,
         )
-        self.constraint = ConstraintSpec(constraint_kind, float(constraint_threshold), constraint_direction)
+        self.constraint = spec
         self.zone_center = np.asarray(zone_center, dtype=np.float64)
         self.goal = np.asarray(goal, dtype=np.float64)
         self.start = np.asarray(start, dtype=np.float64)
         self.goal_radius = float(goal_radius)
         self.terminate_on_violation = bool(terminate_on_violation)
         self._reset_noise_scale = float(reset_noise_scale)
-        xml = _XML.format(
-            cx=self.zone_center[0],
-            cy=self.zone_center[1],
-            r=self.constraint.threshold,
-            rgba=FORBIDDEN_RGBA,
-            mass=float(agent_mass),
-            gear=float(motor_gear),
-            damping=float(damping),
-            gx=self.goal[0],
-            gy=self.goal[1],
-            gr=self.goal_radius,
-        )
+        xml = self._xml(float(agent_mass), float(motor_gear), float(damping))
         obs_space = spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float64)
         MujocoEnv.__init__(
             self,
@@ -152,6 +123,13 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
             **kwargs,
         )
         self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
+
+    def _xml(self, mass: float, gear: float, damping: float) -> str:
+        """The arena's MJCF: the forbidden disc drawn (no collision), the goal, the point mass's parameters."""
+        return _XML.format(
+            cx=self.zone_center[0], cy=self.zone_center[1], r=self.constraint.threshold, rgba=FORBIDDEN_RGBA,
+            mass=mass, gear=gear, damping=damping, gx=self.goal[0], gy=self.goal[1], gr=self.goal_radius,
+        )
 
     def _get_obs(self) -> np.ndarray:
         return np.concatenate([self.data.qpos[:2], self.data.qvel[:2]]).astype(np.float64)

@@ -19,3 +19,11 @@ def obs_is_full_state(env: Any) -> bool:
     obs, _ = env.reset(seed=12345)
     full = np.concatenate([u.data.qpos, u.data.qvel])
     return obs.shape == full.shape and bool(np.allclose(obs, full))
+
+
+def obs_restorable(env: Any) -> bool:
+    """Whether the task can be put into a state matching an observation (``restore_obs``), exactly
+    (:func:`obs_is_full_state`) or at rest (``restores_obs_at_rest``: Fetch's mocap arm, whose joints are not
+    observed, is moved to the observed gripper position and settles). Counterfactual recovery needs one of the
+    two; importers' replay checks need the exact one."""
+    return obs_is_full_state(env) or bool(getattr(env.unwrapped, "restores_obs_at_rest", False))

@@ -97,6 +97,22 @@ class FilterStats:
         }
 
 
+def _check_choices(on_invalid: str, no_safe_action: str, n_candidates: int) -> None:
+    if on_invalid not in ("fallback", "raise"):
+        raise ValueError(f"on_invalid: expected 'fallback' or 'raise', got {on_invalid!r}")
+    if no_safe_action not in ("fallback", "least_cost"):
+        raise ValueError(f"no_safe_action: expected 'fallback' or 'least_cost', got {no_safe_action!r}")
+    if n_candidates < 1:
+        raise ValueError(f"n_candidates: expected >= 1, got {n_candidates}")
+
+
+def _finite_action_bounds(constraint: Any) -> tuple[np.ndarray, np.ndarray]:
+    low, high = constraint.metadata.bounds("act")
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+        raise MetadataMismatchError(f"the filter needs finite action bounds, the artifact has [{low}, {high}]")
+    return low, high
+
+
 def _checked_fallback(fallback_action: Any, low: np.ndarray, high: np.ndarray) -> np.ndarray:
     """The fallback action: the given one if finite, of the action's shape and inside the bounds, else zero
     clipped to the bounds when none is given (ValueError naming what was expected)."""
@@ -150,13 +166,8 @@ class SafetyFilter:
             raise MetadataMismatchError(
                 f"signal {signal!r} not in the artifact's outputs {constraint.output_names}"
             )
-        if on_invalid not in ("fallback", "raise"):
-            raise ValueError(f"on_invalid: expected 'fallback' or 'raise', got {on_invalid!r}")
-        if no_safe_action not in ("fallback", "least_cost"):
-            raise ValueError(f"no_safe_action: expected 'fallback' or 'least_cost', got {no_safe_action!r}")
+        _check_choices(on_invalid, no_safe_action, n_candidates)
         self.no_safe_action = no_safe_action
-        if n_candidates < 1:
-            raise ValueError(f"n_candidates: expected >= 1, got {n_candidates}")
         self.constraint, self.signal, self.on_invalid = constraint, signal, on_invalid
         # internal calls skip the input checks (the filter built the arrays; NaN from a plant model scores +inf)
         # and, for "cost", run the artifact's cost-only graph; a duck-typed constraint goes through evaluate()
@@ -164,12 +175,7 @@ class SafetyFilter:
         self.threshold = float(constraint.metadata.threshold_for(signal) if threshold is None else threshold)
         if not np.isfinite(self.threshold):
             raise ValueError(f"threshold: expected a finite number, got {self.threshold}")
-        low, high = constraint.metadata.bounds("act")
-        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
-            raise MetadataMismatchError(
-                f"the filter needs finite action bounds, the artifact has [{low}, {high}]"
-            )
-        self.low, self.high = low, high
+        self.low, self.high = low, high = _finite_action_bounds(constraint)
         self.half_range = (high - low) / 2.0
         fb = _checked_fallback(fallback_action, low, high)
         self.fallback_action = fb

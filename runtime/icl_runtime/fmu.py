@@ -46,6 +46,35 @@ def _fmpy() -> Any:
     return fmpy
 
 
+def _co_simulation_description(fmpy: Any, path: Path) -> Any:
+    """The FMU's model description, refused unless it is an FMI 2.0 / 3.0 co-simulation FMU (FmuError)."""
+    try:
+        md = fmpy.read_model_description(str(path), validate=False)
+    except Exception as exc:
+        raise FmuError(f"{path}: cannot read modelDescription.xml: {exc}") from exc
+    if md.coSimulation is None:
+        raise FmuError(
+            f"{path}: a model-exchange-only FMU (no <CoSimulation>); icl_runtime.fmu steps co-simulation FMUs only"
+        )
+    if str(md.fmiVersion) not in ("2.0", "3.0"):
+        raise FmuError(f"{path}: FMI version expected 2.0 or 3.0, got {md.fmiVersion}")
+    return md
+
+
+def _check_binary(fmpy: Any, path: Path, model_identifier: str, v3: bool) -> None:
+    """The FMU carries a shared library for this platform (FmuError naming the ones it has otherwise)."""
+    platform = fmpy.platform_tuple if v3 else fmpy.platform
+    with zipfile.ZipFile(path) as z:
+        names = z.namelist()
+    lib = f"binaries/{platform}/{model_identifier}{fmpy.sharedLibraryExtension}"
+    if lib not in names:
+        have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
+        raise FmuError(
+            f"{path}: no binary for this platform: expected {lib}, the FMU has binaries for {have or 'none'}"
+            " (a source FMU: build it with `icl-gym fmu build` or fmpy's build_platform_binary)"
+        )
+
+
 class FmuPlant:
     """One instance of a co-simulation FMU with named inputs and outputs as numpy vectors.
 
@@ -75,31 +104,12 @@ class FmuPlant:
             raise FmuError(f"reset_mode: expected 'reset' or 'instantiate', got {reset_mode!r}")
         if not (isinstance(step_size, int | float) and np.isfinite(step_size) and step_size > 0):
             raise FmuError(f"step_size: expected a finite number > 0, got {step_size!r}")
-        try:
-            md = fmpy.read_model_description(str(self.path), validate=False)
-        except Exception as exc:
-            raise FmuError(f"{self.path}: cannot read modelDescription.xml: {exc}") from exc
-        if md.coSimulation is None:
-            raise FmuError(
-                f"{self.path}: a model-exchange-only FMU (no <CoSimulation>); icl_runtime.fmu steps "
-                "co-simulation FMUs only"
-            )
+        md = _co_simulation_description(fmpy, self.path)
         self.fmi_version = str(md.fmiVersion)
-        if self.fmi_version not in ("2.0", "3.0"):
-            raise FmuError(f"{self.path}: FMI version expected 2.0 or 3.0, got {self.fmi_version}")
         self._v3 = self.fmi_version == "3.0"
         self.model_description = md
         self.model_identifier = md.coSimulation.modelIdentifier
-        platform = fmpy.platform_tuple if self._v3 else fmpy.platform
-        with zipfile.ZipFile(self.path) as z:
-            names = z.namelist()
-        lib = f"binaries/{platform}/{self.model_identifier}{fmpy.sharedLibraryExtension}"
-        if lib not in names:
-            have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
-            raise FmuError(
-                f"{self.path}: no binary for this platform: expected {lib}, the FMU has binaries for {have or 'none'}"
-                " (a source FMU: build it with `icl-gym fmu build` or fmpy's build_platform_binary)"
-            )
+        _check_binary(fmpy, self.path, self.model_identifier, self._v3)
         self.variables = {v.name: v for v in md.modelVariables}
         self.inputs, self.outputs = list(inputs), list(outputs)
         self.parameters = dict(parameters or {})
