@@ -53,7 +53,13 @@ def test_regenerating_the_shipped_set_gives_the_same_episodes(name):
         pytest.skip("trained expert: regenerate with train-expert, then the recorded command")
     policy, _ = scripted_expert(ds.task_id)
     again = collect_demos(ds.task_id, policy, ds.n_episodes, seed=ds.metadata["episode_seeds"][0])
-    assert again.checksum() == ds.metadata["checksum"]
+    if again.checksum() == ds.metadata["checksum"]:
+        return
+    # bit-for-bit only on the machine that made it: numpy's and MuJoCo's vectorised maths differ in the last
+    # bits between CPUs (measured: up to 4e-12 over the shipped sets); the same episodes up to that rounding
+    assert list(again.episode_lengths) == list(ds.episode_lengths)
+    for field in ("observations", "actions", "rewards", "next_observations", "costs"):
+        np.testing.assert_allclose(getattr(again, field), getattr(ds, field), rtol=1e-9, atol=1e-9, err_msg=field)
 
 
 def test_loader_refuses_other_tasks_and_bad_files(tmp_path):
