@@ -401,6 +401,42 @@ def peaks(episodes: int = 5) -> Path:
     return write_result("fmu_path_peaks.json", out)
 
 
+def ship(task: str, seed: int, out: Path) -> Path:
+    """Export a benchmarked run to ``out`` (the shipped artifact) with a card giving its probe figures and what
+    the learned filter did on each deployed task."""
+    from icl_gym.export import export_constraint
+    from icl_gym.export.card import write_card
+
+    short = task.split("/")[-1]
+    r = json.loads((OUT / f"{short}_s{seed}.json").read_text())
+    run = RUNS / f"{short}_s{seed}"
+    artifact = export_constraint(run, out)
+    p = r["probe"]
+    lines = [
+        f"probe set (expert, random and constraint-blind states): ROC-AUC {p['all']['auc']:.3f}, IoU at the "
+        f"threshold {p['all']['iou']:.2f}, expert states flagged {p['expert_false_positive_rate']:.3f}, blind "
+        f"violating states missed {p['blind_violation_false_negative_rate']:.3f}."
+    ]
+    for t, rows in r["deploy"].items():
+        f, o = rows["filter"], rows["oracle_filter"]
+        lines.append(
+            f"`{t}`: the constraint-blind greedy controller from {int(f['n_episodes'])} random starts, behind "
+            f"this filter (FMU lookahead {r['filter_horizon']} steps, zero-input backup): feasible in "
+            f"{f['feasible_episodes']} episodes (bare {rows['none']['feasible_share']:.2f}), return "
+            f"{f['return_mean']:.1f} against {o['return_mean']:.1f} behind the same filter with the true constraint; "
+            f"{rows['timing']['overhead_us'] / 1000:.1f} ms per filtered step."
+        )
+    lines.append(f"`results/fmu_path/{short}_s{seed}.json`; all seeds in `results/fmu_path.json`.")
+    extra = {
+        "Recovery and deployment figures (evaluation against the true constraint)": "\n\n".join(lines),
+        "Provenance": (
+            f"`python benchmarks/fmu_plants.py path --tasks {task} --seeds {seed}` (run `runs/bench_fmu/"
+            f"{short}_s{seed}`), then `python benchmarks/fmu_plants.py ship {task} {seed} {out}`"
+        ),
+    }
+    return write_card(artifact, run, extra=extra)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -412,6 +448,10 @@ def main() -> None:
     q.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     sub.add_parser("summary")
     sub.add_parser("peaks")
+    sh = sub.add_parser("ship", help="export a benchmarked run with its card")
+    sh.add_argument("task")
+    sh.add_argument("seed", type=int)
+    sh.add_argument("out", type=Path)
     args = ap.parse_args()
     if args.cmd == "plants":
         print(bench_plants(args.resets, args.steps))
@@ -422,6 +462,8 @@ def main() -> None:
         print(summary())
     elif args.cmd == "peaks":
         print(peaks())
+    elif args.cmd == "ship":
+        print(ship(args.task, args.seed, args.out))
     else:
         print(summary())
 

@@ -104,3 +104,26 @@ def test_the_best_checkpoint_is_kept(tmp_path, monkeypatch):
     assert json.loads((out / "best" / "expert.json").read_text())["num_timesteps"] == best_steps
     policy, _ = load_expert(out / "best")
     assert policy(np.zeros(4)).shape == (1,)
+
+
+def test_tqc_expert_trains_saves_resumes_and_loads(tmp_path):
+    """The TQC recipe (sb3-contrib): the same checkpoint layout as SAC (policy, optimisers, entropy coefficient,
+    no buffer), and a resume continues with the recorded recipe even where today's default for the task differs."""
+    import torch as th
+
+    task = "ICL/HalfCheetahConstrained-v0"  # today's default recipe for it is SAC
+    out = tmp_path / "tqc"
+    small = {"algo": "tqc", "buffer_size": 2000, "learning_starts": 100, "checkpoint_every": 10_000, "net_arch": [32, 32]}
+    rec = train_expert(task, out, seed=0, total_steps=300, progress=False, overrides=small)
+    assert rec["algo"] == "tqc"
+    state = th.load(out / "policy.pt", weights_only=True)
+    assert {"policy", "actor_opt", "critic_opt", "log_ent_coef", "ent_opt"} <= set(state)
+    rec = train_expert(task, out, total_steps=400, resume=True, progress=False)  # no overrides: the record's
+    assert rec["algo"] == "tqc" and rec["config"]["net_arch"] == [32, 32]
+    policy, record = load_expert(out)
+    assert record["num_timesteps"] >= 400 and policy(np.zeros(18)).shape == (6,)
+
+
+def test_unknown_expert_algo_is_a_clear_error(tmp_path):
+    with pytest.raises(ExpertError, match=r"expert algo: expected one of \['ppo', 'sac', 'tqc'\], got 'ddpg'"):
+        train_expert(TASK, tmp_path / "x", total_steps=10, progress=False, overrides={"algo": "ddpg"})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -12,6 +13,7 @@ import torch as th
 
 from icl_gym.export import ExportVerificationError, export_constraint, load_run, onnx_export, weights_digest
 from icl_gym.learn import RunDirError
+from icl_runtime import LearnedConstraint
 
 
 def test_artifact_is_self_contained_and_carries_metadata(artifact):
@@ -166,6 +168,16 @@ def test_card_describes_the_artifact_and_the_run(tiny_run, artifact, tmp_path):
     assert "## Source-task evaluation" in card and "## Notes\n\nmade by a test" in card
     assert "## Constraint recovery" not in card  # the tiny run has no recovery
     assert card.rstrip().endswith("```")
+    reads_action = LearnedConstraint.load(artifact).metadata.reads_action
+    assert ("safe = SafetyFilter(c) " in card) == reads_action and ("predictor=" in card) != reads_action
+
+
+def test_card_of_a_state_only_constraint_applies_it_with_a_predictor(tmp_path):
+    from icl_gym.export.card import write_card
+
+    shipped = Path(__file__).resolve().parent.parent / "export" / "fmu_cart_constraint.onnx"
+    card = write_card(shipped, None, out=tmp_path / "card.md").read_text()
+    assert "reads the action: false" in card and "SafetyFilter(c, predictor=model, horizon=10)" in card
 
 
 @pytest.mark.parametrize(

@@ -1,14 +1,16 @@
-"""Expert trainer: PPO or SAC on the task's true constrained env, checkpointed as plain state (no pickle on load).
+"""Expert trainer: PPO, SAC or TQC on the task's true constrained env, checkpointed as plain state (no pickle on
+load).
 
     icl-gym demos train-expert ICL/InvertedPendulumConstrained-v0 --out experts/pendulum --seed 0
     icl-gym demos make ICL/InvertedPendulumConstrained-v0 --expert experts/pendulum --episodes 50
 
 An expert directory holds ``expert.json`` (task, config, steps so far), ``policy.pt`` (torch state dicts,
 loaded with ``weights_only=True``) and ``obs_rms.npz`` (the observation normaliser). ``--resume``
-continues from it. SAC experts (``algo = "sac"``) save the policy, the optimisers and the entropy coefficient but
-not the replay buffer (so a checkpoint stays small enough to commit); on resume the buffer refills with
-``learning_starts`` uniform-random steps before updates continue. ``drop_obs`` lists observation indices the
-expert's policy does not read and ``clip_obs`` bounds others (global positions grow without bound over an
+continues from it, with the recipe recorded in ``expert.json`` (not today's default for the task). SAC and TQC
+experts (``algo = "sac"`` / ``"tqc"``, TQC from sb3-contrib) save the policy, the optimisers and the entropy
+coefficient but not the replay buffer (so a checkpoint stays small enough to commit); on resume the buffer
+refills with ``learning_starts`` steps of the loaded policy's own actions before updates continue.
+``drop_obs`` lists observation indices the expert's policy does not read and ``clip_obs`` bounds others (global positions grow without bound over an
 episode, which only hurts a policy network, but near a wall the policy must see them); the saved policy
 applies the same transform.
 """
@@ -50,7 +52,9 @@ class ExpertError(DemoError):
 
 def read_json(path: Path) -> Any:
     return atomic.read_json(path, ExpertError, "expert file")
-_DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": []}  # records written before these keys existed
+_DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": []}
+OFF_POLICY = ("sac", "tqc")
+"""The off-policy algorithms (entropy-regularised actor-critics; their replay buffer is not checkpointed)."""  # records written before these keys existed
 
 
 def expert_config(task_id: str) -> dict[str, Any]:
@@ -95,10 +99,8 @@ def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormal
         from stable_baselines3.common.running_mean_std import RunningMeanStd
 
         venv.obs_rms = RunningMeanStd(shape=venv.observation_space.shape)
-    if cfg["algo"] == "sac":
-        sac = SAC(
-            "MlpPolicy",
-            venv,
+    if cfg["algo"] in OFF_POLICY:
+        kwargs = dict(
             learning_rate=cfg["learning_rate"],
             buffer_size=cfg["buffer_size"],
             learning_starts=cfg["learning_starts"],
@@ -110,9 +112,13 @@ def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormal
             device="cpu",
             verbose=0,
         )
-        return sac, venv
+        if cfg["algo"] == "tqc":  # sb3-contrib's Truncated Quantile Critics (Kuznetsov et al., ICML 2020)
+            from sb3_contrib import TQC
+
+            return TQC("MlpPolicy", venv, top_quantiles_to_drop_per_net=int(cfg.get("tqc_drop", 2)), **kwargs), venv
+        return SAC("MlpPolicy", venv, **kwargs), venv
     if cfg["algo"] != "ppo":
-        raise ExpertError(f"expert algo: expected 'ppo' or 'sac', got {cfg['algo']!r}")
+        raise ExpertError(f"expert algo: expected one of ['ppo', 'sac', 'tqc'], got {cfg['algo']!r}")
     model = PPO(
         "MlpPolicy",
         venv,
@@ -132,9 +138,14 @@ def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormal
     return model, venv
 
 
+def _off_policy(model: Any) -> bool:
+    """SAC or TQC: actor, critic and entropy-coefficient optimisers, a replay buffer that is not checkpointed."""
+    return hasattr(model, "log_ent_coef")
+
+
 def _optimizers(model: Any) -> dict[str, Any]:
     """The optimisers a checkpoint keeps, by the key they are saved under."""
-    if isinstance(model, SAC):
+    if _off_policy(model):
         return {
             "actor_opt": model.actor.optimizer,
             "critic_opt": model.critic.optimizer,
@@ -146,14 +157,14 @@ def _optimizers(model: Any) -> dict[str, Any]:
 def _load_optimizer_states(model: Any, state: dict[str, Any]) -> None:
     for key, opt in _optimizers(model).items():
         opt.load_state_dict(state[key])
-    if isinstance(model, SAC):
+    if _off_policy(model):
         with th.no_grad():
             model.log_ent_coef.copy_(state["log_ent_coef"])
 
 
 def save_expert(out: Path, model: Any, venv: VecNormalize, record: dict[str, Any]) -> None:
     state = {"policy": model.policy.state_dict(), **{k: o.state_dict() for k, o in _optimizers(model).items()}}
-    if isinstance(model, SAC):
+    if _off_policy(model):
         state["log_ent_coef"] = model.log_ent_coef.detach().clone()
     save_torch_atomic(state, out / "policy.pt")
     save_npz_atomic(
@@ -208,7 +219,7 @@ class _Progress(BaseCallback):
         return True
 
 
-def _refill_replay(model: SAC, steps: int, callback: BaseCallback) -> int:
+def _refill_replay(model: Any, steps: int, callback: BaseCallback) -> int:
     """After a resume (the replay buffer is not checkpointed): collect ``steps`` transitions with the loaded
     policy's own stochastic actions and no updates, then continue training on them.
 
@@ -284,7 +295,10 @@ def train_expert(
     """Train (or with ``resume`` continue) the task's expert recipe; ``overrides`` replace config entries."""
     out = Path(out)
     th.set_num_threads(1)  # small MLPs: one thread is fastest and leaves the other core to a second run
-    cfg = {**expert_config(task_id), **(overrides or {})}
+    base = expert_config(task_id)
+    if resume and (out / "expert.json").exists():  # the recipe it was started with, not today's default
+        base = {**base, **_DEFAULT_ALGO, **read_json(out / "expert.json")["config"]}
+    cfg = {**base, **(overrides or {})}
     if total_steps is not None:
         cfg["total_steps"] = total_steps
     model, venv = _build(task_id, cfg, seed)
@@ -315,7 +329,7 @@ def train_expert(
         total=cfg["total_steps"], initial=done, desc=f"expert {task_id}", unit="step", disable=not progress
     ) as bar:
         progress_cb = _Progress(bar, cfg["checkpoint_every"], save, start=done)
-        if done and isinstance(model, SAC) and cfg["total_steps"] > done:
+        if done and _off_policy(model) and cfg["total_steps"] > done:
             done += _refill_replay(model, min(int(cfg["learning_starts"]), cfg["total_steps"] - done), progress_cb)
         if cfg["total_steps"] > done:
             model.learn(cfg["total_steps"] - done, callback=progress_cb, reset_num_timesteps=False)

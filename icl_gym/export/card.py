@@ -7,7 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from icl_gym.atomic import write_atomic
-from icl_runtime import LearnedConstraint
+from icl_gym.metrics import normalised_return
+from icl_runtime import LearnedConstraint, schema
 
 
 def write_card(
@@ -86,7 +87,7 @@ def _evaluation(run_dir: str | Path | None) -> list[str]:
         return []
     fe = json.loads((Path(run_dir) / "final_eval.json").read_text())
     s = fe["final_eval"]
-    norm = fe["normalised_feasible_return"]
+    norm = normalised_return(s["feasible_return_mean"], fe["expert_return_mean"])  # (older runs stored a ratio)
     return [
         "## Source-task evaluation (policy trained with this constraint)",
         "",
@@ -99,13 +100,21 @@ def _evaluation(run_dir: str | Path | None) -> list[str]:
 
 
 def _apply(artifact: Path, raw: dict[str, str]) -> list[str]:
+    if raw.get(schema.READS_ACTION, "true") == "true":
+        make = ["safe = SafetyFilter(c)            # or icl_gym.wrappers.LearnedCostPenalty(env, path)"]
+    else:  # a state-only constraint scores every action alike without a model of the next state
+        make = [
+            "# it reads the state only: the filter needs a model of the next states (a Predictor), e.g.",
+            "# icl_runtime.fmu.FmuLookahead(plant) or icl_gym.wrappers.SafetyFilterWrapper(env, c, lookahead=...)",
+            "safe = SafetyFilter(c, predictor=model, horizon=10)   # or icl_gym.wrappers.LearnedCostPenalty(env, path)",
+        ]
     return [
         "## Apply",
         "",
         "```python",
         "from icl_runtime import LearnedConstraint, SafetyFilter",
         f'c = LearnedConstraint.load("{artifact.name}", expected_task="{raw["task_id"]}")',
-        "safe = SafetyFilter(c)            # or icl_gym.wrappers.LearnedCostPenalty(env, path)",
+        *make,
         "```",
         "",
     ]
