@@ -8,7 +8,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from icl_runtime.plants import DampedPointMass, rollout_candidates
+from icl_runtime.plants import DampedPointMass, SimulatorLookahead, rollout_candidates
 
 
 def _from_snapshot(
@@ -135,7 +135,7 @@ class MujocoRolloutPredictor:
         return self.rollout(obs, actions, 1)[:, 0, :]
 
 
-class StepSnapshotPredictor:
+class StepSnapshotPredictor(SimulatorLookahead):
     """Lookahead for MuJoCo envs that do not expose ``do_simulation`` (gymnasium-robotics' mazes and Fetch arms):
     each candidate is played through the unwrapped env's own ``step`` from a snapshot of the full integration
     state (``mjSTATE_INTEGRATION``: qpos, qvel, act, mocap pose, time), which is restored afterwards.
@@ -153,15 +153,6 @@ class StepSnapshotPredictor:
 
     def _run(self, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
         return _from_snapshot(self.u, self.spec, self.buf, lambda a: self.u.step(a)[0], actions, horizon, backup)
-
-    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return self._run(actions, 1, None)[:, 0, :]
-
-    def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
-        return self._run(actions, horizon, None)
-
-    def rollout_backup(self, obs: np.ndarray, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
-        return self._run(actions, horizon, backup)
 
 
 def mujoco_predictor(env: gym.Env) -> MujocoRolloutPredictor | MujocoSnapshotPredictor | StepSnapshotPredictor:

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from icl_runtime.errors import RuntimeModelError
-from icl_runtime.plants import rollout_candidates
+from icl_runtime.plants import SimulatorLookahead, rollout_candidates
 
 
 class FmuError(RuntimeModelError):
@@ -392,7 +392,7 @@ class FmuPlant:
             pass
 
 
-class FmuLookahead:
+class FmuLookahead(SimulatorLookahead):
     """The filter's plant model: each candidate action simulated on the live FMU from a saved state.
 
     ``to_inputs`` maps an action to the FMU inputs (default: the action itself); ``observe`` maps the plant's
@@ -430,12 +430,3 @@ class FmuLookahead:
         finally:
             plant.restore_state(snap)
             plant.free_state(snap)
-
-    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return self._run(actions, 1, None)[:, 0, :]
-
-    def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
-        return self._run(actions, horizon, None)
-
-    def rollout_backup(self, obs: np.ndarray, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
-        return self._run(actions, horizon, backup)

@@ -85,3 +85,21 @@ def rollout_candidates(
                 act = np.asarray(backup(obs[None, :]), dtype=np.float64).reshape(-1)
         out.append(traj)
     return np.asarray(out)
+
+
+class SimulatorLookahead:
+    """The :class:`~icl_runtime.filter.Predictor` methods of a lookahead that simulates every candidate on a
+    live simulator: a subclass gives ``_run(actions, horizon, backup) -> (K, horizon, obs_dim)`` (the backup
+    after the first step when given) and leaves the simulator as it found it."""
+
+    def _run(self, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
+        raise NotImplementedError
+
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return self._run(actions, 1, None)[:, 0, :]
+
+    def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
+        return self._run(actions, horizon, None)
+
+    def rollout_backup(self, obs: np.ndarray, actions: np.ndarray, horizon: int, backup: Any) -> np.ndarray:
+        return self._run(actions, horizon, backup)
