@@ -118,7 +118,7 @@ class LearnerConfig:
     policy's continuations from demonstration states, where the demonstrations never go, are not; learner
     episodes that earned clearly more than the demonstrator must cross it. Export then ships it as the ``cost``
     output (the IRL correction as ``irl_cost``). ``"none"``: export the IRL cost (the paper). Needs a warm
-    start and an observation that is the full MuJoCo state."""
+    start and a task whose states can be restored from observations (``icl_gym.tasks.state.obs_restorable``)."""
     recovery_branches: int = 150
     """Counterfactual continuations, rolled out once at the end of the warm start (their env steps are
     counted in the run's totals)."""
