@@ -216,13 +216,16 @@ def robotics_section(viol: dict | None, maze: dict | None, fetch: dict | None = 
                     f"{'' if o_ret is None else ' / ' + format(o_ret['mean'], '.1f')} |"
                 )
         out.append("")
-    for fam, where in ((maze, "the PointMaze room; the recovered disc on a grid of the room at rest"),
-                       (fetch, "FetchReach; the recovered ball on a 25^3 grid of gripper positions at rest")):
+    families = (
+        (maze, "the PointMaze room", "the recovered disc on a grid of the room at rest"),
+        (fetch, "FetchReach", "the recovered ball on a 25^3 grid of gripper positions at rest"),
+    )
+    for fam, name, grid in families:
         if not fam:
             continue
         out += [
-            f"{prov(fam)}. The whole path on {where.split(';')[0]}, seeds {fam['seeds']}: the learner "
-            f"(icl-stable + counterfactual recovery) on the shipped demonstrations;{where.split(';')[1]}: "
+            f"{prov(fam)}. The whole path on {name}, seeds {fam['seeds']}: the learner "
+            f"(icl-stable + counterfactual recovery) on the shipped demonstrations; {grid}: "
             f"ROC-AUC {ci_list(fam['grid_auc'])}, IoU {ci_list(fam['grid_iou'])}; the "
             "straight-line controller on the transfer tasks (10 episodes per seed):",
             "",

@@ -1,4 +1,4 @@
-"""The gymnasium-robotics tasks: who violates, and the whole path on the maze.
+"""The gymnasium-robotics tasks: who violates, and the whole path on the maze and on Fetch.
 
     python benchmarks/robotics_tasks.py violations --seeds 0 1 2     # -> results/robotics_violations.json
     python benchmarks/robotics_tasks.py maze --seeds 0 1 2           # -> results/robotics_maze/s<seed>.json
@@ -134,11 +134,6 @@ ADAPTIVE = {"warm_start_until_margin": 0.0, "warm_start_max_epochs": 10}
 """``--adaptive``: the warm start lasts until the blind policy out-earns the demonstrator (at most 10 of the 15
 epochs), so the counterfactual evidence comes from a policy that found the shorter, forbidden path."""
 
-FAMILIES: dict[str, dict[str, Any]] = {
-    "maze": {"task": MAZE, "transfer": MAZE_TRANSFER, "grid": room_grid, "tag": ""},
-    "fetch": {"task": FETCH, "transfer": FETCH_TRANSFER, "grid": fetch_grid, "tag": "fetch_"},
-}
-"""Per family: the source task, its transfer tasks, the recovery grid, the prefix of its result files."""
 
 
 def run_family(family: str, seed: int, steps: int | None, adaptive: bool = False) -> Path:
@@ -216,7 +211,7 @@ def summary(family: str = "maze") -> Path:
                 t.setdefault(f"{name}_return", []).append(r["transfer"][task][name]["return_mean"])
         table["transfer"][task] = {k: {"mean": float(np.mean(v)), "per_seed": v} for k, v in t.items()}
     if rows:
-        (_maze_picture if family == "maze" else _fetch_picture)(rows[0]["seed"])
+        fam["picture"](rows[0]["seed"])
     return write_result(
         f"robotics_{family}.json", {"files": [f.name for f in files], "seeds": [r["seed"] for r in rows], **table}
     )
@@ -281,6 +276,13 @@ def _fetch_picture(seed: int) -> None:
     ax.set_title(f"FetchReach, seed {seed}: learned cost at the ball's height\n(cyan: threshold; dashed: true ball)")
     fig.colorbar(im, ax=ax, shrink=0.7)
     _save(fig, "robotics_fetch_cost.png")
+
+
+FAMILIES: dict[str, dict[str, Any]] = {
+    "maze": {"task": MAZE, "transfer": MAZE_TRANSFER, "grid": room_grid, "picture": _maze_picture, "tag": ""},
+    "fetch": {"task": FETCH, "transfer": FETCH_TRANSFER, "grid": fetch_grid, "picture": _fetch_picture, "tag": "fetch_"},
+}
+"""Per family: the source task, its transfer tasks, the recovery grid, its picture, the prefix of its result files."""
 
 
 def main() -> None:

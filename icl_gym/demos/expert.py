@@ -10,9 +10,9 @@ continues from it, with the recipe recorded in ``expert.json`` (not today's defa
 experts (``algo = "sac"`` / ``"tqc"``, TQC from sb3-contrib) save the policy, the optimisers and the entropy
 coefficient but not the replay buffer (so a checkpoint stays small enough to commit); on resume the buffer
 refills with ``learning_starts`` steps of the loaded policy's own actions before updates continue.
-``drop_obs`` lists observation indices the expert's policy does not read and ``clip_obs`` bounds others (global positions grow without bound over an
-episode, which only hurts a policy network, but near a wall the policy must see them); the saved policy
-applies the same transform.
+``drop_obs`` lists observation indices the expert's policy does not read and ``clip_obs`` bounds others (global
+positions grow without bound over an episode, which only hurts a policy network, but near a wall the policy must
+see them); the saved policy applies the same transform.
 """
 
 from __future__ import annotations
@@ -52,9 +52,11 @@ class ExpertError(DemoError):
 
 def read_json(path: Path) -> Any:
     return atomic.read_json(path, ExpertError, "expert file")
-_DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": []}
+
+
+_DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": []}  # records written before these keys existed
 OFF_POLICY = ("sac", "tqc")
-"""The off-policy algorithms (entropy-regularised actor-critics; their replay buffer is not checkpointed)."""  # records written before these keys existed
+"""The off-policy algorithms (entropy-regularised actor-critics; their replay buffer is not checkpointed)."""
 
 
 def expert_config(task_id: str) -> dict[str, Any]:
