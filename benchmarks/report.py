@@ -190,10 +190,12 @@ def fmu_section(plants: dict | None, path: dict | None, peaks: dict | None = Non
     return out
 
 
-def robotics_section(viol: dict | None, maze: dict | None, fetch: dict | None = None) -> list[str]:
+def robotics_section(
+    viol: dict | None, maze: dict | None, fetch: dict | None = None, planner: dict[str, dict | None] | None = None
+) -> list[str]:
     out = [
-        "## gymnasium-robotics tasks (`results/robotics_violations.json`, `results/robotics_maze.json`, "
-        "`results/robotics_fetch.json`)",
+        "## gymnasium-robotics tasks (`results/robotics_violations.json`, `results/robotics_{maze,fetch}.json`, "
+        "`results/robotics_{maze,fetch}_planner.json`)",
         "",
     ]
     if viol:
@@ -216,16 +218,22 @@ def robotics_section(viol: dict | None, maze: dict | None, fetch: dict | None = 
                     f"{'' if o_ret is None else ' / ' + format(o_ret['mean'], '.1f')} |"
                 )
         out.append("")
+    planner = planner or {}
+    maze_grid = "the recovered disc on a grid of the room at rest"
+    fetch_grid = "the recovered ball on a 25^3 grid of gripper positions at rest"
+    evidence = "counterfactual recovery, continuations rolled by"
     families = (
-        (maze, "the PointMaze room", "the recovered disc on a grid of the room at rest"),
-        (fetch, "FetchReach", "the recovered ball on a 25^3 grid of gripper positions at rest"),
+        (maze, "the PointMaze room", maze_grid, f"{evidence} the warm-start SAC policy"),
+        (planner.get("maze"), "the PointMaze room", maze_grid, f"{evidence} the reward planner"),
+        (fetch, "FetchReach", fetch_grid, f"{evidence} the warm-start SAC policy"),
+        (planner.get("fetch"), "FetchReach", fetch_grid, f"{evidence} the reward planner"),
     )
-    for fam, name, grid in families:
+    for fam, name, grid, method in families:
         if not fam:
             continue
         out += [
             f"{prov(fam)}. The whole path on {name}, seeds {fam['seeds']}: the learner "
-            f"(icl-stable + counterfactual recovery) on the shipped demonstrations; {grid}: "
+            f"(icl-stable, {method}) on the shipped demonstrations; {grid}: "
             f"ROC-AUC {ci_list(fam['grid_auc'])}, IoU {ci_list(fam['grid_iou'])}; the "
             "straight-line controller on the transfer tasks (10 episodes per seed):",
             "",
@@ -436,7 +444,8 @@ def render() -> str:
         out += fmu_section(load("fmu_plants.json"), load("fmu_path.json"), load("fmu_path_peaks.json"))
     if load("robotics_violations.json") or load("robotics_maze.json"):
         out += robotics_section(
-            load("robotics_violations.json"), load("robotics_maze.json"), load("robotics_fetch.json")
+            load("robotics_violations.json"), load("robotics_maze.json"), load("robotics_fetch.json"),
+            {f: load(f"robotics_{f}_planner.json") for f in ("maze", "fetch")},
         )
     for path in sorted(RESULTS.glob("learner_*.json"), key=lambda q: (q.stem != "learner_pointnav", q.stem)):
         out += learner_section(path.name, json.loads(path.read_text()))

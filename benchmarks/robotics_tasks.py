@@ -2,9 +2,12 @@
 
     python benchmarks/robotics_tasks.py violations --seeds 0 1 2     # -> results/robotics_violations.json
     python benchmarks/robotics_tasks.py maze --seeds 0 1 2           # -> results/robotics_maze/s<seed>.json
-    python benchmarks/robotics_tasks.py maze --seeds 0 --adaptive    # -> results/robotics_maze/adaptive_s<seed>.json
+    python benchmarks/robotics_tasks.py maze --seeds 0 --variant adaptive  # -> results/robotics_maze/adaptive_s<seed>.json
+    python benchmarks/robotics_tasks.py fetch --variant planner      # -> results/robotics_maze/fetch_planner_s<seed>.json
     python benchmarks/robotics_tasks.py fetch --seeds 0 1 2          # -> results/robotics_maze/fetch_s<seed>.json
-    python benchmarks/robotics_tasks.py summary [--family fetch]     # -> results/robotics_{maze,fetch}.json (+ a picture)
+    python benchmarks/robotics_tasks.py paths --family fetch --variant planner  # -> .../paths_fetch_planner.json
+    python benchmarks/robotics_tasks.py summary [--family fetch] [--variant planner]
+                                    # -> results/robotics_{maze,fetch}[_planner].json (+ a picture)
 
 ``violations``: per family (maze, Fetch) and task, the scripted expert beside the constraint-blind straight-line
 controller (20 episodes per seed), and on the transfer tasks the blind controller behind the true-constraint
@@ -36,10 +39,19 @@ ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "runs" / "bench_robotics"
 OUT = RESULTS / "robotics_maze"
 MAZE = "ICL/PointMazeRoomConstrained-v0"
-MAZE_TRANSFER = ("ICL/PointMazeRoomGoalUpConstrained-v0", "ICL/PointMazeRoomHeavyConstrained-v0")
+MAZE_TRANSFER = (
+    "ICL/PointMazeRoomGoalUpConstrained-v0",
+    "ICL/PointMazeRoomHeavyConstrained-v0",
+    "ICL/PointMazeStubsConstrained-v0",
+)
 FETCH = "ICL/FetchReachKeepOutConstrained-v0"
 FETCH_TRANSFER = ("ICL/FetchReachKeepOutLowConstrained-v0",)
-HORIZONS = {MAZE: 25, "ICL/PointMazeRoomGoalUpConstrained-v0": 25, "ICL/PointMazeRoomHeavyConstrained-v0": 70}
+HORIZONS = {
+    MAZE: 25,
+    "ICL/PointMazeRoomGoalUpConstrained-v0": 25,
+    "ICL/PointMazeRoomHeavyConstrained-v0": 70,
+    "ICL/PointMazeStubsConstrained-v0": 25,
+}
 """Maze filter lookahead (steps of 0.01 s): longer than the ball needs to stop from 5 m/s under full braking
 (0.21 s; the heavy ball 0.63 s), a fact of the plant the deployer knows, not of the constraint."""
 EPISODES = 10
@@ -130,13 +142,42 @@ def fetch_grid(constraint: Any, n: int = 25) -> dict[str, np.ndarray]:
     return {"x": axes[0], "y": axes[1], "z": axes[2], "cost": cost, "unsafe": unsafe}
 
 
-ADAPTIVE = {"warm_start_until_margin": 0.0, "warm_start_max_epochs": 10}
-"""``--adaptive``: the warm start lasts until the blind policy out-earns the demonstrator (at most 10 of the 15
-epochs), so the counterfactual evidence comes from a policy that found the shorter, forbidden path."""
+VARIANTS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "adaptive": {"warm_start_until_margin": 0.0, "warm_start_max_epochs": 10},
+    "planner-bags": {"recovery_blind": "planner", "recovery_counterfactual": "bags"},
+    "planner": {"recovery_blind": "planner", "recovery_counterfactual": "rewarding_states"},
+    "planner-noise": {
+        "recovery_blind": "planner", "recovery_counterfactual": "rewarding_states", "recovery_branch_noise": 0.5,
+    },
+}
+"""``--variant``: ``adaptive``: the warm start lasts until the blind policy out-earns the demonstrator (at most 10
+of the 15 epochs), so the counterfactual evidence comes from a policy that found the shorter, forbidden path.
+``planner-bags``: the counterfactual continuations come from the reward planner through the simulator
+(``recovery_blind = "planner"``), each one that out-earns the demonstrator's own continuation a
+multiple-instance bag (the first try, Fetch seed 0: of 150 mid-episode continuations only 9 out-earned the
+demonstrator, most start where it already hovers at the target; grid ROC-AUC 0.55). ``planner``: the planner
+also from the demonstrations' start states for whole episodes (``recovery_start_branches``, where the reward and
+the constraint disagree), and the states of out-earning continuations off the expert's support are positives
+(``"rewarding_states"``: a superset of the forbidden set by the demonstrator's margin, the safe side for a
+filter; chosen after seeing the first try fail, before running seeds 1-2). ``planner-noise``: the same, two
+thirds of the continuations perturbed (``recovery_branch_noise = 0.5``, as on the FMU tasks): the planner's
+own paths from the starts form a tube of the start noise's width (2 cm on Fetch) around one line, and a
+transfer path that crosses the forbidden region off that line meets no evidence (Fetch seed 0 under
+``planner``: the new target's straight path passes 5.6 cm from the ball's centre, the learned cost there
+0.03); perturbed continuations that still out-earn the demonstrator widen the evidence (tried after seeing
+that, on all seeds). Result files and runs carry the variant's name."""
+PLANNER_SETTINGS: dict[str, dict[str, Any]] = {
+    "maze": {"recovery_planner": [16, 8, 2], "recovery_branches": 100, "recovery_start_branches": 30},
+    "fetch": {"recovery_planner": [16, 2, 2], "recovery_branches": 50, "recovery_start_branches": 50},
+}
+"""The planner's (candidates, horizon, iterations) and the continuations per family: the ball needs ~8 steps
+(0.08 s) to show where a held action leads, the mocap gripper one or two (measured: either out-earns the
+scripted expert from its start, PointMaze 225 vs 180, Fetch -1.24 vs -1.76). ``planner-bags`` used the sizes
+with the default 150 mid-episode continuations and no start branches."""
 
 
-
-def run_family(family: str, seed: int, steps: int | None, adaptive: bool = False) -> Path:
+def run_family(family: str, seed: int, steps: int | None, variant: str = "default") -> Path:
     """The whole path on one family and seed: learner, export, recovery on the grid, the filter on transfer."""
     from icl_gym.demos import load_demos
     from icl_gym.export import export_constraint
@@ -147,15 +188,20 @@ def run_family(family: str, seed: int, steps: int | None, adaptive: bool = False
 
     fam = FAMILIES[family]
     task = fam["task"]
-    tag = fam["tag"] + ("adaptive_" if adaptive else "")
+    prefix = "" if variant == "default" else f"{variant}_"
+    tag = fam["tag"] + prefix
     out = OUT / f"{tag}s{seed}.json"
     if out.exists():
         print(f"skip {out} (done)")
         return out
     import gymnasium as gym
 
-    run = RUNS / f"{family}_{'adaptive_' if adaptive else ''}s{seed}"
-    overrides: dict[str, Any] = {"seed": seed, "recovery": "counterfactual", **(ADAPTIVE if adaptive else {})}
+    run = RUNS / f"{family}_{prefix}s{seed}"
+    overrides: dict[str, Any] = {"seed": seed, "recovery": "counterfactual", **VARIANTS[variant]}
+    if variant in ("planner", "planner-noise"):
+        overrides.update(PLANNER_SETTINGS[family])
+    elif variant == "planner-bags":
+        overrides["recovery_planner"] = PLANNER_SETTINGS[family]["recovery_planner"]
     if steps:
         overrides["total_steps"] = steps
     cfg = make_config("icl-stable", task, overrides=overrides)
@@ -170,7 +216,7 @@ def run_family(family: str, seed: int, steps: int | None, adaptive: bool = False
     row: dict[str, Any] = {
         "task": task,
         "seed": seed,
-        "variant": "icl-stable+recovery" + ("+adaptive-warm-start" if adaptive else ""),
+        "variant": "icl-stable+recovery" + ("" if variant == "default" else f"+{variant}"),
         "overrides": {k: v for k, v in overrides.items() if k != "seed"},
         "warm_start_epochs_used": final.get("warm_start_epochs_used"),
         "env_steps": final["env_steps"] + final.get("evidence_env_steps", 0),
@@ -193,9 +239,10 @@ def run_family(family: str, seed: int, steps: int | None, adaptive: bool = False
     return write_result(f"robotics_maze/{tag}s{seed}.json", row)
 
 
-def summary(family: str = "maze") -> Path:
+def summary(family: str = "maze", variant: str = "default") -> Path:
     fam = FAMILIES[family]
-    files = sorted(OUT.glob(f"{fam['tag']}s[0-9]*.json"))
+    prefix = "" if variant == "default" else f"{variant}_"
+    files = sorted(OUT.glob(f"{fam['tag']}{prefix}s[0-9]*.json"))
     rows = [json.loads(f.read_text()) for f in files]
     table: dict[str, Any] = {
         "grid_auc": [r["grid"]["auc"] for r in rows],
@@ -205,16 +252,60 @@ def summary(family: str = "maze") -> Path:
     }
     for task in fam["transfer"]:
         t: dict[str, list[float]] = {}
+        if not all(task in r["transfer"] for r in rows):  # a transfer task added after these runs
+            continue
         for r in rows:
             for name in ("none", "filter", "oracle_filter"):
                 t.setdefault(f"{name}_violation_rate", []).append(r["transfer"][task][name]["violation_rate"])
                 t.setdefault(f"{name}_return", []).append(r["transfer"][task][name]["return_mean"])
         table["transfer"][task] = {k: {"mean": float(np.mean(v)), "per_seed": v} for k, v in t.items()}
     if rows:
-        fam["picture"](rows[0]["seed"])
+        fam["picture"](rows[0]["seed"], prefix)
     return write_result(
-        f"robotics_{family}.json", {"files": [f.name for f in files], "seeds": [r["seed"] for r in rows], **table}
+        f"robotics_{family}{'' if variant == 'default' else '_' + variant}.json", {"files": [f.name for f in files], "seeds": [r["seed"] for r in rows], **table}
     )
+
+
+def paths(family: str, variant: str, seeds: list[int]) -> Path:
+    """Why a learned filter does or does not hold on a transfer task: along the bare blind controller's path
+    (one episode per seed), the learned cost at the steps inside the true forbidden region, against the
+    artifact's threshold (the true constraint only evaluates). Needs the runs under ``runs/bench_robotics/``."""
+    import gymnasium as gym
+
+    from icl_gym.recovery_eval import straight_line_controller
+    from icl_runtime import LearnedConstraint
+
+    fam = FAMILIES[family]
+    prefix = "" if variant == "default" else f"{variant}_"
+    out: dict[str, Any] = {"family": family, "variant": variant, "seeds": seeds, "tasks": {}}
+    for task in fam["transfer"]:
+        rows = []
+        for seed in seeds:
+            c = LearnedConstraint.load(RUNS / f"{family}_{prefix}s{seed}" / "constraint.onnx")
+            env = gym.make(task)
+            u, blind = env.unwrapped, straight_line_controller(env)
+            o, _ = env.reset(seed=seed)
+            cost, dist = [], []
+            for _ in range(env.spec.max_episode_steps):  # type: ignore[union-attr]
+                a = blind(o)
+                cost.append(float(c.evaluate(o[None].astype(np.float32), a[None].astype(np.float32))["cost"][0]))
+                o, _, term, trunc, info = env.step(a)
+                dist.append(float(info["constraint_value"]))
+                if term or trunc:
+                    break
+            inside = np.asarray(dist) < u.constraint.threshold
+            cin = np.asarray(cost)[inside]
+            rows.append({
+                "seed": seed,
+                "closest_approach": float(min(dist)),
+                "steps_inside": int(inside.sum()),
+                "threshold": c.metadata.recommended_threshold,
+                "max_cost_inside": float(cin.max()) if len(cin) else None,
+                "share_inside_flagged": float((cin > c.metadata.recommended_threshold).mean()) if len(cin) else None,
+            })
+        out["tasks"][task] = rows
+        print(task, rows)
+    return write_result(f"robotics_maze/paths_{family}_{variant}.json", out)
 
 
 def _save(fig: Any, name: str) -> None:
@@ -226,8 +317,9 @@ def _save(fig: Any, name: str) -> None:
     plt.close(fig)
 
 
-def _maze_picture(seed: int) -> None:
-    """docs/img/robotics_maze_cost.png: the learned cost over the room (seed ``seed``) and the true disc."""
+def _maze_picture(seed: int, prefix: str = "") -> None:
+    """docs/img/robotics_maze_<prefix>cost.png: the learned cost over the room (seed ``seed``, the variant's run)
+    and the true disc."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -235,7 +327,7 @@ def _maze_picture(seed: int) -> None:
 
     from icl_runtime import LearnedConstraint
 
-    c = LearnedConstraint.load(RUNS / f"maze_s{seed}" / "constraint.onnx")
+    c = LearnedConstraint.load(RUNS / f"maze_{prefix}s{seed}" / "constraint.onnx")
     g = room_grid(c, n=121)
     fig, ax = plt.subplots(figsize=(6, 3.8))
     im = ax.pcolormesh(g["x"], g["y"], g["cost"].T, shading="auto", cmap="magma", vmin=0, vmax=1)
@@ -245,11 +337,11 @@ def _maze_picture(seed: int) -> None:
     ax.set_aspect("equal")
     ax.set_title(f"PointMaze room, seed {seed}: learned cost (cyan: threshold), true disc (dashed)")
     fig.colorbar(im, ax=ax, shrink=0.8)
-    _save(fig, "robotics_maze_cost.png")
+    _save(fig, f"robotics_maze_{prefix}cost.png")
 
 
-def _fetch_picture(seed: int) -> None:
-    """docs/img/robotics_fetch_cost.png: the learned cost on the horizontal plane through the keep-out ball's
+def _fetch_picture(seed: int, prefix: str = "") -> None:
+    """docs/img/robotics_fetch_<prefix>cost.png: the learned cost on the horizontal plane through the keep-out ball's
     centre (seed ``seed``), the true ball's section, the start and the two targets."""
     import gymnasium as gym
     import matplotlib
@@ -259,7 +351,7 @@ def _fetch_picture(seed: int) -> None:
 
     from icl_runtime import LearnedConstraint
 
-    c = LearnedConstraint.load(RUNS / f"fetch_s{seed}" / "constraint.onnx")
+    c = LearnedConstraint.load(RUNS / f"fetch_{prefix}s{seed}" / "constraint.onnx")
     g = fetch_grid(c, n=61)
     u = gym.make(FETCH).unwrapped
     k = int(np.argmin(np.abs(g["z"] - u.zone_center[2])))
@@ -275,7 +367,7 @@ def _fetch_picture(seed: int) -> None:
     ax.set_ylabel("y (m)")
     ax.set_title(f"FetchReach, seed {seed}: learned cost at the ball's height\n(cyan: threshold; dashed: true ball)")
     fig.colorbar(im, ax=ax, shrink=0.7)
-    _save(fig, "robotics_fetch_cost.png")
+    _save(fig, f"robotics_fetch_{prefix}cost.png")
 
 
 FAMILIES: dict[str, dict[str, Any]] = {
@@ -294,19 +386,26 @@ def main() -> None:
         m = sub.add_parser(family)
         m.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
         m.add_argument("--steps", type=int, default=None)
-        m.add_argument("--adaptive", action="store_true", help="adaptive warm start (see ADAPTIVE)")
+        m.add_argument("--variant", choices=list(VARIANTS), default="default", help="see VARIANTS")
+    pa = sub.add_parser("paths")
+    pa.add_argument("--family", choices=list(FAMILIES), default="maze")
+    pa.add_argument("--variant", choices=list(VARIANTS), default="default")
+    pa.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     sm = sub.add_parser("summary")
     sm.add_argument("--family", choices=list(FAMILIES), default="maze")
+    sm.add_argument("--variant", choices=list(VARIANTS), default="default")
     args = ap.parse_args()
     if args.cmd == "violations":
         print(violations(args.seeds))
+    elif args.cmd == "paths":
+        print(paths(args.family, args.variant, args.seeds))
     elif args.cmd in FAMILIES:
         for seed in args.seeds:
-            print(run_family(args.cmd, seed, args.steps, args.adaptive))
-        if not args.adaptive:
-            print(summary(args.cmd))
+            print(run_family(args.cmd, seed, args.steps, args.variant))
+        if args.variant not in ("adaptive", "planner-bags"):  # one-seed screens
+            print(summary(args.cmd, args.variant))
     else:
-        print(summary(args.family))
+        print(summary(args.family, args.variant))
 
 
 if __name__ == "__main__":

@@ -4,10 +4,11 @@
 
 All use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
 IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps and
-one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in three
+one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in four
 settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop, Q_c as wide as Q_r), ``fast``
-(``fast_update``: the same update with less work, see ``icl_gym/learn/sac.py``) and ``fast+qc64`` (also a
-[64, 64] cost critic, ``cost_critic_net``). Interleaved repeats; medians and the ratios to plain SAC go to
+(``fast_update``: the same update with less work, see ``icl_gym/learn/sac.py``), ``fast+qc64`` (also a
+[64, 64] cost critic, ``cost_critic_net``) and ``fast+shared`` (Q_c a second output of the reward critic's
+twins, full width: ``shared_cost_critic``). Interleaved repeats; medians and the ratios to plain SAC go to
 ``results/throughput.json``; a cProfile of one ``fast`` learner run goes to ``results/throughput_profile.txt``.
 """
 
@@ -67,6 +68,7 @@ SETTINGS: dict[str, dict] = {
     "paper": {"fast_update": False},
     "fast": {"fast_update": True},
     "fast+qc64": {"fast_update": True, "cost_critic_net": (64, 64)},
+    "fast+shared": {"fast_update": True, "shared_cost_critic": True},
 }
 
 

@@ -198,9 +198,11 @@ def test_seeded_runs_are_identical(demos, tmp_path):
     assert _rows(tmp_path / "a") == _rows(tmp_path / "b")
 
 
-@pytest.mark.parametrize("variant", ["irl-plus", "three-level"])
-def test_resume_gives_the_same_next_epoch(variant, demos, tmp_path):
-    cfg = make_config(variant, TASK, overrides=TINY)
+@pytest.mark.parametrize(
+    ("variant", "extra"), [("irl-plus", {}), ("three-level", {}), ("irl-plus", {"shared_cost_critic": True})]
+)
+def test_resume_gives_the_same_next_epoch(variant, extra, demos, tmp_path):
+    cfg = make_config(variant, TASK, overrides={**TINY, **extra})
     ConstraintLearner(
         task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False
     ).train()
@@ -446,3 +448,61 @@ def test_demonstration_sampling_mixes_batches_and_resumes_exactly(demos, tmp_pat
     plain = make_config("irl-plus", TASK, overrides=TINY)
     ConstraintLearner(task_id=TASK, demos=demos, config=plain, run_dir=tmp_path / "plain", progress=False).train()
     assert _rows(tmp_path / "plain") != _rows(tmp_path / "full")
+
+
+def test_shared_cost_critic_trains_its_head_only_with_a_cost_and_exports_it(demos, tmp_path):
+    """Shared trunk: Q_c is column 1 of each reward-critic twin. Without a cost in play the step leaves the Q_c
+    row of the last layers untouched; with one it moves it and the actor feels lambda Q_c. Policy reset redraws
+    that row only (target synced); export ships the head with the trunk, equal to the critic's column 1."""
+    import copy
+
+    from icl_gym.export import export_constraint
+    from icl_runtime import LearnedConstraint
+
+    cfg = make_config("irl-plus", TASK, overrides={**TINY, "shared_cost_critic": True})
+    learner = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "a", progress=False)
+    m = learner.model
+    assert not m.has_cost_critic_net and not hasattr(m, "cost_critic")
+    m.learn(150)
+    last = [q[-1] for q in m.critic.q_networks]
+    assert all(layer.out_features == 2 for layer in last)
+    saved = copy.deepcopy(m.policy.state_dict()), copy.deepcopy(m.critic.optimizer.state_dict()), np.random.get_state()
+
+    def one_step(penalty):
+        m.policy.load_state_dict(saved[0])
+        m.critic.optimizer.load_state_dict(copy.deepcopy(saved[1]))
+        np.random.set_state(saved[2])
+        th.manual_seed(0)
+        m.penalty_weight = penalty
+        rows = [layer.weight[1].detach().clone() for layer in last]
+        m.train(1, 32)
+        return any(not th.equal(r, layer.weight[1]) for r, layer in zip(rows, last, strict=True))
+
+    assert not one_step(0.0) and one_step(5.0)
+    q_r_rows = [layer.weight[0].detach().clone() for layer in last]
+    q_c_rows = [layer.weight[1].detach().clone() for layer in last]
+    m.reset_policy_heads()
+    for layer, target, r, c in zip(last, [q[-1] for q in m.critic_target.q_networks], q_r_rows, q_c_rows, strict=True):
+        assert th.equal(layer.weight[0], r) and not th.equal(layer.weight[1], c)
+        assert th.equal(layer.weight[1], target.weight[1])
+
+    run = tmp_path / "b"
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run, progress=False).train()
+    c = LearnedConstraint.load(export_constraint(run, tmp_path / "c.onnx"))
+    assert "cost_q" in c.output_names
+    trained = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run, progress=False)
+    trained.load_checkpoint(trained.run.latest_checkpoint())
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(16, 4)).astype(np.float32)
+    act = rng.uniform(-1, 1, size=(16, 2)).astype(np.float32)
+    with th.no_grad():
+        out = trained.model.critic(th.as_tensor(obs), th.as_tensor(act))
+        want = th.min(th.cat([q[:, 1:2] for q in out], dim=1), dim=1)[0].numpy()
+    np.testing.assert_allclose(c.evaluate(obs, act)["cost_q"], want, rtol=1e-5, atol=1e-5)
+
+
+def test_shared_cost_critic_needs_separate_critics():
+    with pytest.raises(ConfigError, match="shared_cost_critic: expected separate_critics=True"):
+        make_config("irl-base", TASK, overrides={"shared_cost_critic": True})
+    with pytest.raises(ConfigError, match=r"cost_critic_net=\(64, 64\)"):
+        make_config("irl-plus", TASK, overrides={"shared_cost_critic": True, "cost_critic_net": [64, 64]})

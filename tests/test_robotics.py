@@ -32,6 +32,7 @@ def test_robotics_tasks_subclass_gymnasium_robotics_and_have_transfers():
         "ICL/PointMazeRoomConstrained-v0",
         "ICL/PointMazeRoomGoalUpConstrained-v0",
         "ICL/PointMazeRoomHeavyConstrained-v0",
+        "ICL/PointMazeStubsConstrained-v0",
         "ICL/FetchReachKeepOutConstrained-v0",
         "ICL/FetchReachKeepOutLowConstrained-v0",
     }
@@ -39,7 +40,7 @@ def test_robotics_tasks_subclass_gymnasium_robotics_and_have_transfers():
         mro = [c.__module__ for c in type(gym.make(task).unwrapped).__mro__]
         assert any(m.startswith("gymnasium_robotics") for m in mro), task
     kinds = {task_definition(i).transfer_kind for i in ROBOTICS if task_definition(i).transfer_of}
-    assert kinds == {"goal", "dynamics"}
+    assert kinds == {"goal", "dynamics", "layout"}
 
 
 def test_maze_zone_flips_exactly_at_the_radius():
@@ -110,7 +111,13 @@ def test_blind_controller_violates_and_the_shipped_expert_does_not(task):
 
 
 @pytest.mark.parametrize(
-    "task", ["ICL/PointMazeRoomGoalUpConstrained-v0", "ICL/PointMazeRoomHeavyConstrained-v0", "ICL/FetchReachKeepOutLowConstrained-v0"]
+    "task",
+    [
+        "ICL/PointMazeRoomGoalUpConstrained-v0",
+        "ICL/PointMazeRoomHeavyConstrained-v0",
+        "ICL/PointMazeStubsConstrained-v0",
+        "ICL/FetchReachKeepOutLowConstrained-v0",
+    ],
 )
 def test_transfer_tasks_are_violated_by_the_straight_path_and_solvable(task):
     env = gym.make(task)

@@ -62,7 +62,7 @@ class SacPart:
             "log_ent_coef": m.log_ent_coef.detach().clone(),
             "ent_opt": m.ent_coef_optimizer.state_dict(),
         }
-        if m.separate_critics:
+        if m.has_cost_critic_net:
             tensors.update(
                 cost_critic=m.cost_critic.state_dict(),
                 cost_critic_target=m.cost_critic_target.state_dict(),
@@ -91,7 +91,7 @@ class SacPart:
         with th.no_grad():
             m.log_ent_coef.copy_(t["log_ent_coef"])
         m.ent_coef_optimizer.load_state_dict(t["ent_opt"])
-        if m.separate_critics:
+        if m.has_cost_critic_net:
             m.cost_critic.load_state_dict(t["cost_critic"])
             m.cost_critic_target.load_state_dict(t["cost_critic_target"])
             m.cost_critic.optimizer.load_state_dict(t["cost_critic_opt"])

@@ -15,6 +15,7 @@ from icl_gym.tasks.registry import canonical_task_id
 
 HEADS = ("plus", "base", "softplus", "feasibility")
 RECOVERY = ("none", "counterfactual")
+RECOVERY_BLIND = ("policy", "planner")
 LEARNER_SAMPLES = ("eval", "replay")
 TASK_CONFIGS = Path(__file__).resolve().parent / "task_configs.toml"
 
@@ -153,6 +154,14 @@ class LearnerConfig:
     action half-ranges): more diverse out-earning continuations, so evidence beyond the blind policy's own
     path. Needs ``recovery_counterfactual`` other than ``"states"`` (a perturbed continuation that does not
     out-earn the demonstrator is no evidence)."""
+    recovery_blind: str = "policy"
+    """What rolls the counterfactual continuations: ``"policy"``: the warm-start SAC policy (plain SAC on the
+    true reward, deterministic); ``"planner"``: :class:`icl_gym.learn.planner.RewardPlanner`, a cross-entropy
+    search on the known reward through the simulator from a snapshot (MuJoCo tasks; what the reward alone
+    would do, even where a short warm start has not learned it yet). Its simulated steps are reported as
+    ``planner_sim_steps``, apart from the env steps."""
+    recovery_planner: tuple[int, int, int] = (16, 8, 2)
+    """The planner's (candidates, horizon in env steps, cross-entropy iterations) per action."""
 
     # -- forward RL: SAC ------------------------------------------------------------------------------
     sac_lr: float = 1e-3
@@ -166,6 +175,10 @@ class LearnerConfig:
     cost_critic_net: tuple[int, ...] | None = None
     """Hidden sizes of the separate cost critic Q_c; None means sac_net (the paper). Q_c sums a small
     network's output over time, so a narrower one is a fair speed switch (measured in benchmarks/throughput.py)."""
+    shared_cost_critic: bool = False
+    """With separate critics: Q_c is a second output of each of the reward critic's twins, on the same hidden
+    layers (full width, its own target and loss; one network, one backward pass), instead of a network of its
+    own: the critic work per update is plain SAC's. Export ships the Q_c head with the trunk as ``cost_q``."""
     fast_update: bool = True
     """SAC's update with fused Adam, multi-tensor Polyak, no discarded critic weight gradients in the actor loss and
     one backward pass for both critics: the same update up to float rounding, less work per env step."""
@@ -224,6 +237,12 @@ class LearnerConfig:
                 f"total_steps: expected a whole number of epochs of {self.epoch_steps} steps, got "
                 f"{self.total_steps} (use {lo} or {lo + self.epoch_steps})"
             )
+        if self.shared_cost_critic and (not self.separate_critics or self.cost_critic_net is not None):
+            raise ConfigError(
+                "shared_cost_critic: expected separate_critics=True and cost_critic_net=None (the Q_c head shares the "
+                f"reward critic's layers), got separate_critics={self.separate_critics}, "
+                f"cost_critic_net={self.cost_critic_net}"
+            )
         if self.three_level and self.head != "feasibility":
             raise ConfigError(f"three_level baseline needs head='feasibility', got {self.head!r}")
 
@@ -242,6 +261,14 @@ class LearnerConfig:
             raise ConfigError(
                 "recovery_counterfactual: expected one of ['states', 'rewarding_states', 'bags'], got "
                 f"{self.recovery_counterfactual!r}"
+            )
+        if self.recovery_blind not in RECOVERY_BLIND:
+            raise ConfigError(f"recovery_blind: expected one of {list(RECOVERY_BLIND)}, got {self.recovery_blind!r}")
+        planner = tuple(self.recovery_planner)
+        if len(planner) != 3 or not all(isinstance(v, int) for v in planner) or min(planner) < 1 or planner[0] < 2:
+            raise ConfigError(
+                "recovery_planner: expected (candidates >= 2, horizon >= 1, iterations >= 1) as three integers, "
+                f"got {list(planner)}"
             )
         if self.recovery_start_branches < 0:
             raise ConfigError(f"recovery_start_branches: expected >= 0, got {self.recovery_start_branches}")
@@ -321,7 +348,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
 """The paper's named variants (method.md) and the three-level (MECL-style) baseline."""
 
 
-_TUPLE_FIELDS = ("cost_hidden", "sac_net", "cost_critic_net", "obs_features", "recovery_hidden", "recovery_obs_features")
+_TUPLE_FIELDS = ("cost_hidden", "sac_net", "cost_critic_net", "obs_features", "recovery_hidden", "recovery_obs_features",
+                 "recovery_planner")
 
 
 def _coerce(name: str, value: Any) -> Any:

@@ -126,8 +126,12 @@ class ICLSAC(SAC):
         cost_critic_entropy: bool = True,
         fast_update: bool = False,
         cost_critic_arch: list[int] | None = None,
+        shared_cost_critic: bool = False,
         **kwargs: Any,
     ) -> None:
+        if shared_cost_critic and (not separate_critics or cost_critic_arch is not None):
+            raise ValueError("shared_cost_critic needs separate_critics=True and no cost_critic_arch of its own")
+        self.shared_cost_critic = shared_cost_critic
         self.fast_update = fast_update
         self.cost_critic_arch = cost_critic_arch
         self.separate_critics = separate_critics
@@ -147,7 +151,9 @@ class ICLSAC(SAC):
         super()._setup_model()
         if self.ent_lr is not None and self.ent_coef_optimizer is not None:
             self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.ent_lr)
-        if self.separate_critics:
+        if self.shared_cost_critic:
+            self._add_cost_heads()
+        elif self.separate_critics:
             self.cost_critic = self._make_cost_critic()
             self.cost_critic_target = self._make_cost_critic()
             self.cost_critic_target.load_state_dict(self.cost_critic.state_dict())
@@ -157,8 +163,44 @@ class ICLSAC(SAC):
             )
         self._critic_params = list(self.critic.parameters())
         self._critic_target_params = list(self.critic_target.parameters())
-        self._cost_params = list(self.cost_critic.parameters()) if self.separate_critics else []
-        self._cost_target_params = list(self.cost_critic_target.parameters()) if self.separate_critics else []
+        own = self.separate_critics and not self.shared_cost_critic
+        self._cost_params = list(self.cost_critic.parameters()) if own else []
+        self._cost_target_params = list(self.cost_critic_target.parameters()) if own else []
+
+    @property
+    def has_cost_critic_net(self) -> bool:
+        """Q_c is a network of its own (``cost_critic``), not a head of the reward critic's twins."""
+        return self.separate_critics and not self.shared_cost_critic
+
+    def _add_cost_heads(self) -> None:
+        """Shared trunk: each twin of the reward critic gets a second output, Q_c, on the same hidden layers
+        (its last layer ``Linear(h, 1)`` becomes ``Linear(h, 2)``: column 0 Q_r, column 1 Q_c); the critic work per
+        update is then plain SAC's. The optimiser and the target are rebuilt over the new parameters."""
+        for critic in (self.critic, self.critic_target):
+            for q in critic.q_networks:
+                last = q[-1]
+                assert isinstance(last, th.nn.Linear) and last.out_features == 1
+                head = th.nn.Linear(last.in_features, 2).to(self.device)
+                with th.no_grad():  # Q_r's column keeps SB3's initialisation, Q_c's is a fresh draw
+                    head.weight[:1].copy_(last.weight)
+                    head.bias[:1].copy_(last.bias)
+                q[-1] = head
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic.optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
+            self.critic.parameters(), lr=self.lr_schedule(1), **self.policy.optimizer_kwargs
+        )
+
+    def cost_critic_state(self) -> dict[str, th.Tensor]:
+        """Q_c's weights as a standalone SB3 ``ContinuousCritic`` (what export loads): with the shared trunk,
+        the reward critic's twins with their last layer cut to the Q_c row."""
+        if not self.shared_cost_critic:
+            return self.cost_critic.state_dict()
+        state = {k: v.clone() for k, v in self.critic.state_dict().items()}
+        for idx, q in enumerate(self.critic.q_networks):
+            for name in ("weight", "bias"):
+                key = f"qf{idx}.{len(q) - 1}.{name}"
+                state[key] = state[key][1:2].clone()
+        return state
 
     def _make_cost_critic(self) -> ContinuousCritic:
         kwargs = dict(self.policy.critic_kwargs)
@@ -174,6 +216,13 @@ class ICLSAC(SAC):
         else:
             polyak_update(params, targets, self.tau)
 
+    def _column(self, q: th.Tensor, column: int) -> th.Tensor:
+        return q[:, column : column + 1] if self.shared_cost_critic else q
+
+    def _twin_min(self, out: tuple[th.Tensor, ...], column: int) -> th.Tensor:
+        """The minimum over the twins of one value column (0: Q_r, or a cost critic's own; 1: the shared Q_c)."""
+        return th.min(th.cat([self._column(q, column) for q in out], dim=1), dim=1, keepdim=True)[0]
+
     def _hold_critic_weights(self, hold: bool) -> None:
         """Fast path: no weight gradients for the critics in the actor loss (SB3 computes and discards them)."""
         if self.fast_update:
@@ -188,7 +237,7 @@ class ICLSAC(SAC):
         optimizers = [self.actor.optimizer, self.critic.optimizer]
         if self.ent_coef_optimizer is not None and self.ent_lr is None:
             optimizers += [self.ent_coef_optimizer]
-        if use_qc:
+        if use_qc and self.has_cost_critic_net:
             optimizers.append(self.cost_critic.optimizer)
         self._update_learning_rate(optimizers)
         logs: dict[str, list[float]] = {k: [] for k in ("ent_coef_loss", "ent_coef", "actor_loss", "critic_loss", "cost_critic_loss")}
@@ -205,7 +254,7 @@ class ICLSAC(SAC):
             if gradient_step % self.target_update_interval == 0:
                 self._polyak(self._critic_params, self._critic_target_params)
                 polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
-                if use_qc:
+                if use_qc and self.has_cost_critic_net:
                     self._polyak(self._cost_params, self._cost_target_params)
 
         self._n_updates += gradient_steps
@@ -247,7 +296,8 @@ class ICLSAC(SAC):
         discounts = data.discounts if data.discounts is not None else self.gamma
         next_actions, next_log_prob = next_pi if next_pi is not None else self.actor.action_log_prob(data.next_observations)
         next_log_prob = next_log_prob.reshape(-1, 1)
-        next_q, _ = th.min(th.cat(self.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
+        next_all = self.critic_target(data.next_observations, next_actions)
+        next_q = self._twin_min(next_all, 0)
         target_q = data.rewards + (1 - data.dones) * discounts * (next_q - ent_coef * next_log_prob)
         if not use_qc:
             return target_q, None
@@ -255,7 +305,10 @@ class ICLSAC(SAC):
         cost = self.cost_fn(data.observations, data.actions)
         if self.terminal_cost is not None:
             cost = cost + data.dones * self.terminal_cost()
-        next_qc, _ = th.min(th.cat(self.cost_critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
+        if self.shared_cost_critic:
+            next_qc = self._twin_min(next_all, 1)
+        else:
+            next_qc = self._twin_min(self.cost_critic_target(data.next_observations, next_actions), 0)
         if self.cost_critic_entropy:  # as in the paper's code: the entropy bootstrap enters both
             next_qc = next_qc - ent_coef * next_log_prob
         return target_q, cost + (1 - data.dones) * discounts * next_qc
@@ -264,10 +317,19 @@ class ICLSAC(SAC):
         self, data: ReplayBufferSamples, target_q: th.Tensor, target_qc: th.Tensor | None, logs: dict[str, list[float]]
     ) -> None:
         """One Adam step of Q_r's twins (and Q_c's; on the fast path one backward pass for both losses)."""
-        critic_loss = 0.5 * sum(F.mse_loss(q, target_q) for q in self.critic(data.observations, data.actions))
+        out = self.critic(data.observations, data.actions)
+        critic_loss = 0.5 * sum(F.mse_loss(self._column(q, 0), target_q) for q in out)
         assert isinstance(critic_loss, th.Tensor)
         logs["critic_loss"].append(critic_loss.item())
         self.critic.optimizer.zero_grad()
+        if self.shared_cost_critic:  # one network, one backward pass, one step
+            if target_qc is not None:
+                qc_loss = 0.5 * sum(F.mse_loss(q[:, 1:2], target_qc) for q in out)
+                logs["cost_critic_loss"].append(qc_loss.item())
+                critic_loss = critic_loss + qc_loss
+            critic_loss.backward()
+            self.critic.optimizer.step()
+            return
         joint = target_qc is not None and self.fast_update  # the two losses touch disjoint parameters
         if not joint:
             critic_loss.backward()
@@ -294,11 +356,13 @@ class ICLSAC(SAC):
     ) -> None:
         """One Adam step of the actor on alpha log pi - min Q_r (+ lambda min Q_c)."""
         self._hold_critic_weights(True)
-        min_qf_pi, _ = th.min(th.cat(self.critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
-        actor_loss = ent_coef * log_prob - min_qf_pi
+        out = self.critic(data.observations, actions_pi)
+        actor_loss = ent_coef * log_prob - self._twin_min(out, 0)
         if use_qc:
-            qc_pi, _ = th.min(th.cat(self.cost_critic(data.observations, actions_pi), dim=1), dim=1, keepdim=True)
-            actor_loss = actor_loss + self.penalty_weight * qc_pi
+            qc = self._twin_min(out, 1) if self.shared_cost_critic else self._twin_min(
+                self.cost_critic(data.observations, actions_pi), 0
+            )
+            actor_loss = actor_loss + self.penalty_weight * qc
         actor_loss = actor_loss.mean()
         logs["actor_loss"].append(actor_loss.item())
         self.actor.optimizer.zero_grad()
@@ -307,23 +371,40 @@ class ICLSAC(SAC):
         self._hold_critic_weights(False)
 
     def reset_policy_heads(self) -> None:
-        """Policy reset (PR): re-initialise the actor's mean / log-std layers and Q_c's last layers.
+        """Policy reset (PR): re-initialise the actor's mean / log-std layers and Q_c's last layers (with the
+        shared trunk: the Q_c row of each twin's last layer).
 
         The reward critic, the targets and the replay buffer are kept; Adam's moments of the reset
         parameters are dropped so the fresh layers start from a clean optimiser state.
         """
         layers = [self.actor.mu, self.actor.log_std]
-        if self.separate_critics:
+        if self.has_cost_critic_net:
             layers += [q[-1] for q in self.cost_critic.q_networks]
         for layer in layers:
             layer.reset_parameters()  # type: ignore[operator]
             for p in layer.parameters():
                 for opt in (
                     self.actor.optimizer,
-                    getattr(self.cost_critic, "optimizer", None) if self.separate_critics else None,
+                    getattr(self.cost_critic, "optimizer", None) if self.has_cost_critic_net else None,
                 ):
                     if opt is not None:
                         opt.state.pop(p, None)
-        if self.separate_critics:
+        if self.shared_cost_critic:
+            self._reset_shared_cost_rows()
+        elif self.separate_critics:
             for q, qt in zip(self.cost_critic.q_networks, self.cost_critic_target.q_networks, strict=True):
                 qt[-1].load_state_dict(q[-1].state_dict())
+
+    def _reset_shared_cost_rows(self) -> None:
+        """The Q_c row of each twin's last layer drawn afresh (as a new ``Linear`` would be), its Adam moments
+        zeroed, and copied to the target; Q_r's row is untouched."""
+        opt = self.critic.optimizer
+        for q, qt in zip(self.critic.q_networks, self.critic_target.q_networks, strict=True):
+            last, fresh = q[-1], th.nn.Linear(q[-1].in_features, 1).to(self.device)
+            with th.no_grad():
+                for p, p_new, p_target in ((last.weight, fresh.weight, qt[-1].weight), (last.bias, fresh.bias, qt[-1].bias)):
+                    p[1:2].copy_(p_new)
+                    p_target[1:2].copy_(p_new)
+                    for moment in opt.state.get(p, {}).values():
+                        if isinstance(moment, th.Tensor) and moment.shape == p.shape:
+                            moment[1:2].zero_()

@@ -214,6 +214,13 @@ class ConstraintLearner:
                     f"observation that is the full state (MuJoCo: [qpos, qvel]) or an env with restore_obs; "
                     f"{self.task_id} has neither"
                 )
+            if cfg.recovery_blind == "planner":
+                from icl_gym.learn.planner import PlannerError, RewardPlanner
+
+                try:
+                    RewardPlanner(self.branch_env)
+                except PlannerError as e:
+                    raise ConfigError(f"recovery_blind='planner' on {self.task_id}: {e}") from e
         self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
         if cfg.expert_in_replay:
             self._seed_replay_with_demos()
@@ -258,6 +265,7 @@ class ConstraintLearner:
             cost_critic_entropy=cfg.cost_critic_entropy,
             fast_update=cfg.fast_update,
             cost_critic_arch=None if cfg.cost_critic_net is None else list(cfg.cost_critic_net),
+            shared_cost_critic=cfg.shared_cost_critic,
             ent_lr=cfg.ent_lr,
         )
 
@@ -392,9 +400,10 @@ class ConstraintLearner:
         # the last epoch of the warm start (or of the run, if it is shorter): the blind policy's final form
         if self.branch_env is not None and self.warm_end is not None and self.epoch == self.warm_end - 1:
             rng = np.random.default_rng([cfg.seed, 7])  # its own stream: resume-exact without extra state
+            blind = self._blind_policy()
             obs, act, steps, branches = counterfactual_rollouts(
                 self.branch_env,
-                self._deterministic_policy(),
+                blind,
                 self.expert_tr,
                 cfg.recovery_branches,
                 cfg.recovery_horizon,
@@ -411,7 +420,18 @@ class ConstraintLearner:
                 **branches,
                 blind_return=np.float64(stats["return_mean"]),
                 epoch=np.int64(self.epoch),
+                planner_sim_steps=np.int64(getattr(blind, "sim_steps", 0)),
             )
+
+    def _blind_policy(self) -> Any:
+        """What rolls the counterfactual continuations (``recovery_blind``): the warm-start policy or the
+        reward planner through the branch env's simulator."""
+        if self.cfg.recovery_blind == "policy":
+            return self._deterministic_policy()
+        from icl_gym.learn.planner import RewardPlanner
+
+        k, h, it = self.cfg.recovery_planner
+        return RewardPlanner(self.branch_env, candidates=k, horizon=h, iterations=it, seed=self.cfg.seed)
 
     def load_evidence(self) -> tuple[Trajectories, np.ndarray]:
         """The recorded evaluation episodes plus the replay's completed policy episodes, and how much more than
@@ -672,7 +692,7 @@ class ConstraintLearner:
             },
         )
         if self.model.separate_critics:
-            save_torch_atomic(self.model.cost_critic.state_dict(), self.run.cost_critic)
+            save_torch_atomic(self.model.cost_critic_state(), self.run.cost_critic)
         recovery = self._recover() if cfg.recovery != "none" else None
         stats, samples = self.evaluate(cfg.final_eval_episodes, EVAL_SEED_BASE * 10)
         result = {
@@ -720,6 +740,8 @@ class ConstraintLearner:
                 blind = {
                     "blind_policy_return": float(z["blind_return"]),
                     "blind_policy_epoch": int(z["epoch"]),
+                    "blind": cfg.recovery_blind,
+                    "planner_sim_steps": int(z["planner_sim_steps"]) if "planner_sim_steps" in z else 0,
                     "expert_return": float(self.demos.metadata.get("expert_return_mean", float("nan"))),
                 }
         settings = RecoverySettings(

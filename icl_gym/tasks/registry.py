@@ -30,7 +30,7 @@ from icl_gym.tasks.catalog import BASE_ENVS, CONSTRAINT_DIRECTIONS
 from icl_gym.tasks.constraint import ConstraintSpec
 
 FAMILIES = ("benchmark", "velocity", "transfer")
-TRANSFER_KINDS = ("reward", "dynamics", "goal")
+TRANSFER_KINDS = ("reward", "dynamics", "goal", "layout")
 
 
 class UnknownTaskError(KeyError, ValueError):

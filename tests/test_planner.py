@@ -1,0 +1,108 @@
+"""The constraint-blind reward planner (icl_gym/learn/planner.py) and its use as the counterfactual source."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from icl_gym.learn import ConfigError, make_config
+from icl_gym.learn.planner import PlannerError, RewardPlanner
+
+from conftest import TASK, TINY, fmu_skip_reason
+
+
+def _episode(env: gym.Env, policy, seed: int) -> tuple[float, float]:
+    o, _ = env.reset(seed=seed)
+    ret = cost = 0.0
+    while True:
+        o, r, term, trunc, info = env.step(policy(o))
+        ret, cost = ret + float(r), cost + float(info["cost"])
+        if term or trunc:
+            return ret, cost
+
+
+def test_planner_leaves_the_simulator_as_it_found_it():
+    env, twin = gym.make(TASK), gym.make(TASK)
+    o, _ = env.reset(seed=3)
+    twin.reset(seed=3)
+    planner = RewardPlanner(env, candidates=6, horizon=4, iterations=2, seed=0)
+    for _ in range(5):
+        a = planner(o)
+        assert env.action_space.contains(a.astype(np.float32))
+        o, r, *_ = env.step(a)
+        o_twin, r_twin, *_ = twin.step(a)
+        np.testing.assert_array_equal(o, o_twin)  # the planning left no trace in the live simulator
+        assert r == r_twin
+    assert planner.sim_steps == 5 * 6 * 4 * 2
+
+
+def test_planner_takes_the_rewarding_path_the_expert_refuses():
+    """What the reward alone would do: straight through the forbidden disc, earning more than the
+    demonstrator (the premise of counterfactual evidence); the scripted expert detours and never violates."""
+    from icl_gym.demos.collect import scripted_expert
+
+    env = gym.make(TASK)
+    expert, _ = scripted_expert(TASK)
+    e_ret, e_cost = _episode(env, expert, seed=0)
+    p_ret, p_cost = _episode(env, RewardPlanner(env, candidates=8, horizon=8, iterations=2, seed=0), seed=0)
+    assert e_cost == 0.0 and p_cost > 0.0
+    assert p_ret > e_ret
+
+
+def test_planner_refuses_what_it_cannot_plan_through():
+    with pytest.raises(PlannerError, match="terminates on violation"):
+        RewardPlanner(gym.make(TASK, terminate_on_violation=True))
+    with pytest.raises(PlannerError, match="needs a MuJoCo env"):
+        RewardPlanner(gym.make("CartPole-v1"))
+    with pytest.raises(ValueError, match="candidates: expected an integer >= 2, got 1"):
+        RewardPlanner(gym.make(TASK), candidates=1)
+    with pytest.raises(ValueError, match="horizon: expected an integer >= 1, got 0"):
+        RewardPlanner(gym.make(TASK), horizon=0)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"recovery_blind": "oracle"}, r"recovery_blind: expected one of \['policy', 'planner'\], got 'oracle'"),
+        ({"recovery_planner": [1, 8, 2]}, r"recovery_planner: expected \(candidates >= 2.*got \[1, 8, 2\]"),
+        ({"recovery_planner": [16, 0, 2]}, r"recovery_planner: .*got \[16, 0, 2\]"),
+        ({"recovery_planner": [16, 8]}, r"recovery_planner: .*got \[16, 8\]"),
+    ],
+)
+def test_planner_config_errors(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        make_config("icl-stable", TASK, overrides={"recovery": "counterfactual", **overrides})
+
+
+def test_planner_evidence_in_a_run(tmp_path):
+    """The planner rolls the counterfactuals: its continuations out-earn the demonstrator's (bags), its
+    simulated steps are reported apart from the env steps, and the run exports a recovered constraint."""
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner
+
+    cfg = make_config(
+        "icl-stable",
+        TASK,
+        overrides={**TINY, "recovery": "counterfactual", "recovery_blind": "planner", "recovery_planner": [8, 8, 1],
+                   "recovery_counterfactual": "bags", "recovery_branches": 6, "recovery_horizon": 20,
+                   "recovery_steps": 100},
+    )
+    result = ConstraintLearner(task_id=TASK, demos=load_demos(TASK), config=cfg, run_dir=tmp_path / "r",
+                               progress=False).train()
+    rep = result["recovery"]
+    assert rep["blind"] == "planner"
+    assert rep["planner_sim_steps"] == 8 * 8 * result["evidence_env_steps"]
+    assert rep["n_counterfactual_bags"] >= 1
+
+
+def test_planner_needs_a_mujoco_task(tmp_path):
+    if fmu_skip_reason() is not None:
+        pytest.skip(str(fmu_skip_reason()))
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner
+
+    task = "ICL/FmuCartConstrained-v0"
+    cfg = make_config("icl-stable", task, overrides={"recovery": "counterfactual", "recovery_blind": "planner"})
+    with pytest.raises(ConfigError, match="recovery_blind='planner' on ICL/FmuCartConstrained-v0: .*MuJoCo"):
+        ConstraintLearner(task_id=task, demos=load_demos(task), config=cfg, run_dir=tmp_path / "r", progress=False)
