@@ -257,20 +257,26 @@ def _folded_mlp(net: CostNet) -> onnx.ModelProto:
     linears = [m for m in net.body if isinstance(m, nn.Linear)] + [net.out]
     idx = net.obs_index.numpy()
     mean, std = net.input_mean.double().numpy(), net.input_std.double().numpy()
-    w0 = linears[0].weight.detach().double().numpy() / std[None, :]  # (h, in): standardisation folded in
-    b0 = linears[0].bias.detach().double().numpy() - w0 @ mean
+    # the scale is folded into the first layer's weights; the centring stays a subtraction of its own: folding
+    # it into the bias (b - W mean / std) cancels large terms in float32 where inputs sit far from zero on a
+    # small spread (Fetch's gripper at ~1.3 m, std ~3 cm: cost errors of 3e-5 against torch, measured)
+    w0 = linears[0].weight.detach().double().numpy() / std[None, :]  # (h, in)
     n_in = net.obs_dim + (net.act_dim if net.use_action else 0)
+    pos = np.concatenate([idx, net.obs_dim + np.arange(net.act_dim)]) if net.use_action else idx  # input per column
     w_full = np.zeros((n_in, w0.shape[0]))
-    np.add.at(w_full, idx, w0[:, : len(idx)].T)  # feature selection: rows of the unread inputs stay 0
-    if net.use_action:
-        w_full[net.obs_dim :] = w0[:, len(idx) :].T
+    np.add.at(w_full, pos, w0.T)  # feature selection: rows of the unread inputs stay 0, repeats add up
+    count = np.bincount(pos, minlength=n_in)
+    centre = np.bincount(pos, weights=mean, minlength=n_in) / np.maximum(count, 1)  # a repeated input: mean centre
+    b0 = linears[0].bias.detach().double().numpy() - w0 @ (mean - centre[pos])  # exact; 0 unless repeats differ
     weights = [(w_full, b0)] + [
         (m.weight.detach().double().numpy().T, m.bias.detach().double().numpy()) for m in linears[1:]
     ]
-    inits, nodes, x = [], [], "obs"
+    inits, nodes, x = [numpy_helper.from_array(centre.astype(np.float32), "centre")], [], "obs"
     if net.use_action:
         nodes.append(helper.make_node("Concat", ["obs", "act"], ["x"], axis=1))
         x = "x"
+    nodes.append(helper.make_node("Sub", [x, "centre"], ["xc"]))
+    x = "xc"
     for i, (w, b) in enumerate(weights):
         inits += [
             numpy_helper.from_array(w.astype(np.float32), f"w{i}"),
