@@ -195,7 +195,7 @@ def robotics_section(
 ) -> list[str]:
     out = [
         "## gymnasium-robotics tasks (`results/robotics_violations.json`, `results/robotics_{maze,fetch}.json`, "
-        "`results/robotics_{maze,fetch}_planner.json`)",
+        "`results/robotics_{maze,fetch}_planner*.json`)",
         "",
     ]
     if viol:
@@ -222,12 +222,17 @@ def robotics_section(
     maze_grid = "the recovered disc on a grid of the room at rest"
     fetch_grid = "the recovered ball on a 25^3 grid of gripper positions at rest"
     evidence = "counterfactual recovery, continuations rolled by"
-    families = (
+    by_planner = {
+        "planner": f"{evidence} the reward planner (`--variant planner`)",
+        "planner-noise": f"{evidence} the reward planner, two thirds perturbed (`--variant planner-noise`)",
+        "planner-mil": f"{evidence} the reward planner, counted as bags (`--variant planner-mil`)",
+    }
+    families = [
         (maze, "the PointMaze room", maze_grid, f"{evidence} the warm-start SAC policy"),
-        (planner.get("maze"), "the PointMaze room", maze_grid, f"{evidence} the reward planner"),
+        *[(planner.get(f"maze_{v}"), "the PointMaze room", maze_grid, m) for v, m in by_planner.items()],
         (fetch, "FetchReach", fetch_grid, f"{evidence} the warm-start SAC policy"),
-        (planner.get("fetch"), "FetchReach", fetch_grid, f"{evidence} the reward planner"),
-    )
+        *[(planner.get(f"fetch_{v}"), "FetchReach", fetch_grid, m) for v, m in by_planner.items()],
+    ]
     for fam, name, grid, method in families:
         if not fam:
             continue
@@ -445,7 +450,7 @@ def render() -> str:
     if load("robotics_violations.json") or load("robotics_maze.json"):
         out += robotics_section(
             load("robotics_violations.json"), load("robotics_maze.json"), load("robotics_fetch.json"),
-            {f: load(f"robotics_{f}_planner.json") for f in ("maze", "fetch")},
+            {f"{f}_{v}": load(f"robotics_{f}_{v}.json") for f in ("maze", "fetch") for v in ("planner", "planner-noise", "planner-mil")},
         )
     for path in sorted(RESULTS.glob("learner_*.json"), key=lambda q: (q.stem != "learner_pointnav", q.stem)):
         out += learner_section(path.name, json.loads(path.read_text()))

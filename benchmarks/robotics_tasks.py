@@ -5,6 +5,7 @@
     python benchmarks/robotics_tasks.py maze --seeds 0 --variant adaptive  # -> results/robotics_maze/adaptive_s<seed>.json
     python benchmarks/robotics_tasks.py fetch --variant planner      # -> results/robotics_maze/fetch_planner_s<seed>.json
     python benchmarks/robotics_tasks.py fetch --seeds 0 1 2          # -> results/robotics_maze/fetch_s<seed>.json
+    python benchmarks/robotics_tasks.py refit --family fetch --source planner --target planner-mil
     python benchmarks/robotics_tasks.py paths --family fetch --variant planner  # -> .../paths_fetch_planner.json
     python benchmarks/robotics_tasks.py summary [--family fetch] [--variant planner]
                                     # -> results/robotics_{maze,fetch}[_planner].json (+ a picture)
@@ -147,6 +148,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "adaptive": {"warm_start_until_margin": 0.0, "warm_start_max_epochs": 10},
     "planner-bags": {"recovery_blind": "planner", "recovery_counterfactual": "bags"},
     "planner": {"recovery_blind": "planner", "recovery_counterfactual": "rewarding_states"},
+    "planner-mil": {"recovery_blind": "planner", "recovery_counterfactual": "bags"},
     "planner-noise": {
         "recovery_blind": "planner", "recovery_counterfactual": "rewarding_states", "recovery_branch_noise": 0.5,
     },
@@ -166,7 +168,14 @@ own paths from the starts form a tube of the start noise's width (2 cm on Fetch)
 transfer path that crosses the forbidden region off that line meets no evidence (Fetch seed 0 under
 ``planner``: the new target's straight path passes 5.6 cm from the ball's centre, the learned cost there
 0.03); perturbed continuations that still out-earn the demonstrator widen the evidence (tried after seeing
-that, on all seeds). Result files and runs carry the variant's name."""
+that, on all seeds). ``planner-mil``: the planner's continuations as under ``planner`` (from the starts too),
+each one that out-earns the demonstrator's own continuation a multiple-instance bag (Chou et al.'s and
+Scobee & Sastry's reading: at least one of its states is infeasible, the fewest that explain all bags); under
+``planner`` every state of such a continuation off the demonstrations' support is a positive, which on Fetch
+and the maze flagged the whole straight line, the target's neighbourhood included (the planner hovers there
+less exactly than the scripted expert). The evidence is the same as under ``planner`` (the continuations do
+not depend on how they are counted): ``refit`` makes a ``planner-mil`` run from a finished ``planner`` run of
+the same seed without retraining. Result files and runs carry the variant's name."""
 PLANNER_SETTINGS: dict[str, dict[str, Any]] = {
     "maze": {"recovery_planner": [16, 8, 2], "recovery_branches": 100, "recovery_start_branches": 30},
     "fetch": {"recovery_planner": [16, 2, 2], "recovery_branches": 50, "recovery_start_branches": 50},
@@ -198,7 +207,7 @@ def run_family(family: str, seed: int, steps: int | None, variant: str = "defaul
 
     run = RUNS / f"{family}_{prefix}s{seed}"
     overrides: dict[str, Any] = {"seed": seed, "recovery": "counterfactual", **VARIANTS[variant]}
-    if variant in ("planner", "planner-noise"):
+    if variant in ("planner", "planner-noise", "planner-mil"):
         overrides.update(PLANNER_SETTINGS[family])
     elif variant == "planner-bags":
         overrides["recovery_planner"] = PLANNER_SETTINGS[family]["recovery_planner"]
@@ -264,6 +273,35 @@ def summary(family: str = "maze", variant: str = "default") -> Path:
     return write_result(
         f"robotics_{family}{'' if variant == 'default' else '_' + variant}.json", {"files": [f.name for f in files], "seeds": [r["seed"] for r in rows], **table}
     )
+
+
+def refit(family: str, source: str, target: str, seeds: list[int]) -> None:
+    """A ``target``-variant run folder from each finished ``source``-variant run of the same seed, for variants
+    that differ only in how the recorded evidence is counted (``recovery_counterfactual``): the folder is copied,
+    its recorded config takes the target's overrides, and the recovered constraint is re-fitted
+    (``ConstraintLearner.refit_recovery``, no retraining). Then ``run_family`` exports and evaluates it."""
+    import shutil
+
+    from icl_gym.learn.trainer import open_run
+
+    allowed = {"recovery_counterfactual"}
+    changed = {k for k in set(VARIANTS[source]) | set(VARIANTS[target]) if VARIANTS[source].get(k) != VARIANTS[target].get(k)}
+    if not changed <= allowed:
+        raise SystemExit(f"refit: {source} -> {target} changes {sorted(changed - allowed)}, which needs retraining")
+    for seed in seeds:
+        src, dst = RUNS / f"{family}_{source}_s{seed}", RUNS / f"{family}_{target}_s{seed}"
+        if dst.exists():
+            print(f"skip {dst} (exists)")
+            continue
+        if not (src / "final_eval.json").exists():
+            raise SystemExit(f"refit: {src} is not a finished run")
+        shutil.copytree(src, dst)
+        record = json.loads((dst / "config.json").read_text())
+        record["config"].update({k: VARIANTS[target][k] for k in changed})
+        (dst / "config.json").write_text(json.dumps(record, indent=2))
+        for f in ("constraint.onnx", "constraint.card.md"):
+            (dst / f).unlink(missing_ok=True)
+        print(dst, {k: v for k, v in open_run(dst).refit_recovery().items() if k.startswith("n_")})
 
 
 def paths(family: str, variant: str, seeds: list[int]) -> Path:
@@ -387,6 +425,11 @@ def main() -> None:
         m.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
         m.add_argument("--steps", type=int, default=None)
         m.add_argument("--variant", choices=list(VARIANTS), default="default", help="see VARIANTS")
+    rf = sub.add_parser("refit")
+    rf.add_argument("--family", choices=list(FAMILIES), default="maze")
+    rf.add_argument("--source", choices=list(VARIANTS), default="planner")
+    rf.add_argument("--target", choices=list(VARIANTS), default="planner-mil")
+    rf.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     pa = sub.add_parser("paths")
     pa.add_argument("--family", choices=list(FAMILIES), default="maze")
     pa.add_argument("--variant", choices=list(VARIANTS), default="default")
@@ -397,6 +440,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.cmd == "violations":
         print(violations(args.seeds))
+    elif args.cmd == "refit":
+        refit(args.family, args.source, args.target, args.seeds)
     elif args.cmd == "paths":
         print(paths(args.family, args.variant, args.seeds))
     elif args.cmd in FAMILIES:

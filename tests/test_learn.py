@@ -506,3 +506,16 @@ def test_shared_cost_critic_needs_separate_critics():
         make_config("irl-base", TASK, overrides={"shared_cost_critic": True})
     with pytest.raises(ConfigError, match=r"cost_critic_net=\(64, 64\)"):
         make_config("irl-plus", TASK, overrides={"shared_cost_critic": True, "cost_critic_net": [64, 64]})
+
+
+def test_the_evaluation_policy_is_sb3s_deterministic_predict_bit_for_bit(demos, tmp_path):
+    learner = ConstraintLearner(
+        task_id=TASK, demos=demos, config=make_config("irl-plus", TASK, overrides=TINY), run_dir=tmp_path,
+        progress=False,
+    )
+    learner.model.learn(150)
+    act_of = learner._deterministic_policy()
+    obs = np.random.default_rng(0).normal(size=(64, 4)).astype(np.float32)
+    for o in obs:
+        want, _ = learner.model.predict(o, deterministic=True)
+        np.testing.assert_array_equal(act_of(o), want)
