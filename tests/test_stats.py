@@ -113,3 +113,17 @@ def test_committed_sweep_summaries_are_recomputed_exactly(folder):
     again = json.loads(json.dumps(summarize(spec, read_results(folder), reps=recorded["stats"]["reps"])))
     assert again["budgets"] == recorded["budgets"]
     assert again["missing"] == recorded["missing"]
+
+
+def test_regeneration_compares_numeric_leaves_and_skips_timings():
+    from regeneration import compare
+
+    before = {"provenance": {"commit": "a"}, "grid": {"auc": 0.8, "iou": 0.3}, "train_wall_s": 10.0,
+              "per_seed": [1.0, 2.0], "cost_per_step": 0.1, "transfer": {"A": 1.0}}
+    after = {"provenance": {"commit": "b"}, "grid": {"auc": 0.8, "iou": 0.31}, "train_wall_s": 99.0,
+             "per_seed": [1.0, 2.0], "cost_per_step": 0.1, "transfer": {"A": 1.0, "B": 2.0}}
+    r = compare(before, after, tol=1e-9)
+    assert r["n_compared"] == 6 and not r["unchanged"]  # auc, iou, per_seed.0/1, cost_per_step, transfer.A
+    assert list(r["differing"]) == ["grid.iou"] and abs(r["max_abs_diff"] - 0.01) < 1e-12
+    assert r["only_after"] == ["transfer.B"] and r["only_before"] == []
+    assert compare(before, before, tol=0.0)["unchanged"]
