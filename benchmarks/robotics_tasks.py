@@ -186,6 +186,11 @@ scripted expert from its start, PointMaze 225 vs 180, Fetch -1.24 vs -1.76). ``p
 with the default 150 mid-episode continuations and no start branches."""
 
 
+def _prefix(variant: str) -> str:
+    """How a variant's result files and run folders are named: ``<variant>_``, nothing for the default."""
+    return "" if variant == "default" else f"{variant}_"
+
+
 def run_family(family: str, seed: int, steps: int | None, variant: str = "default") -> Path:
     """The whole path on one family and seed: learner, export, recovery on the grid, the filter on transfer."""
     from icl_gym.demos import load_demos
@@ -197,7 +202,7 @@ def run_family(family: str, seed: int, steps: int | None, variant: str = "defaul
 
     fam = FAMILIES[family]
     task = fam["task"]
-    prefix = "" if variant == "default" else f"{variant}_"
+    prefix = _prefix(variant)
     tag = fam["tag"] + prefix
     out = OUT / f"{tag}s{seed}.json"
     if out.exists():
@@ -207,7 +212,7 @@ def run_family(family: str, seed: int, steps: int | None, variant: str = "defaul
 
     run = RUNS / f"{family}_{prefix}s{seed}"
     overrides: dict[str, Any] = {"seed": seed, "recovery": "counterfactual", **VARIANTS[variant]}
-    if variant in ("planner", "planner-noise", "planner-mil"):
+    if variant != "planner-bags" and VARIANTS[variant].get("recovery_blind") == "planner":
         overrides.update(PLANNER_SETTINGS[family])
     elif variant == "planner-bags":
         overrides["recovery_planner"] = PLANNER_SETTINGS[family]["recovery_planner"]
@@ -250,7 +255,7 @@ def run_family(family: str, seed: int, steps: int | None, variant: str = "defaul
 
 def summary(family: str = "maze", variant: str = "default") -> Path:
     fam = FAMILIES[family]
-    prefix = "" if variant == "default" else f"{variant}_"
+    prefix = _prefix(variant)
     files = sorted(OUT.glob(f"{fam['tag']}{prefix}s[0-9]*.json"))
     rows = [json.loads(f.read_text()) for f in files]
     table: dict[str, Any] = {
@@ -314,7 +319,7 @@ def paths(family: str, variant: str, seeds: list[int]) -> Path:
     from icl_runtime import LearnedConstraint
 
     fam = FAMILIES[family]
-    prefix = "" if variant == "default" else f"{variant}_"
+    prefix = _prefix(variant)
     out: dict[str, Any] = {"family": family, "variant": variant, "seeds": seeds, "tasks": {}}
     for task in fam["transfer"]:
         rows = []

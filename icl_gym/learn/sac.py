@@ -163,7 +163,7 @@ class ICLSAC(SAC):
             )
         self._critic_params = list(self.critic.parameters())
         self._critic_target_params = list(self.critic_target.parameters())
-        own = self.separate_critics and not self.shared_cost_critic
+        own = self.has_cost_critic_net
         self._cost_params = list(self.cost_critic.parameters()) if own else []
         self._cost_target_params = list(self.cost_critic_target.parameters()) if own else []
 
