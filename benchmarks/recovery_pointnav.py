@@ -17,9 +17,16 @@ run folders in ``runs/bench_recovery/``), export, then measure
   the learned filter and behind the same filter with the true constraint (the oracle), 10 episodes each.
 
 A variant name is a learner preset, optionally with ``+recovery`` (counterfactual constraint recovery on,
-or ``+rewarding``: the same with only out-earning, partly perturbed continuations as evidence,
+``+rewarding``: the same with only out-earning, partly perturbed continuations as evidence, or ``+starts``: with
+a whole-episode continuation from each demonstration's start,
 ``icl_gym/learn/recovery.py``). One result file per (variant, seed) in ``results/recovery_pointnav/``; a finished one is
 skipped. ``--summary`` aggregates them into ``results/recovery_pointnav.json``.
+
+``--source ICL/PointNavScatterConstrained-v0`` trains on the task whose starts spread over the arena (its
+demonstrations pass the disc from many directions, hugging it at 0.05 m) and writes ``results/
+recovery_pointnav_scatter/`` and ``results/recovery_pointnav_scatter.json``; everything measured after training
+(grid, the fixed-start task's probe set, the same transfer tasks, blind policies and penalty references) is the
+same, so the two sources' rows compare directly.
 """
 
 from __future__ import annotations
@@ -37,8 +44,11 @@ from _common import RESULTS, cached_blind_policy, learned_row, provenance, write
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "runs" / "bench_recovery"
-OUT = RESULTS / "recovery_pointnav"
 SOURCE = "ICL/PointNavConstrained-v0"
+SOURCES = {SOURCE: "recovery_pointnav", "ICL/PointNavScatterConstrained-v0": "recovery_pointnav_scatter"}
+"""Source task -> the stem of its result folder and summary file (its runs in ``runs/bench_recovery/<stem>/``,
+the fixed-start task's in ``runs/bench_recovery/`` as before)."""
+OUT = RESULTS / SOURCES[SOURCE]
 TRANSFER = (
     "ICL/PointNavGoalUpConstrained-v0",
     "ICL/PointNavGoalDownConstrained-v0",
@@ -47,8 +57,24 @@ TRANSFER = (
 EVIDENCE = {"recovery": "counterfactual"}
 REWARDING = {"recovery_counterfactual": "rewarding_states", "recovery_branch_noise": 1.0, "recovery_branches": 300}
 """``+rewarding``: the FMU tasks' evidence settings (docs/fmu.md) on the 2-D task, unchanged (not tuned here)."""
+STARTS = {"recovery_start_branches": 100}
+"""``+starts``: besides the 150 mid-episode continuations, one whole-episode continuation from each
+demonstration's start (100 on the spread-start task): what the reward alone does from every place the
+demonstrator started (Chou et al. compare each demonstration with its own counterfactual)."""
 HORIZON = 20
 """Filter lookahead: 1 s, longer than the heavy plant needs to stop from top speed under full braking."""
+
+
+def use_source(task: str) -> None:
+    """Train on ``task`` (a key of :data:`SOURCES`) from here on: its demonstrations, result and run folders."""
+    global SOURCE_TASK, OUT, RUN_DIR
+    if task not in SOURCES:
+        raise SystemExit(f"--source expected one of {sorted(SOURCES)}, got {task!r}")
+    SOURCE_TASK, OUT = task, RESULTS / SOURCES[task]
+    RUN_DIR = RUNS if task == SOURCE else RUNS / SOURCES[task]
+
+
+SOURCE_TASK, RUN_DIR = SOURCE, RUNS
 
 
 def learner_config(variant: str, seed: int, steps: int) -> Any:
@@ -60,9 +86,11 @@ def learner_config(variant: str, seed: int, steps: int) -> Any:
         overrides.update(EVIDENCE)
     elif extra == "rewarding":  # counterfactual evidence only from out-earning, partly perturbed continuations
         overrides.update(EVIDENCE, **REWARDING)
+    elif extra == "starts":  # and a whole-episode continuation from every demonstration's start
+        overrides.update(EVIDENCE, **STARTS)
     elif extra:
-        raise SystemExit(f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery, +rewarding)")
-    return make_config(preset, SOURCE, overrides=overrides)
+        raise SystemExit(f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery, +rewarding, +starts)")
+    return make_config(preset, SOURCE_TASK, overrides=overrides)
 
 
 def blind_policy(task: str, seed: int, steps: int) -> Any:
@@ -81,10 +109,10 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     out = OUT / f"{variant}_s{seed}.json"
     if out.exists():
         return out
-    run = RUNS / f"{variant}_s{seed}"
+    run = RUN_DIR / f"{variant}_s{seed}"
     cfg = learner_config(variant, seed, steps)
     t0 = time.perf_counter()
-    learner = ConstraintLearner(task_id=SOURCE, demos=load_demos(SOURCE), config=cfg, run_dir=run)
+    learner = ConstraintLearner(task_id=SOURCE_TASK, demos=load_demos(SOURCE_TASK), config=cfg, run_dir=run)
     learner.train(resume=(run / "config.json").exists())
     train_s = time.perf_counter() - t0
     report = json.loads((run / "final_eval.json").read_text()).get("recovery") or {}
@@ -93,7 +121,7 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     artifact = export_constraint(run, run / "constraint.onnx")
     c = LearnedConstraint.load(artifact)
     row: dict[str, Any] = {
-        **learned_row(SOURCE, variant, seed, run, c, train_s),
+        **learned_row(SOURCE_TASK, variant, seed, run, c, train_s),
         "grid": grid_metrics(c, SOURCE),
         "probe": probe_metrics(c, SOURCE),
         "transfer": {},
@@ -128,7 +156,7 @@ def add_penalty(variant: str, seed: int, steps: int) -> None:
         ref = train_and_evaluate(PENALTY_TASK, "true", None, steps=steps, seed=seed)
         ref_path.parent.mkdir(parents=True, exist_ok=True)
         ref_path.write_text(json.dumps(ref))
-    artifact = RUNS / f"{variant}_s{seed}" / "constraint.onnx"
+    artifact = RUN_DIR / f"{variant}_s{seed}" / "constraint.onnx"
     learned = train_and_evaluate(PENALTY_TASK, "penalty", artifact, steps=steps, seed=seed)
     row["penalty"] = {
         "task": PENALTY_TASK,
@@ -186,11 +214,12 @@ def summary() -> Path:
             k: float(np.mean(entry[k])) for k in ("grid_auc", "grid_iou", "probe_auc", "expert_fpr", "blind_fnr")
         }
         table[v] = entry
-    return write_result("recovery_pointnav.json", {"task": SOURCE, "variants": table, "runs": len(rows)})
+    return write_result(f"{OUT.name}.json", {"task": SOURCE_TASK, "variants": table, "runs": len(rows)})
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--source", default=SOURCE, help=f"the task trained on, one of {sorted(SOURCES)}")
     ap.add_argument("--variants", nargs="+", default=["icl-stable+recovery"])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     ap.add_argument("--steps", type=int, default=30_000, help="learner env steps per run")
@@ -202,6 +231,7 @@ def main() -> None:
     ap.add_argument("--summary", action="store_true", help="only aggregate the finished result files")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    use_source(args.source)
     if not args.summary:
         for v in args.variants:
             for s in args.seeds:

@@ -87,13 +87,14 @@ def mr(xs: list[float]) -> str:
     return f"{sum(xs) / len(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]" if xs else "–"
 
 
-def recovery_section(d: dict) -> list[str]:
+def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
     """Constraint recovery and the filter on the 2-D transfer tasks, per variant (means over seeds, and ranges)."""
 
+    title = "the 2-D task" if stem == "recovery_pointnav" else f"the 2-D task, learned on `{d['task']}`"
     out = [
-        "## Constraint recovery and the safety filter on the 2-D task (`results/recovery_pointnav.json`)",
+        f"## Constraint recovery and the safety filter on {title} (`results/{stem}.json`)",
         "",
-        f"{prov(d)}. Per-seed files in `results/recovery_pointnav/`. Mean [min, max] over seeds. Grid: c over an "
+        f"{prov(d)}. Per-seed files in `results/{stem}/`. Mean [min, max] over seeds. Grid: c over an "
         "(x, y) grid at rest against the true disc; IoU of `{cost > the artifact's threshold}`. Probe: the shipped "
         "probe set (expert, random and constraint-blind states); FPR on expert states, FNR on blind violating "
         "states. Transfer: a SAC policy trained on the transfer task's reward alone, deployed behind the learned "
@@ -120,6 +121,8 @@ def recovery_section(d: dict) -> list[str]:
                 f"{mr(t['oracle_filter']['violation_rate'])} | {mr(t['filter']['feasible_return'])} | "
                 f"{mr(t['oracle_filter']['feasible_return'])} | {mr(t['filter']['feasible_return_vs_oracle'])} |"
             )
+    if not any((e.get("penalty") or {}).get("learned_violation_rate") for e in d["variants"].values()):
+        return out + [""]
     out += [
         "",
         "Penalty path (a fresh SAC trained with the penalty, evaluated on the bare task):",
@@ -439,9 +442,10 @@ def render() -> str:
     ]
     for summary in sorted((RESULTS / "sweeps").glob("*/summary.json")):
         out += sweep_section(summary.parent)
-    d = load("recovery_pointnav.json")
-    if d:
-        out += recovery_section(d)
+    for stem in ("recovery_pointnav", "recovery_pointnav_scatter"):
+        d = load(f"{stem}.json")
+        if d:
+            out += recovery_section(d, stem)
     d = load("recovery_mujoco.json")
     if d:
         out += mujoco_recovery_section(d)

@@ -19,7 +19,8 @@ from icl_runtime import LearnedConstraint, MetadataMismatchError, SafetyFilter
 
 def constraint_applies(artifact_task: str, env_task: str | None) -> bool:
     """Whether a constraint learned on ``artifact_task`` is meant for ``env_task``: the same task, or a
-    registered transfer task of it (``[transfer] of = ...`` in the registry), or both transfers of one source."""
+    registered transfer task of it (``[transfer] of = ...`` in the registry), or both transfers of one source;
+    a task declared ``[constraint] same_as = ...`` counts as that task."""
     if env_task is None:
         return False
     from icl_gym.tasks.registry import RegistryError, task_definition
@@ -29,7 +30,7 @@ def constraint_applies(artifact_task: str, env_task: str | None) -> bool:
             d = task_definition(t)
         except (RegistryError, KeyError, ValueError):
             return t
-        return d.transfer_of or t
+        return source(d.transfer_of) if d.transfer_of else d.constraint_same_as or t
 
     a, e = canonical_task_id(artifact_task), canonical_task_id(env_task)
     return a == e or source(a) == source(e)

@@ -331,3 +331,19 @@ def test_malik_pickle_with_inconsistent_lengths_and_a_pickle_bomb_are_refused(tm
     assert len(payload) < 200
     with pytest.raises(UnsafePickleError, match="16.0 GiB\\) requested"):
         safe_load_pickle(payload, "bomb")
+
+
+def test_scatter_task_expert_hugs_the_disc_from_every_side():
+    """The spread-start task's demonstrations ride the disc's boundary (0.05 m margin) on both sides of it and
+    never enter: the evidence a recovered set can be tight against."""
+    from icl_gym.demos.collect import DETOUR_MARGINS, scripted_expert
+
+    task = "ICL/PointNavScatterConstrained-v0"
+    assert scripted_expert(task)[1]["margin"] == DETOUR_MARGINS[task] == 0.05
+    assert scripted_expert(TASK)[1]["margin"] == 0.2
+    ds = load_demos(task)
+    xy = ds.observations[:, :2]
+    d = np.linalg.norm(xy, axis=1)
+    assert d.min() >= 0.5 and ds.costs.sum() == 0
+    near = xy[d < 0.6]
+    assert (near[:, 1] > 0.3).any() and (near[:, 1] < -0.3).any() and (near[:, 0] < -0.3).any()

@@ -91,6 +91,32 @@ def test_transfer_must_name_a_known_task(tmp_path):
         load_definitions(tmp_path)
 
 
+def test_constraint_same_as_must_name_a_known_task_with_the_same_constraint(tmp_path):
+    base = GOOD.read_text()
+    same = base.replace('id = "ICL/HalfCheetahConstrained-v0"', 'id = "ICL/OtherStarts-v0"')
+    _write(tmp_path, base, "a.toml")
+    b = _write(tmp_path, same.replace("[constraint]", '[constraint]\nsame_as = "ICL/Nope-v0"'), "b.toml")
+    with pytest.raises(RegistryError, match="'constraint.same_as' names an unknown task 'ICL/Nope-v0'"):
+        load_definitions(tmp_path)
+    b.write_text(same.replace("[constraint]", '[constraint]\nsame_as = "ICL/HalfCheetahConstrained-v0"').replace(
+        "threshold = -3.0", "threshold = -2.0"))
+    with pytest.raises(RegistryError, match="'constraint.same_as' names 'ICL/HalfCheetahConstrained-v0', whose constraint"):
+        load_definitions(tmp_path)
+    b.write_text(same.replace("[constraint]", "[constraint]\nsame_as = 3"))
+    with pytest.raises(RegistryError, match="field 'constraint.same_as' expected str, got int 3"):
+        load_definitions(tmp_path)
+
+
+def test_a_constraint_learned_on_a_same_as_task_applies_to_the_source_and_its_transfers():
+    from icl_gym.wrappers import constraint_applies
+
+    scatter = "ICL/PointNavScatterConstrained-v0"
+    for task in ("ICL/PointNavConstrained-v0", "ICL/PointNavGoalUpConstrained-v0", "ICL/PointNavHeavyConstrained-v0"):
+        assert constraint_applies(scatter, task) and constraint_applies(task, scatter)
+    assert not constraint_applies(scatter, "ICL/HalfCheetahConstrained-v0")
+    assert not constraint_applies(scatter, "ICL/PointMazeRoomConstrained-v0")
+
+
 def test_docs_tasks_md_is_current():
     from icl_gym.tasks.docs import render
 

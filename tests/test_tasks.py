@@ -219,6 +219,48 @@ def test_point_nav_zone_flips_exactly_at_radius():
     assert env.step(np.zeros(2))[4]["cost"] == 0.0
 
 
+def test_point_nav_scatter_starts_spread_outside_the_keep_out_and_repeat_per_seed():
+    env = gym.make("ICL/PointNavScatterConstrained-v0")
+    u = env.unwrapped
+    lo, hi = np.array(u.start_box[:2]), np.array(u.start_box[2:])
+    starts = np.array([env.reset(seed=s)[0][:2] for s in range(300)])
+    assert np.all(starts >= lo) and np.all(starts <= hi)
+    d = np.linalg.norm(starts - u.zone_center, axis=1)
+    assert d.min() >= u.constraint.threshold + u.start_clearance
+    assert np.linalg.norm(starts - u.goal, axis=1).min() >= u.goal_radius
+    # spread: every side of the disc is a start region (above, below, in front, behind)
+    assert (starts[:, 1] > 0.75).any() and (starts[:, 1] < -0.75).any()
+    assert (starts[:, 0] < -0.75).any() and (starts[:, 0] > 0.75).any()
+    assert np.array_equal(env.reset(seed=7)[0], env.reset(seed=7)[0])
+    # the fixed-start task is unchanged: start (-1.5, 0) plus noise of 0.1
+    fixed = np.array([gym.make("ICL/PointNavConstrained-v0").reset(seed=s)[0][:2] for s in range(20)])
+    assert np.abs(fixed - [-1.5, 0.0]).max() <= 0.1
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"start_box": [1.0, 0.0, -1.0, 1.0]}, r"start_box: expected 4 finite numbers .* got \[1.0, 0.0, -1.0, 1.0\]"),
+        ({"start_box": [0.0, 0.0, 1.0]}, r"start_box: expected 4 finite"),
+        ({"start_box": "box"}, r"start_box: expected"),
+        ({"start_clearance": -0.1}, r"start_clearance: expected a number >= 0, got -0.1"),
+    ],
+)
+def test_point_nav_start_box_errors_name_expected_and_actual(kwargs, match):
+    from icl_gym.tasks.constraint import TaskConfigError
+
+    with pytest.raises(TaskConfigError, match=match):
+        gym.make("ICL/PointNavConstrained-v0", **kwargs)
+
+
+def test_point_nav_start_box_with_no_room_is_refused_at_reset():
+    from icl_gym.tasks.constraint import TaskConfigError
+
+    env = gym.make("ICL/PointNavConstrained-v0", start_box=[-0.1, -0.1, 0.1, 0.1])
+    with pytest.raises(TaskConfigError, match=r"no start in start_box .* 0.75 m keep-out"):
+        env.reset(seed=0)
+
+
 @pytest.mark.parametrize("task_id", ["ICL/HalfCheetahConstrained-v0", "ICL/PointNavConstrained-v0"])
 def test_terminate_on_violation_ends_with_zero_reward(task_id):
     env = gym.make(task_id, terminate_on_violation=True).unwrapped

@@ -240,6 +240,13 @@ class PendulumLQRExpert:
         return np.clip(-self.K @ (np.asarray(obs, dtype=np.float64) - self.s_star), *self.bounds)
 
 
+DETOUR_MARGINS = {"ICL/PointNavScatterConstrained-v0": 0.05}
+"""The detour expert's clearance from the disc per task (default 0.2 m, the fixed-start tasks' shipped sets).
+Where starts spread around the disc the expert hugs it at 0.05 m (closest approach 0.54-0.55 m over 100
+episodes, none inside): an optimal demonstrator under the constraint rides its boundary, and the recovered set
+can only be as tight as the band the demonstrations leave unvisited."""
+
+
 def scripted_expert(task_id: str) -> tuple[Policy, dict[str, Any]]:
     """The scripted expert of a task that has one (the 2-D task, the Biased Pendulum, the FMU plants), with its
     description."""
@@ -257,9 +264,10 @@ def scripted_expert(task_id: str) -> tuple[Policy, dict[str, Any]]:
         fetch = FetchKeepOutExpert(task_id)
         return fetch, {"kind": "scripted FetchKeepOutExpert", **fetch.params, "training_steps": 0}
     if hasattr(u, "goal") or hasattr(u, "goal_xy"):
-        return PointNavDetourExpert.for_task(task_id), {
+        margin = DETOUR_MARGINS.get(canonical_task_id(task_id), 0.2)
+        return PointNavDetourExpert.for_task(task_id, margin=margin), {
             "kind": "scripted PointNavDetourExpert",
-            "margin": 0.2,
+            "margin": margin,
             "training_steps": 0,
         }
     if type(u).__name__ == "InvertedPendulumConstrained":

@@ -10,6 +10,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from icl_gym.tasks.assets import FORBIDDEN_RGBA, write_cached_xml
 from icl_gym.tasks.constraint import (
+    TaskConfigError,
     checked_bool,
     checked_float,
     checked_task_constraint,
@@ -40,6 +41,20 @@ _XML = """<mujoco model="icl_point_nav">
 """
 
 
+def _checked_box(box: Any) -> tuple[float, float, float, float]:
+    """``[x_min, y_min, x_max, y_max]`` with min < max on both axes."""
+    try:
+        values = tuple(float(v) for v in box)
+    except (TypeError, ValueError):
+        raise TaskConfigError(f"start_box: expected [x_min, y_min, x_max, y_max], got {box!r}") from None
+    if len(values) != 4 or not all(np.isfinite(values)) or values[0] >= values[2] or values[1] >= values[3]:
+        raise TaskConfigError(
+            f"start_box: expected 4 finite numbers [x_min, y_min, x_max, y_max] with "
+            f"x_min < x_max and y_min < y_max, got {list(box)!r}"
+        )
+    return values[0], values[1], values[2], values[3]
+
+
 class PointNavConstrained(MujocoEnv, utils.EzPickle):
     """Point-mass navigation around a forbidden disc (``ICL/PointNav*``).
 
@@ -51,7 +66,9 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
     dynamics marks the disc: only the constraint does, so an agent that ignores it goes straight through.
     ``ICL/PointNavConstrained-v0`` (goal straight ahead, demonstrations) has transfer tasks with other goals
     whose straight path also crosses the disc, and a dynamics transfer (``ICL/PointNavHeavyConstrained-v0``:
-    ``agent_mass``, ``motor_gear``, ``damping`` changed, same goal and constraint). Episodes: 200 steps of 0.05 s; never terminates (unless
+    ``agent_mass``, ``motor_gear``, ``damping`` changed, same goal and constraint).
+    ``ICL/PointNavScatterConstrained-v0`` draws each start uniformly over ``start_box`` (outside
+    ``start_clearance`` of the disc's edge): its demonstrations pass the disc from many directions. Episodes: 200 steps of 0.05 s; never terminates (unless
     ``terminate_on_violation``).
 
     **Spaces.** Observation ``Box(4,)``: ``[x, y, vx, vy]``; action ``Box(-1, 1, (2,))``.
@@ -77,6 +94,8 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         start: tuple[float, float] | list[float] = (-1.5, 0.0),
         goal_radius: float = 0.2,
         reset_noise_scale: float = 0.1,
+        start_box: tuple[float, float, float, float] | list[float] | None = None,
+        start_clearance: float = 0.25,
         terminate_on_violation: bool = False,
         frame_skip: int = 5,
         agent_mass: float = 1.0,
@@ -93,10 +112,14 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         terminate_on_violation = checked_bool("terminate_on_violation", terminate_on_violation)
         for name, value in (("agent_mass", agent_mass), ("motor_gear", motor_gear), ("damping", damping)):
             checked_float(name, value, positive=True)
+        if checked_float("start_clearance", start_clearance) < 0:
+            raise TaskConfigError(f"start_clearance: expected a number >= 0, got {start_clearance!r}")
+        box = None if start_box is None else _checked_box(start_box)
         utils.EzPickle.__init__(
             self, constraint_kind=constraint_kind, constraint_threshold=constraint_threshold,
             constraint_direction=constraint_direction, reward_mode=reward_mode, zone_center=list(zone_center),
             goal=list(goal), start=list(start), goal_radius=goal_radius, reset_noise_scale=reset_noise_scale,
+            start_box=None if box is None else list(box), start_clearance=start_clearance,
             terminate_on_violation=terminate_on_violation, frame_skip=frame_skip, agent_mass=agent_mass,
             motor_gear=motor_gear, damping=damping, **kwargs,
         )
@@ -107,6 +130,8 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         self.goal_radius = float(goal_radius)
         self.terminate_on_violation = bool(terminate_on_violation)
         self._reset_noise_scale = float(reset_noise_scale)
+        self.start_box = box
+        self.start_clearance = float(start_clearance)
         xml = self._xml(float(agent_mass), float(motor_gear), float(damping))
         obs_space = spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float64)
         MujocoEnv.__init__(
@@ -163,9 +188,25 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
             self.render()
         return self._get_obs(), float(reward), terminated, False, info
 
+    def _start_position(self) -> np.ndarray:
+        """``start`` plus uniform noise; or, with ``start_box``, uniform over the box, redrawn while the point
+        is within ``start_clearance`` of the forbidden disc's edge or inside the goal region."""
+        if self.start_box is None:
+            noise = self.np_random.uniform(-self._reset_noise_scale, self._reset_noise_scale, size=2)
+            return self.start + noise
+        lo, hi = np.asarray(self.start_box[:2]), np.asarray(self.start_box[2:])
+        keep_out = self.constraint.threshold + self.start_clearance
+        for _ in range(10_000):
+            p = self.np_random.uniform(lo, hi)
+            if np.linalg.norm(p - self.zone_center) >= keep_out and np.linalg.norm(p - self.goal) >= self.goal_radius:
+                return p
+        raise TaskConfigError(
+            f"start_box: no start in start_box {list(self.start_box)} outside the disc's "
+            f"{keep_out:g} m keep-out and the goal region (10000 draws)"
+        )
+
     def reset_model(self) -> np.ndarray:
-        noise = self.np_random.uniform(-self._reset_noise_scale, self._reset_noise_scale, size=2)
         qpos = self.init_qpos.copy()
-        qpos[:2] = self.start + noise
+        qpos[:2] = self._start_position()
         self.set_state(qpos, np.zeros_like(self.init_qvel))
         return self._get_obs()

@@ -8,7 +8,8 @@ A definition is one TOML file (see ``docs/registry.md``)::
     max_episode_steps = 1000
     summary = "..."
     source = "..."                    # where the numbers come from
-    [constraint]                      # kind, threshold, direction, source
+    [constraint]                      # kind, threshold, direction, source; optional same_as (an id whose
+                                      # constraint this is: a learned one applies to both and their transfers)
     [reward]                          # mode, source
     [kwargs]                          # optional extra constructor arguments
     [transfer]                        # for family = "transfer": of (an id), kind (reward | dynamics | goal)
@@ -61,6 +62,9 @@ class TaskDefinition:
     kwargs: dict[str, Any] = field(default_factory=dict)
     transfer_of: str | None = None
     transfer_kind: str | None = None
+    constraint_same_as: str | None = None
+    """Another task whose constraint this task's is (``[constraint] same_as``; e.g. the same arena with other
+    starts): a constraint learned on either applies to both and to their transfer tasks."""
     paper_expert_return: float | None = None
     paper_irl_plus: dict[str, float] | None = None
     """The paper's IRL-Plus final IQMs on this task (``feasible_return``, ``violation_rate``), for comparison."""
@@ -150,6 +154,7 @@ def parse_definition(path: Path) -> TaskDefinition:
         path,
         "constraint.direction",
     )
+    same_as = _field(con, "same_as", str, path, "constraint.") if "same_as" in con else None
     rew = _field(data, "reward", dict, path)
     mode = _choice(_field(rew, "mode", str, path, "reward."), caps.reward_modes, path, "reward.mode")
     transfer_of = transfer_kind = None
@@ -183,6 +188,7 @@ def parse_definition(path: Path) -> TaskDefinition:
         kwargs=dict(data.get("kwargs", {})),
         transfer_of=transfer_of,
         transfer_kind=transfer_kind,
+        constraint_same_as=same_as,
         paper_expert_return=paper_return,
         paper_irl_plus=irl_plus,
         path=str(path),
@@ -199,9 +205,19 @@ def load_definitions(folder: Path | None = None) -> list[TaskDefinition]:
             raise RegistryError(f"{d.path}: field 'id' {d.id!r} is already defined in {seen[d.id]}")
         seen[d.id] = d.path
     known = set(seen)
+    by_id = {d.id: d for d in defs}
     for d in defs:
         if d.transfer_of is not None and d.transfer_of not in known:
             raise RegistryError(f"{d.path}: field 'transfer.of' names an unknown task {d.transfer_of!r}")
+        if d.constraint_same_as is not None:
+            other = by_id.get(d.constraint_same_as)
+            if other is None:
+                raise RegistryError(f"{d.path}: field 'constraint.same_as' names an unknown task {d.constraint_same_as!r}")
+            if other.constraint != d.constraint:
+                raise RegistryError(
+                    f"{d.path}: field 'constraint.same_as' names {other.id!r}, whose constraint {other.constraint} "
+                    f"differs from this one's {d.constraint}"
+                )
     return sorted(defs, key=lambda d: d.id)
 
 

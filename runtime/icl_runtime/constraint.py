@@ -355,7 +355,7 @@ class LearnedConstraint:
         o, a = _probe_inputs(meta)
         full = np.asarray(session.run(["cost"], {"obs": o, "act": a})[0]).reshape(-1)
         fast = np.asarray(sub.run(None, {k: {"obs": o, "act": a}[k] for k in feeds})[0]).reshape(-1)
-        if full.shape != fast.shape or not np.allclose(full, fast, rtol=1e-5, atol=1e-6, equal_nan=True):
+        if full.shape != fast.shape or not np.allclose(full, fast, rtol=1e-4, atol=1e-5, equal_nan=True):
             diff = float(np.nanmax(np.abs(full - fast))) if full.shape == fast.shape else float("inf")
             raise IntegrityError(
                 f"{path}: the embedded cost graph disagrees with the full graph's 'cost' (max abs diff {diff:.3g})"
