@@ -249,7 +249,7 @@ def run_path(task: str, seed: int) -> Path:
         "transfer_task": transfer,
         "seed": seed,
         "variant": VARIANT,
-        "config_overrides": {"recovery": "counterfactual", "recovery_counterfactual": cfg.recovery_counterfactual},
+        "config_overrides": {"recovery": "counterfactual", "recovery_counterfactual": cfg.recovery.counterfactual},
         "env_steps": final.get("env_steps"),
         "train_wall_s": train_s,
         "learner_final_eval": final.get("final_eval"),

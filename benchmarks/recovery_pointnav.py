@@ -116,7 +116,7 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     learner.train(resume=(run / "config.json").exists())
     train_s = time.perf_counter() - t0
     report = json.loads((run / "final_eval.json").read_text()).get("recovery") or {}
-    if cfg.recovery != "none" and "expert_support_radius" not in report:  # fitted by an earlier version
+    if cfg.recovery.mode != "none" and "expert_support_radius" not in report:  # fitted by an earlier version
         open_run(run).refit_recovery()
     artifact = export_constraint(run, run / "constraint.onnx")
     c = LearnedConstraint.load(artifact)

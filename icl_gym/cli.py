@@ -478,7 +478,7 @@ def _add_learn_commands(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--config", default=None, help="TOML file with a [learner] table of overrides")
-    p.add_argument("--set", action="append", metavar="FIELD=JSON", help="override one config field")
+    p.add_argument("--set", action="append", metavar="FIELD=JSON", help="override one config field: section.name (e.g. sac.lr) or its flat name (sac_lr)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument(
         "--overwrite",

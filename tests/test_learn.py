@@ -4,6 +4,7 @@ reproducible and resume exactly, and bad input is refused."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import signal
@@ -53,12 +54,12 @@ def test_every_variant_runs(variant, demos, tmp_path):
     rows = _rows(tmp_path)
     assert [int(r["epoch"]) for r in rows] == [0, 1, 2]
     assert (
-        rows[0]["constraint_active"] == ("0" if cfg.warm_start else "1")
+        rows[0]["constraint_active"] == ("0" if cfg.loop.warm_start else "1")
         and rows[-1]["constraint_active"] == "1"
     )
     for name in ("config.json", "cost_net.pt", "cost_net.json", "final_eval.json", "checkpoints/latest.json"):
         assert (tmp_path / name).exists()
-    assert (tmp_path / "cost_critic.pt").exists() == cfg.separate_critics
+    assert (tmp_path / "cost_critic.pt").exists() == cfg.sac.separate_critics
 
 
 def test_full_loop_moves_the_cost_the_right_way(demos, tmp_path):
@@ -77,7 +78,7 @@ def test_cost_lr_anneal_schedule(demos, tmp_path):
         learner.epoch = epoch
         lrs.append(learner._cost_lr())
     # 11 epochs, warm start 1: full rate at epoch 1, zero from epoch 1 + 0.5 * 10 = 6 on
-    assert lrs[1] == cfg.cost_lr and lrs[6:] == [0.0] * 5
+    assert lrs[1] == cfg.constraint.lr and lrs[6:] == [0.0] * 5
     assert all(a >= b for a, b in zip(lrs[1:], lrs[2:], strict=False))
 
 
@@ -174,7 +175,7 @@ def test_constraint_step_on_fixed_data_finds_the_zone():
     from icl_gym.learn.trainer import build_cost_net
 
     net = build_cost_net(cfg, 4, 2, expert)
-    opt = th.optim.Adam(net.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay)
+    opt = th.optim.Adam(net.parameters(), lr=cfg.constraint.lr, weight_decay=cfg.constraint.weight_decay)
     constraint_update(
         net,
         opt,
@@ -265,7 +266,7 @@ def test_bad_inputs_are_clear_errors(demos, tmp_path):
             task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False
         ).train()
     other = cfg.replace(cost_lr=0.5)
-    with pytest.raises(RunDirError, match="cost_lr: run has 0.001, now 0.5"):
+    with pytest.raises(RunDirError, match="constraint.lr: run has 0.001, now 0.5"):
         ConstraintLearner(
             task_id=TASK, demos=demos, config=other, run_dir=tmp_path / "r", progress=False
         ).train(resume=True)
@@ -314,7 +315,7 @@ def test_absorbing_cost_on_a_terminating_task(variant, tmp_path):
     assert max(float(r["learner_termination_share"]) for r in rows) > 0
     th.nn.init.constant_(learner.cost_net.absorbing_embed, 3.0)
     value = learner._terminal_value()
-    assert value == pytest.approx(cfg.gamma / (1 - cfg.gamma) * learner.cost_net.absorbing_cost().item())
+    assert value == pytest.approx(cfg.sac.gamma / (1 - cfg.sac.gamma) * learner.cost_net.absorbing_cost().item())
     learner.penalty = 1.0
     buf = learner.model.replay_buffer
     samples = buf.sample(64)
@@ -348,18 +349,26 @@ def test_policy_reset_skips_the_last_epoch(demos, tmp_path, monkeypatch):
 
 
 def test_a_run_recorded_before_a_field_existed_resumes(demos, tmp_path):
+    from icl_gym.learn.config import LEGACY_NAMES
+
     """A config field added later (ent_lr) defaults to the old behaviour: a run recorded without it resumes;
     one recorded with another value is refused, naming the field."""
     cfg = make_config("irl+l2", TASK, overrides={**TINY, "total_steps": 400})
     ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train(max_epochs=1)
     record = json.loads((tmp_path / "config.json").read_text())
-    del record["config"]["ent_lr"]
+    del record["config"]["sac"]["ent_lr"]
     (tmp_path / "config.json").write_text(json.dumps(record))
     ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train(resume=True)
-    record["config"]["ent_lr"] = 1e-2
+    record["config"]["sac"]["ent_lr"] = 1e-2
     (tmp_path / "config.json").write_text(json.dumps(record))
-    with pytest.raises(RunDirError, match="ent_lr: run has 0.01, now 0.0003"):
+    with pytest.raises(RunDirError, match="sac.ent_lr: run has 0.01, now 0.0003"):
         ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train(resume=True)
+    # a run folder of a version before the sections (flat names, the retired three_level) resumes too
+    flat = {"variant": "irl+l2", "three_level": False}
+    flat.update({k: record["config"][sec][n] for k, (sec, n) in LEGACY_NAMES.items() if n in record["config"][sec]})
+    flat["ent_lr"] = cfg.sac.ent_lr
+    (tmp_path / "config.json").write_text(json.dumps({**record, "config": {**flat, "seed": cfg.seed}}))
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train(resume=True)
 
 
 def _active(run):
@@ -397,8 +406,8 @@ def test_adaptive_warm_start_waits_for_the_blind_policy_to_out_earn_the_demonstr
     "over, match",
     [
         ({"warm_start_until_margin": -0.5}, "warm_start_until_margin: expected a number >= 0"),
-        ({"warm_start_until_margin": 0.0, "warm_start": False}, "with warm_start on"),
-        ({"warm_start_max_epochs": 0, "warm_start_epochs": 2}, "warm_start_max_epochs: expected >= warm_start_epochs \\(2\\), got 0"),
+        ({"warm_start_until_margin": 0.0, "warm_start": False}, "with loop.warm_start on"),
+        ({"warm_start_max_epochs": 0, "warm_start_epochs": 2}, "loop.warm_start_max_epochs: expected >= loop.warm_start_epochs \\(2\\), got 0"),
     ],
 )
 def test_adaptive_warm_start_settings_are_checked(over, match):
@@ -434,7 +443,7 @@ def test_demonstration_sampling_mixes_batches_and_resumes_exactly(demos, tmp_pat
     assert buf.valid_size() == 10  # the demonstrations are not in the replay
     with pytest.raises(ValueError, match=r"demo fraction: expected a number in \[0, 1\), got 1.0"):
         buf.set_demonstrations(np.zeros((1, 4)), np.zeros((1, 2)), np.zeros((1, 4)), np.zeros(1), np.zeros(1), 1.0)
-    with pytest.raises(ConfigError, match=r"demo_sampling: expected a fraction in \[0, 1\), got 1.5"):
+    with pytest.raises(ConfigError, match=r"sac.demo_sampling: expected a fraction in \[0, 1\), got 1.5"):
         make_config("irl-plus", TASK, overrides={"demo_sampling": 1.5})
 
     cfg = make_config("irl-plus", TASK, overrides={**TINY, "demo_sampling": 0.5})
@@ -502,7 +511,7 @@ def test_shared_cost_critic_trains_its_head_only_with_a_cost_and_exports_it(demo
 
 
 def test_shared_cost_critic_needs_separate_critics():
-    with pytest.raises(ConfigError, match="shared_cost_critic: expected separate_critics=True"):
+    with pytest.raises(ConfigError, match="sac.shared_cost_critic: expected sac.separate_critics=True"):
         make_config("irl-base", TASK, overrides={"shared_cost_critic": True})
     with pytest.raises(ConfigError, match=r"cost_critic_net=\(64, 64\)"):
         make_config("irl-plus", TASK, overrides={"shared_cost_critic": True, "cost_critic_net": [64, 64]})
@@ -519,3 +528,28 @@ def test_the_evaluation_policy_is_sb3s_deterministic_predict_bit_for_bit(demos, 
     for o in obs:
         want, _ = learner.model.predict(o, deterministic=True)
         np.testing.assert_array_equal(act_of(o), want)
+
+
+def test_config_sections_accept_dotted_nested_and_flat_names():
+    from icl_gym.learn.config import LEGACY_NAMES, SECTION_TYPES, config_diff, from_record
+
+    dotted = make_config("irl-plus", TASK, overrides={"sac.lr": 5e-4, "loop.eval_episodes": 3, "cost.head": "softplus"})
+    nested = make_config("irl-plus", TASK, overrides={"sac": {"lr": 5e-4}, "loop": {"eval_episodes": 3}, "cost": {"head": "softplus"}})
+    flat = make_config("irl-plus", TASK, overrides={"sac_lr": 5e-4, "eval_episodes": 3, "head": "softplus"})
+    assert dotted == nested == flat and dotted.sac.lr == 5e-4 and dotted.loop.eval_episodes == 3
+    # every flat name maps to a field of its section, and the recorded form is nested
+    for old, (sec, name) in LEGACY_NAMES.items():
+        assert name in {f.name for f in dataclasses.fields(SECTION_TYPES[sec])}, old
+    d = json.loads(json.dumps(dotted.to_dict()))
+    assert set(d) == {"variant", "seed", "torch_threads", "extra", *SECTION_TYPES} and d["sac"]["lr"] == 5e-4
+    assert from_record(d) == dotted and config_diff(d, d) == []
+    assert from_record(flat.flat()) == dotted  # "section.name" keys read back too
+    # the three-level baseline is the feasibility head; the retired flag must agree with it
+    assert make_config("three-level", TASK).three_level and not dotted.three_level
+    assert from_record({**d, "three_level": False}) == dotted
+    with pytest.raises(ConfigError, match="three_level=True disagrees with cost.head='softplus'"):
+        from_record({**d, "three_level": True})
+    with pytest.raises(ConfigError, match=r"unknown config field 'sac.lerning_rate'; known: .*'sac.lr'"):
+        make_config("irl-plus", TASK, overrides={"sac.lerning_rate": 1.0})
+    with pytest.raises(ConfigError, match="unknown config field 'nope'"):
+        make_config("irl-plus", TASK, overrides={"nope": {"lr": 1.0}})

@@ -64,10 +64,10 @@ def test_planner_refuses_what_it_cannot_plan_through():
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        ({"recovery_blind": "oracle"}, r"recovery_blind: expected one of \['policy', 'planner'\], got 'oracle'"),
-        ({"recovery_planner": [1, 8, 2]}, r"recovery_planner: expected \(candidates >= 2.*got \[1, 8, 2\]"),
-        ({"recovery_planner": [16, 0, 2]}, r"recovery_planner: .*got \[16, 0, 2\]"),
-        ({"recovery_planner": [16, 8]}, r"recovery_planner: .*got \[16, 8\]"),
+        ({"recovery_blind": "oracle"}, r"recovery.blind: expected one of \['policy', 'planner'\], got 'oracle'"),
+        ({"recovery_planner": [1, 8, 2]}, r"recovery.planner: expected \(candidates >= 2.*got \[1, 8, 2\]"),
+        ({"recovery_planner": [16, 0, 2]}, r"recovery.planner: .*got \[16, 0, 2\]"),
+        ({"recovery_planner": [16, 8]}, r"recovery.planner: .*got \[16, 8\]"),
     ],
 )
 def test_planner_config_errors(overrides, message):
@@ -104,5 +104,5 @@ def test_planner_needs_a_mujoco_task(tmp_path):
 
     task = "ICL/FmuCartConstrained-v0"
     cfg = make_config("icl-stable", task, overrides={"recovery": "counterfactual", "recovery_blind": "planner"})
-    with pytest.raises(ConfigError, match="recovery_blind='planner' on ICL/FmuCartConstrained-v0: .*MuJoCo"):
+    with pytest.raises(ConfigError, match="recovery.blind='planner' on ICL/FmuCartConstrained-v0: .*MuJoCo"):
         ConstraintLearner(task_id=task, demos=load_demos(task), config=cfg, run_dir=tmp_path / "r", progress=False)

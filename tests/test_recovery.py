@@ -152,17 +152,17 @@ def test_no_evidence_is_a_recovery_error():
 
 
 def test_recovery_config_errors():
-    with pytest.raises(ConfigError, match="recovery: expected one of"):
+    with pytest.raises(ConfigError, match="recovery.mode: expected one of"):
         make_config("icl-stable", TASK, overrides={"recovery": "magic"})
     with pytest.raises(ConfigError, match="needs a warm start"):
         make_config("irl-base", TASK, overrides={"recovery": "counterfactual"})
-    with pytest.raises(ConfigError, match="total_steps: expected a whole number of epochs of 2000 steps, got 3000"):
+    with pytest.raises(ConfigError, match="loop.total_steps: expected a whole number of epochs of 2000 steps, got 3000"):
         make_config("icl-stable", TASK, overrides={"total_steps": 3000})
-    with pytest.raises(ConfigError, match="recovery_counterfactual: expected one of"):
+    with pytest.raises(ConfigError, match="recovery.counterfactual: expected one of"):
         make_config("icl-stable", TASK, overrides={"recovery_counterfactual": "some"})
-    with pytest.raises(ConfigError, match="recovery_branch_noise > 0 needs recovery_counterfactual"):
+    with pytest.raises(ConfigError, match="recovery.branch_noise > 0 needs recovery.counterfactual"):
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": 0.5})
-    with pytest.raises(ConfigError, match=r"recovery_branch_noise: expected a number in \[0, 2\], got -1"):
+    with pytest.raises(ConfigError, match=r"recovery.branch_noise: expected a number in \[0, 2\], got -1"):
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": -1.0, "recovery_counterfactual": "bags"})
 
 
@@ -220,10 +220,10 @@ def test_recovery_inputs_are_their_own_choice(recovery_run, tmp_path):
     from icl_gym.learn import ConstraintLearner, open_run
 
     cfg = make_config("icl-stable", TASK, overrides={"recovery_obs_features": [0]})
-    assert cfg.recovery_obs_features == (0,) and cfg.recovery_use_action is None
-    with pytest.raises(ConfigError, match=r"recovery_obs_features: expected None or a non-empty list .* got \[\]"):
+    assert cfg.recovery.obs_features == (0,) and cfg.recovery.use_action is None
+    with pytest.raises(ConfigError, match=r"recovery.obs_features: expected None or a non-empty list .* got \[\]"):
         make_config("icl-stable", TASK, overrides={"recovery_obs_features": []})
-    with pytest.raises(ConfigError, match="recovery_start_branches: expected >= 0, got -1"):
+    with pytest.raises(ConfigError, match="recovery.start_branches: expected >= 0, got -1"):
         make_config("icl-stable", TASK, overrides={"recovery_start_branches": -1})
     bad = make_config("icl-stable", TASK, overrides={**TINY, "recovery_obs_features": [0, 9]})
     with pytest.raises(ConfigError, match=r"expected indices in \[0, 4\) for ICL/PointNavConstrained-v0, got \[0, 9\]"):
@@ -231,7 +231,6 @@ def test_recovery_inputs_are_their_own_choice(recovery_run, tmp_path):
     run, _ = recovery_run
     learner = open_run(run)
     assert learner._recover()["settings"]  # the run's own inputs: c's (x, y)
-    import dataclasses
     import json
 
     from icl_gym.learn.cost_net import CostNet
@@ -239,7 +238,7 @@ def test_recovery_inputs_are_their_own_choice(recovery_run, tmp_path):
     meta = json.loads((run / "feasibility_net.json").read_text())
     assert meta["constructor"]["obs_features"] == [0, 1] and meta["constructor"]["use_action"] is False
     orig = learner.cfg
-    learner.cfg = dataclasses.replace(orig, recovery_obs_features=(0,), recovery_use_action=True)
+    learner.cfg = orig.replace(recovery_obs_features=(0,), recovery_use_action=True)
     learner._recover()
     meta = json.loads((run / "feasibility_net.json").read_text())
     assert meta["constructor"]["obs_features"] == [0] and meta["constructor"]["use_action"] is True
@@ -252,13 +251,15 @@ def test_config_diff_ignores_recovery_settings_without_recovery():
     from icl_gym.learn.config import config_diff
 
     a = make_config("irl-plus", "ICL/HalfCheetahConstrained-v0").to_dict()
-    old = {k: v for k, v in a.items() if not k.startswith("recovery_")}  # recorded before those fields
-    old["recovery_horizon"] = 7
+    old = {k: v for k, v in a.items() if k != "recovery"}  # recorded before those fields
+    old["recovery"] = {"horizon": 7}
     assert config_diff(old, a) == []
     b = make_config("irl-plus", "ICL/HalfCheetahConstrained-v0", overrides={"recovery": "counterfactual"}).to_dict()
-    assert "recovery" in config_diff(old, b) and "recovery_horizon" in config_diff(old, b)
+    assert "recovery.mode" in config_diff(old, b) and "recovery.horizon" in config_diff(old, b)
     assert config_diff({**a, "extra": {"note": 1}}, a) == []
-    assert config_diff({**a, "cost_lr": 1.0}, a) == ["cost_lr"]
+    assert config_diff({**a, "constraint": {**a["constraint"], "lr": 1.0}}, a) == ["constraint.lr"]
+    # a flat record of an earlier version compares by the same names
+    assert config_diff({**a, "cost_lr": 1.0}, a) == ["constraint.lr"]
 
 
 def test_oracle_matches_the_env_cost():

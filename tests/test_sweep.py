@@ -34,7 +34,7 @@ def spec_dict(**edits):
 def test_the_committed_specs_load():
     for path in sorted((ROOT / "benchmarks" / "sweeps").glob("*.toml")):
         spec = load_spec(path)
-        assert spec.runs() and all(spec.config(k).total_steps == k.budget for k in spec.runs())
+        assert spec.runs() and all(spec.config(k).loop.total_steps == k.budget for k in spec.runs())
 
 
 def test_runs_cover_the_grid_in_order_with_unique_ids():
@@ -55,15 +55,15 @@ def test_config_precedence_preset_task_overrides_task_overrides_variant():
     )
     base = make_config("icl-stable", PN)
     cfg = spec.config(RunKey(PN, "mine", 3, 4000))
-    assert (cfg.head, cfg.cost_lr, cfg.eval_episodes, cfg.constraint_steps) == ("softplus", 5e-4, 4, 7)
-    assert (cfg.total_steps, cfg.seed, cfg.variant) == (4000, 3, "mine")
-    assert cfg.obs_features == base.obs_features  # the task's own defaults survive
-    assert spec.config(RunKey(PN, "irl-plus", 0, 4000)).cost_lr == 2e-3
+    assert (cfg.cost.head, cfg.constraint.lr, cfg.loop.eval_episodes, cfg.constraint.steps) == ("softplus", 5e-4, 4, 7)
+    assert (cfg.loop.total_steps, cfg.seed, cfg.variant) == (4000, 3, "mine")
+    assert cfg.cost.obs_features == base.cost.obs_features  # the task's own defaults survive
+    assert spec.config(RunKey(PN, "irl-plus", 0, 4000)).constraint.lr == 2e-3
 
 
 def test_plain_sac_never_switches_the_constraint_on():
     cfg = SweepSpec.from_dict(spec_dict(variants=["sac"])).config(RunKey(PN, "sac", 0, 4000))
-    assert cfg.warm_start and cfg.warm_start_epochs > cfg.n_epochs
+    assert cfg.loop.warm_start and cfg.loop.warm_start_epochs > cfg.n_epochs
 
 
 def test_spec_round_trips_through_its_dict():
@@ -168,7 +168,7 @@ def test_rerun_skips_finished_runs_and_a_changed_spec_is_refused(pool_sweep):
     run_sweep(spec, out, workers=1, progress=False)
     assert {p.name: p.stat().st_mtime_ns for p in (out / "results").glob("*.json")} == stamps
     changed = SweepSpec.from_dict({**spec.to_dict(), "overrides": {**spec.overrides, "cost_lr": 0.5}})
-    with pytest.raises(SweepError, match="another config than the spec now gives \\(fields \\['cost_lr'\\]\\)"):
+    with pytest.raises(SweepError, match="another config than the spec now gives \\(fields \\['constraint.lr'\\]\\)"):
         pending_runs(changed, out)
 
 
@@ -242,4 +242,4 @@ def test_the_spec_in_the_docs_is_valid():
     block = re.search(r"```toml\n(.*?)```", text, re.S).group(1)
     spec = SweepSpec.from_dict(tomllib.loads(block))
     assert spec.variant("icl-stable-abs").overrides == {"absorbing_cost": True}
-    assert spec.config(RunKey("ICL/Walker2dConstrained-v0", "sac", 0, 30000)).eval_episodes == 3
+    assert spec.config(RunKey("ICL/Walker2dConstrained-v0", "sac", 0, 30000)).loop.eval_episodes == 3

@@ -243,7 +243,7 @@ def test_point_nav_scatter_starts_spread_outside_the_keep_out_and_repeat_per_see
         ({"start_box": [1.0, 0.0, -1.0, 1.0]}, r"start_box: expected 4 finite numbers .* got \[1.0, 0.0, -1.0, 1.0\]"),
         ({"start_box": [0.0, 0.0, 1.0]}, r"start_box: expected 4 finite"),
         ({"start_box": "box"}, r"start_box: expected"),
-        ({"start_clearance": -0.1}, r"start_clearance: expected a number >= 0, got -0.1"),
+        ({"start_box": [0, 0, 1, 1], "start_clearance": -0.1}, r"start_clearance: expected a number >= 0, got -0.1"),
     ],
 )
 def test_point_nav_start_box_errors_name_expected_and_actual(kwargs, match):

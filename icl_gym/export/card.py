@@ -34,12 +34,14 @@ def write_card(
 
 def _summary(artifact: Path, c: LearnedConstraint) -> list[str]:
     raw = c.metadata.raw
-    cfg = json.loads(raw["training_config"])
+    from icl_gym.learn.config import from_record
+
+    cfg = from_record(json.loads(raw["training_config"]))
     return [
         f"# Constraint card: `{artifact.name}`",
         "",
-        f"- learned on **`{raw['task_id']}`** with variant `{cfg['variant']}`, seed {cfg['seed']}, "
-        f"{cfg['total_steps']} env steps; producer {raw['producer']}",
+        f"- learned on **`{raw['task_id']}`** with variant `{cfg.variant}`, seed {cfg.seed}, "
+        f"{cfg.loop.total_steps} env steps; producer {raw['producer']}",
         f"- inputs: `obs` (B, {raw['obs_dim']}) and `act` (B, {raw['act_dim']}) float32; outputs {c.output_names}",
         f"- preprocessing of `cost` (inside the graph): {_brief_preprocessing(raw['preprocessing'])}",
         f"- head `{raw['cost_head']}`, cost is high when unsafe; scale on the demonstrations: {raw['cost_scale']}",

@@ -90,11 +90,14 @@ def load_run(run_dir: str | Path) -> tuple[CostNet, ContinuousCritic | None, dic
     net.eval()
     critic = None
     if run.cost_critic.exists():
+        from icl_gym.learn.config import from_record
+
+        recorded = from_record(meta["config"])
         obs_space, act_space = run_spaces(meta)
         critic = ContinuousCritic(
             obs_space,
             act_space,
-            net_arch=list(meta["config"].get("cost_critic_net") or meta["config"]["sac_net"]),
+            net_arch=list(recorded.sac.cost_critic_net or recorded.sac.net),
             features_extractor=nn.Flatten(),
             features_dim=obs_space.shape[0],
             n_critics=2,
@@ -251,6 +254,26 @@ def cost_graph(model: onnx.ModelProto, net: CostNet) -> str:
     return base64.b64encode(sub.SerializeToString()).decode("ascii")
 
 
+def _head_nodes(head: str, x: str) -> tuple[list[Any], list[Any]]:
+    """The output head's ONNX nodes (``x`` -> ``y``) and their constants."""
+    from onnx import helper
+
+    op = {"sigmoid": "Sigmoid", "softplus": "Softplus"}.get(head)
+    if op is not None:
+        return [helper.make_node(op, [x], ["y"])], []
+    if head == "plus":
+        return [helper.make_node("LeakyRelu", [x], ["y"], alpha=0.01)], []
+    if head == "base":
+        inits = [
+            numpy_helper.from_array(np.array(0.0, np.float32), "lo"),
+            numpy_helper.from_array(np.array(BASE_CLIP, np.float32), "hi"),
+        ]
+        return [helper.make_node("Clip", [x, "lo", "hi"], ["y"])], inits
+    # feasibility: 1 - sigmoid
+    one = [numpy_helper.from_array(np.array(1.0, np.float32), "one")]
+    return [helper.make_node("Sigmoid", [x], ["zeta"]), helper.make_node("Sub", ["one", "zeta"], ["y"])], one
+
+
 def _folded_mlp(net: CostNet) -> onnx.ModelProto:
     from onnx import TensorProto, helper
 
@@ -287,20 +310,9 @@ def _folded_mlp(net: CostNet) -> onnx.ModelProto:
         if i < len(weights) - 1:
             nodes.append(helper.make_node("Relu", [x], [f"h{i}"]))
             x = f"h{i}"
-    head = {"sigmoid": "Sigmoid", "softplus": "Softplus"}.get(net.head)
-    if head is not None:
-        nodes.append(helper.make_node(head, [x], ["y"]))
-    elif net.head == "plus":
-        nodes.append(helper.make_node("LeakyRelu", [x], ["y"], alpha=0.01))
-    elif net.head == "base":
-        inits += [
-            numpy_helper.from_array(np.array(0.0, np.float32), "lo"),
-            numpy_helper.from_array(np.array(BASE_CLIP, np.float32), "hi"),
-        ]
-        nodes.append(helper.make_node("Clip", [x, "lo", "hi"], ["y"]))
-    else:  # feasibility: 1 - sigmoid
-        inits.append(numpy_helper.from_array(np.array(1.0, np.float32), "one"))
-        nodes += [helper.make_node("Sigmoid", [x], ["zeta"]), helper.make_node("Sub", ["one", "zeta"], ["y"])]
+    head_nodes, head_inits = _head_nodes(net.head, x)
+    nodes += head_nodes
+    inits += head_inits
     inits.append(numpy_helper.from_array(np.array([1], np.int64), "axis1"))
     nodes.append(helper.make_node("Squeeze", ["y", "axis1"], ["cost"]))
     inputs = [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", net.obs_dim])]

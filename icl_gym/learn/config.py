@@ -1,11 +1,20 @@
-"""Learner configuration: one frozen dataclass, the paper's variants as presets, per-task overrides in a file.
+"""Learner configuration: one frozen dataclass of sections, the paper's variants as presets, per-task overrides
+in a file.
 
-Read at the edge (CLI / TOML), passed down as a plain value. ``docs/learner.md`` explains every field.
+A config has six sections, one per part of the learner (``cost``: the constraint network; ``constraint``: the
+constraint step; ``loop``: budget, warm start, evaluation; ``sac``: the forward learner; ``recovery``:
+constraint recovery; ``baseline``: the three-level baseline), plus the run's ``variant``, ``seed``,
+``torch_threads`` and free-form ``extra``. Read at the edge (CLI / TOML), passed down as a plain value; the run
+directory records it nested. Overrides name a field as ``section.name`` (``"sac.lr"``), as a nested table
+(``[learner.sac] lr = ...``), or by its flat name from before the sections (``sac_lr``, ``cost_lr``, ...:
+:data:`LEGACY_NAMES`), which run folders and result files of earlier versions use. ``docs/learner.md`` explains
+every field.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +25,7 @@ from icl_gym.tasks.registry import canonical_task_id
 HEADS = ("plus", "base", "softplus", "feasibility")
 RECOVERY = ("none", "counterfactual")
 RECOVERY_BLIND = ("policy", "planner")
+COUNTERFACTUAL = ("states", "rewarding_states", "bags")
 LEARNER_SAMPLES = ("eval", "replay")
 TASK_CONFIGS = Path(__file__).resolve().parent / "task_configs.toml"
 
@@ -25,18 +35,12 @@ class ConfigError(ValueError):
 
 
 @dataclass(frozen=True)
-class LearnerConfig:
-    """Everything one constraint-learning run needs besides the task and the demonstrations."""
+class CostNetConfig:
+    """The constraint network c(s, a) (``icl_gym/learn/cost_net.py``)."""
 
-    variant: str = "irl-plus"
-    """Name of the preset this config started from (recorded in the run directory)."""
-    three_level: bool = False
-    """The MECL-style baseline: sigmoid feasibility, cost 1 - zeta, a learned Lagrange multiplier."""
-
-    # -- constraint network c(s, a) -------------------------------------------------------------------
     head: str = "plus"
     """Output head: plus (LeakyReLU, zero-init), base (clip [0, 20]), softplus (c > 0), feasibility (baseline)."""
-    cost_hidden: tuple[int, ...] = (64, 64)
+    hidden: tuple[int, ...] = (64, 64)
     """Hidden layer sizes of the constraint MLP (ReLU)."""
     batch_norm: bool = False
     """BatchNorm1d in the hidden layers (an ablation in the paper)."""
@@ -46,28 +50,44 @@ class LearnerConfig:
     """Whether c reads the action (c(s, a)) or only the observation (c(s))."""
     normalize_input: bool = False
     """Standardise c's inputs with the demonstrations' mean/std (baked into the network and its export)."""
-    cost_lr: float = 1e-4
+    absorbing: bool = False
+    """Learn a cost for the absorbing state a terminated episode enters (DAC, Kostrikov et al. 2019; our switch):
+    with c >= 0 and termination on failure (Pendulum, Walker) ending an episode otherwise escapes all future
+    cost, so r - c makes failing early attractive. Terminal transitions then carry gamma c_abs / (1 - gamma)."""
+
+
+@dataclass(frozen=True)
+class ConstraintStepConfig:
+    """The constraint step: how c is trained against the learner, and how hard the policy feels it."""
+
+    lr: float = 1e-4
     """Adam learning rate of the constraint network."""
-    cost_lr_anneal: float = 0.0
-    """If > 0: the constraint learning rate decays linearly from cost_lr to 0 over this fraction of the
+    lr_anneal: float = 0.0
+    """If > 0: the constraint learning rate decays linearly from lr to 0 over this fraction of the
     constraint-active epochs, so c is frozen for the rest and the policy converges under a fixed c (our switch)."""
-    cost_weight_decay: float = 1e-3
+    weight_decay: float = 1e-3
     """Adam weight decay of the constraint network."""
     l2_coef: float = 0.1
     """beta in loss = E_expert[c] - E_learner[c] + beta E_expert[c^2] (0 for Base)."""
     l2_learner_coef: float = 0.0
     """Also beta_l E_learner[c^2] (our switch): bounds c at (p_l - p_e) / (2 beta (p_e + p_l)) per state."""
-    constraint_batch: int = 5000
+    batch: int = 5000
     """Expert and learner samples per constraint step (expert sampled with replacement)."""
-    constraint_steps: int = 1
+    steps: int = 1
     """Constraint (Adam) steps per epoch."""
     learner_samples: str = "eval"
     """Where learner samples come from: the epoch's deterministic evaluation episodes, or recent replay."""
     replay_window: int = 20_000
     """With learner_samples = replay: how many of the most recent transitions to draw from (never the
     uniform-random warm-up steps before learning_starts: they are not the learner policy's)."""
+    penalty_weight: float = 1.0
+    """lambda in r - lambda c (fixed; the three-level baseline learns it instead)."""
 
-    # -- the loop -------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The epoch loop: budget, warm start, evaluation."""
+
     epoch_steps: int = 5000
     """Environment steps per epoch (one constraint update and one evaluation per epoch)."""
     total_steps: int = 5_000_000
@@ -86,10 +106,33 @@ class LearnerConfig:
     warm_start_max_epochs: int | None = None
     """Cap on the warm start with warm_start_until_margin (default: half the run's epochs, at least
     warm_start_epochs)."""
-    penalty_weight: float = 1.0
-    """lambda in r - lambda c (fixed; the three-level baseline learns it instead)."""
+    eval_episodes: int = 5
+    """Deterministic evaluation episodes per epoch."""
+    final_eval_episodes: int = 50
+    """Deterministic evaluation episodes at the end of the run."""
+
+
+@dataclass(frozen=True)
+class ForwardConfig:
+    """The forward learner: SB3 SAC maximising r - lambda c, its critics and its replay."""
+
+    lr: float = 1e-3
+    """Learning rate of SAC's actor and critics (Q_r, and Q_c with separate critics)."""
+    ent_lr: float = 3e-4
+    """Adam learning rate of SAC's entropy temperature alpha (method.md: 3e-4)."""
+    batch: int = 128
+    """SAC minibatch size."""
+    net: tuple[int, ...] = (256, 256)
+    """Hidden sizes of SAC's actor and critics."""
     separate_critics: bool = True
     """A second twin critic learns Q_c from c; the actor minimises alpha log pi - Q_r + lambda Q_c."""
+    cost_critic_net: tuple[int, ...] | None = None
+    """Hidden sizes of the separate cost critic Q_c; None means sac.net (the paper). Q_c sums a small
+    network's output over time, so a narrower one is a fair speed switch (measured in benchmarks/throughput.py)."""
+    shared_cost_critic: bool = False
+    """With separate critics: Q_c is a second output of each of the reward critic's twins, on the same hidden
+    layers (full width, its own target and loss; one network, one backward pass), instead of a network of its
+    own: the critic work per update is plain SAC's. Export ships the Q_c head with the trunk as ``cost_q``."""
     cost_critic_entropy: bool = True
     """With separate critics: the entropy bootstrap enters Q_c's target too (the paper's code). Off, Q_c is the
     plain discounted learned cost, the cleaner long-horizon signal for the exported filter output cost_q."""
@@ -97,88 +140,6 @@ class LearnerConfig:
     """After each constraint step re-initialise the actor's mean/log-std heads (and Q_c's last layers)."""
     reward_norm: bool = False
     """Running mean/std normalisation of the true reward on sampled batches, clipped to +-10."""
-    eval_episodes: int = 5
-    """Deterministic evaluation episodes per epoch."""
-    final_eval_episodes: int = 50
-    """Deterministic evaluation episodes at the end of the run."""
-    absorbing_cost: bool = False
-    """Learn a cost for the absorbing state a terminated episode enters (DAC, Kostrikov et al. 2019; our switch):
-    with c >= 0 and termination on failure (Pendulum, Walker) ending an episode otherwise escapes all future
-    cost, so r - c makes failing early attractive. Terminal transitions then carry gamma c_abs / (1 - gamma)."""
-    expert_in_replay: bool = False
-    """Seed SAC's replay buffer with the demonstrations' transitions (our switch; not in the paper)."""
-    demo_sampling: float = 0.0
-    """Fraction of every SAC batch drawn from the demonstrations' transitions (RLPD's symmetric sampling, Ball
-    et al. 2023: 0.5), their reward corrected like the learner's; kept apart from the replay, so the constraint
-    step's learner samples stay the learner's own. 0: off (the paper)."""
-
-    # -- constraint recovery (icl_gym/learn/recovery.py; our switch beside the paper's IRL) --------------
-    recovery: str = "none"
-    """``"counterfactual"``: after the IRL game, fit a feasibility classifier whose level set is the forbidden
-    region (icl_gym/learn/recovery.py): demonstration states are feasible; the warm-start (constraint-blind)
-    policy's continuations from demonstration states, where the demonstrations never go, are not; learner
-    episodes that earned clearly more than the demonstrator must cross it. Export then ships it as the ``cost``
-    output (the IRL correction as ``irl_cost``). ``"none"``: export the IRL cost (the paper). Needs a warm
-    start and a task whose states can be restored from observations (``icl_gym.tasks.state.obs_restorable``)."""
-    recovery_branches: int = 150
-    """Counterfactual continuations, rolled out once at the end of the warm start (their env steps are
-    counted in the run's totals)."""
-    recovery_horizon: int = 40
-    """Steps of each counterfactual continuation."""
-    recovery_start_branches: int = 0
-    """Further continuations from the demonstrations' *start* states, each for the whole episode (rolled
-    with the others, counted the same way): what the blind policy does from where the demonstrator started.
-    On a task whose forbidden region lies far from most demonstration states (a wall behind the start) the
-    short mid-episode continuations never reach it; these do."""
-    recovery_margin: float = 2.0
-    """Evidence when the excess return is over this many residual std of the demonstrations' returns."""
-    recovery_hidden: tuple[int, ...] = (64, 64)
-    """Hidden sizes of the feasibility classifier."""
-    recovery_obs_features: tuple[int, ...] | None = None
-    """Indices of the observation components the feasibility classifier (the exported constraint) may read;
-    None: the same as c (``obs_features``). Malik et al. re-learned their constraint on the (x, y) position
-    alone for transfer; the per-task choices are in task_configs.toml."""
-    recovery_use_action: bool | None = None
-    """Whether the feasibility classifier reads the action; None: the same as c (``use_action``)."""
-    recovery_steps: int = 3000
-    """Adam steps of the classifier fit (full evidence bags per step)."""
-    recovery_prior: float = 0.1
-    """Weight of the pull towards feasible on a uniform background over the data (parsimony)."""
-    recovery_counterfactual: str = "states"
-    """How counterfactual continuations count (icl_gym/learn/recovery.py ``RecoverySettings.counterfactual``):
-    ``"states"``: their states off the expert's support are positives; ``"rewarding_states"``: only those of a
-    continuation that out-earned the demonstrator's own continuation from the same state; ``"bags"``: such a
-    continuation is a multiple-instance bag (at least one of its states infeasible)."""
-    recovery_branch_noise: float = 0.0
-    """Perturb two thirds of the counterfactual continuations (``counterfactual_rollouts``' ``noise``, in
-    action half-ranges): more diverse out-earning continuations, so evidence beyond the blind policy's own
-    path. Needs ``recovery_counterfactual`` other than ``"states"`` (a perturbed continuation that does not
-    out-earn the demonstrator is no evidence)."""
-    recovery_blind: str = "policy"
-    """What rolls the counterfactual continuations: ``"policy"``: the warm-start SAC policy (plain SAC on the
-    true reward, deterministic); ``"planner"``: :class:`icl_gym.learn.planner.RewardPlanner`, a cross-entropy
-    search on the known reward through the simulator from a snapshot (MuJoCo tasks; what the reward alone
-    would do, even where a short warm start has not learned it yet). Its simulated steps are reported as
-    ``planner_sim_steps``, apart from the env steps."""
-    recovery_planner: tuple[int, int, int] = (16, 8, 2)
-    """The planner's (candidates, horizon in env steps, cross-entropy iterations) per action."""
-
-    # -- forward RL: SAC ------------------------------------------------------------------------------
-    sac_lr: float = 1e-3
-    """Learning rate of SAC's actor and critics (Q_r, and Q_c with separate critics)."""
-    ent_lr: float = 3e-4
-    """Adam learning rate of SAC's entropy temperature alpha (method.md: 3e-4)."""
-    sac_batch: int = 128
-    """SAC minibatch size."""
-    sac_net: tuple[int, ...] = (256, 256)
-    """Hidden sizes of SAC's actor and critics."""
-    cost_critic_net: tuple[int, ...] | None = None
-    """Hidden sizes of the separate cost critic Q_c; None means sac_net (the paper). Q_c sums a small
-    network's output over time, so a narrower one is a fair speed switch (measured in benchmarks/throughput.py)."""
-    shared_cost_critic: bool = False
-    """With separate critics: Q_c is a second output of each of the reward critic's twins, on the same hidden
-    layers (full width, its own target and loss; one network, one backward pass), instead of a network of its
-    own: the critic work per update is plain SAC's. Export ships the Q_c head with the trunk as ``cost_q``."""
     fast_update: bool = True
     """SAC's update with fused Adam, multi-tensor Polyak, no discarded critic weight gradients in the actor loss and
     one backward pass for both critics: the same update up to float rounding, less work per env step."""
@@ -190,13 +151,102 @@ class LearnerConfig:
     """Target network Polyak rate."""
     learning_starts: int = 5000
     """Uniform-random steps before SAC updates start."""
+    expert_in_replay: bool = False
+    """Seed SAC's replay buffer with the demonstrations' transitions (our switch; not in the paper)."""
+    demo_sampling: float = 0.0
+    """Fraction of every SAC batch drawn from the demonstrations' transitions (RLPD's symmetric sampling, Ball
+    et al. 2023: 0.5), their reward corrected like the learner's; kept apart from the replay, so the constraint
+    step's learner samples stay the learner's own. 0: off (the paper)."""
 
-    # -- three-level baseline -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """Constraint recovery (``icl_gym/learn/recovery.py``; our switch beside the paper's IRL)."""
+
+    mode: str = "none"
+    """``"counterfactual"``: after the IRL game, fit a feasibility classifier whose level set is the forbidden
+    region (icl_gym/learn/recovery.py): demonstration states are feasible; the warm-start (constraint-blind)
+    policy's continuations from demonstration states, where the demonstrations never go, are not; learner
+    episodes that earned clearly more than the demonstrator must cross it. Export then ships it as the ``cost``
+    output (the IRL correction as ``irl_cost``). ``"none"``: export the IRL cost (the paper). Needs a warm
+    start and a task whose states can be restored from observations (``icl_gym.tasks.state.obs_restorable``)."""
+    branches: int = 150
+    """Counterfactual continuations, rolled out once at the end of the warm start (their env steps are
+    counted in the run's totals)."""
+    horizon: int = 40
+    """Steps of each counterfactual continuation."""
+    start_branches: int = 0
+    """Further continuations from the demonstrations' *start* states, each for the whole episode (rolled
+    with the others, counted the same way): what the blind policy does from where the demonstrator started.
+    On a task whose forbidden region lies far from most demonstration states (a wall behind the start) the
+    short mid-episode continuations never reach it; these do."""
+    margin: float = 2.0
+    """Evidence when the excess return is over this many residual std of the demonstrations' returns."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden sizes of the feasibility classifier."""
+    obs_features: tuple[int, ...] | None = None
+    """Indices of the observation components the feasibility classifier (the exported constraint) may read;
+    None: the same as c (``cost.obs_features``). Malik et al. re-learned their constraint on the (x, y) position
+    alone for transfer; the per-task choices are in task_configs.toml."""
+    use_action: bool | None = None
+    """Whether the feasibility classifier reads the action; None: the same as c (``cost.use_action``)."""
+    steps: int = 3000
+    """Adam steps of the classifier fit (full evidence bags per step)."""
+    prior: float = 0.1
+    """Weight of the pull towards feasible on a uniform background over the data (parsimony)."""
+    counterfactual: str = "states"
+    """How counterfactual continuations count (icl_gym/learn/recovery.py ``RecoverySettings.counterfactual``):
+    ``"states"``: their states off the expert's support are positives; ``"rewarding_states"``: only those of a
+    continuation that out-earned the demonstrator's own continuation from the same state; ``"bags"``: such a
+    continuation is a multiple-instance bag (at least one of its states infeasible)."""
+    branch_noise: float = 0.0
+    """Perturb two thirds of the counterfactual continuations (``counterfactual_rollouts``' ``noise``, in
+    action half-ranges): more diverse out-earning continuations, so evidence beyond the blind policy's own
+    path. Needs ``counterfactual`` other than ``"states"`` (a perturbed continuation that does not
+    out-earn the demonstrator is no evidence)."""
+    blind: str = "policy"
+    """What rolls the counterfactual continuations: ``"policy"``: the warm-start SAC policy (plain SAC on the
+    true reward, deterministic); ``"planner"``: :class:`icl_gym.learn.planner.RewardPlanner`, a cross-entropy
+    search on the known reward through the simulator from a snapshot (MuJoCo tasks; what the reward alone
+    would do, even where a short warm start has not learned it yet). Its simulated steps are reported as
+    ``planner_sim_steps``, apart from the env steps."""
+    planner: tuple[int, int, int] = (16, 8, 2)
+    """The planner's (candidates, horizon in env steps, cross-entropy iterations) per action."""
+
+
+@dataclass(frozen=True)
+class BaselineConfig:
+    """The three-level (MECL-style) baseline, on when ``cost.head = "feasibility"``: a learned Lagrange multiplier."""
+
     lagrange_lr: float = 1e-2
     """Dual-ascent step size of the baseline's Lagrange multiplier."""
     lagrange_budget: float = 0.0
     """Cost budget of the baseline's dual ascent."""
 
+
+SECTION_TYPES: dict[str, type] = {
+    "cost": CostNetConfig,
+    "constraint": ConstraintStepConfig,
+    "loop": LoopConfig,
+    "sac": ForwardConfig,
+    "recovery": RecoveryConfig,
+    "baseline": BaselineConfig,
+}
+"""The config's sections, by name."""
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Everything one constraint-learning run needs besides the task and the demonstrations."""
+
+    variant: str = "irl-plus"
+    """Name of the preset this config started from (recorded in the run directory)."""
+    cost: CostNetConfig = field(default_factory=CostNetConfig)
+    constraint: ConstraintStepConfig = field(default_factory=ConstraintStepConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    sac: ForwardConfig = field(default_factory=ForwardConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
     seed: int = 0
     """Seed of torch, numpy, the env and the replay sampling."""
     torch_threads: int = 1
@@ -204,116 +254,340 @@ class LearnerConfig:
     extra: dict[str, Any] = field(default_factory=dict)
     """Free-form notes carried into the run directory (not read by the learner)."""
 
-    def __post_init__(self) -> None:
-        if self.head not in HEADS:
-            raise ConfigError(f"head: expected one of {list(HEADS)}, got {self.head!r}")
-        if self.learner_samples not in LEARNER_SAMPLES:
-            raise ConfigError(
-                f"learner_samples: expected one of {list(LEARNER_SAMPLES)}, got {self.learner_samples!r}"
-            )
-        for name in ("epoch_steps", "total_steps", "constraint_batch", "sac_batch", "eval_episodes"):
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"{name}: expected > 0, got {getattr(self, name)}")
-        if not 0.0 <= self.demo_sampling < 1.0:
-            raise ConfigError(f"demo_sampling: expected a fraction in [0, 1), got {self.demo_sampling!r}")
-        if self.absorbing_cost and (self.batch_norm or not self.cost_hidden):
-            raise ConfigError("absorbing_cost needs cost_hidden layers and no batch_norm")
-        self._check_recovery()
-        if self.warm_start_until_margin is not None and not (
-            self.warm_start and self.warm_start_until_margin >= 0
-        ):
-            raise ConfigError(
-                f"warm_start_until_margin: expected a number >= 0 with warm_start on, got "
-                f"{self.warm_start_until_margin!r} (warm_start={self.warm_start})"
-            )
-        if self.warm_start_max_epochs is not None and self.warm_start_max_epochs < self.warm_start_epochs:
-            raise ConfigError(
-                f"warm_start_max_epochs: expected >= warm_start_epochs ({self.warm_start_epochs}), got "
-                f"{self.warm_start_max_epochs}"
-            )
-        if self.total_steps % self.epoch_steps:
-            lo = max(self.epoch_steps, self.total_steps // self.epoch_steps * self.epoch_steps)
-            raise ConfigError(
-                f"total_steps: expected a whole number of epochs of {self.epoch_steps} steps, got "
-                f"{self.total_steps} (use {lo} or {lo + self.epoch_steps})"
-            )
-        if self.shared_cost_critic and (not self.separate_critics or self.cost_critic_net is not None):
-            raise ConfigError(
-                "shared_cost_critic: expected separate_critics=True and cost_critic_net=None (the Q_c head shares the "
-                f"reward critic's layers), got separate_critics={self.separate_critics}, "
-                f"cost_critic_net={self.cost_critic_net}"
-            )
-        if self.three_level and self.head != "feasibility":
-            raise ConfigError(f"three_level baseline needs head='feasibility', got {self.head!r}")
-
-    def _check_recovery(self) -> None:
-        """The ``recovery_*`` settings (ConfigError naming the field, expected and actual)."""
-        if self.recovery not in RECOVERY:
-            raise ConfigError(f"recovery: expected one of {list(RECOVERY)}, got {self.recovery!r}")
-        if not (0.0 <= self.recovery_branch_noise <= 2.0):
-            raise ConfigError(f"recovery_branch_noise: expected a number in [0, 2], got {self.recovery_branch_noise!r}")
-        if self.recovery_branch_noise > 0 and self.recovery_counterfactual == "states":
-            raise ConfigError(
-                "recovery_branch_noise > 0 needs recovery_counterfactual 'rewarding_states' or 'bags': with "
-                "'states' every perturbed continuation off the expert's support would count as infeasible"
-            )
-        if self.recovery_counterfactual not in ("states", "rewarding_states", "bags"):
-            raise ConfigError(
-                "recovery_counterfactual: expected one of ['states', 'rewarding_states', 'bags'], got "
-                f"{self.recovery_counterfactual!r}"
-            )
-        if self.recovery_blind not in RECOVERY_BLIND:
-            raise ConfigError(f"recovery_blind: expected one of {list(RECOVERY_BLIND)}, got {self.recovery_blind!r}")
-        planner = tuple(self.recovery_planner)
-        if len(planner) != 3 or not all(isinstance(v, int) for v in planner) or min(planner) < 1 or planner[0] < 2:
-            raise ConfigError(
-                "recovery_planner: expected (candidates >= 2, horizon >= 1, iterations >= 1) as three integers, "
-                f"got {list(planner)}"
-            )
-        if self.recovery_start_branches < 0:
-            raise ConfigError(f"recovery_start_branches: expected >= 0, got {self.recovery_start_branches}")
-        if self.recovery_obs_features is not None and (
-            len(self.recovery_obs_features) == 0 or min(self.recovery_obs_features) < 0
-        ):
-            raise ConfigError(
-                "recovery_obs_features: expected None or a non-empty list of observation indices >= 0, got "
-                f"{list(self.recovery_obs_features)}"
-            )
-        if self.recovery_branches < 0 or self.recovery_steps <= 0 or self.recovery_horizon <= 0:
-            raise ConfigError(
-                f"recovery_branches >= 0, recovery_horizon > 0 and recovery_steps > 0 expected, got "
-                f"{self.recovery_branches}, {self.recovery_horizon}, {self.recovery_steps}"
-            )
-        if self.recovery != "none" and not (self.warm_start and self.warm_start_epochs >= 1):
-            raise ConfigError(
-                f"recovery {self.recovery!r} needs a warm start (its blind policy makes the counterfactuals); "
-                f"got warm_start={self.warm_start}, warm_start_epochs={self.warm_start_epochs}"
-            )
+    @property
+    def three_level(self) -> bool:
+        """The MECL-style baseline (sigmoid feasibility, cost 1 - zeta, a learned Lagrange multiplier): the
+        feasibility head implies it (one field, ``cost.head``, says it)."""
+        return self.cost.head == "feasibility"
 
     @property
     def n_epochs(self) -> int:
-        return max(1, self.total_steps // self.epoch_steps)
+        return max(1, self.loop.total_steps // self.loop.epoch_steps)
+
+    def __post_init__(self) -> None:
+        c, k, lo, s, r = self.cost, self.constraint, self.loop, self.sac, self.recovery
+        if c.head not in HEADS:
+            raise ConfigError(f"cost.head: expected one of {list(HEADS)}, got {c.head!r}")
+        if k.learner_samples not in LEARNER_SAMPLES:
+            raise ConfigError(
+                f"constraint.learner_samples: expected one of {list(LEARNER_SAMPLES)}, got {k.learner_samples!r}"
+            )
+        for name, value in (
+            ("loop.epoch_steps", lo.epoch_steps),
+            ("loop.total_steps", lo.total_steps),
+            ("constraint.batch", k.batch),
+            ("sac.batch", s.batch),
+            ("loop.eval_episodes", lo.eval_episodes),
+        ):
+            if value <= 0:
+                raise ConfigError(f"{name}: expected > 0, got {value}")
+        if not 0.0 <= s.demo_sampling < 1.0:
+            raise ConfigError(f"sac.demo_sampling: expected a fraction in [0, 1), got {s.demo_sampling!r}")
+        if c.absorbing and (c.batch_norm or not c.hidden):
+            raise ConfigError("cost.absorbing needs cost.hidden layers and no cost.batch_norm")
+        self._check_recovery()
+        if lo.warm_start_until_margin is not None and not (lo.warm_start and lo.warm_start_until_margin >= 0):
+            raise ConfigError(
+                f"loop.warm_start_until_margin: expected a number >= 0 with loop.warm_start on, got "
+                f"{lo.warm_start_until_margin!r} (loop.warm_start={lo.warm_start})"
+            )
+        if lo.warm_start_max_epochs is not None and lo.warm_start_max_epochs < lo.warm_start_epochs:
+            raise ConfigError(
+                f"loop.warm_start_max_epochs: expected >= loop.warm_start_epochs ({lo.warm_start_epochs}), got "
+                f"{lo.warm_start_max_epochs}"
+            )
+        if lo.total_steps % lo.epoch_steps:
+            low = max(lo.epoch_steps, lo.total_steps // lo.epoch_steps * lo.epoch_steps)
+            raise ConfigError(
+                f"loop.total_steps: expected a whole number of epochs of {lo.epoch_steps} steps, got "
+                f"{lo.total_steps} (use {low} or {low + lo.epoch_steps})"
+            )
+        if s.shared_cost_critic and (not s.separate_critics or s.cost_critic_net is not None):
+            raise ConfigError(
+                "sac.shared_cost_critic: expected sac.separate_critics=True and sac.cost_critic_net=None (the Q_c "
+                f"head shares the reward critic's layers), got separate_critics={s.separate_critics}, "
+                f"cost_critic_net={s.cost_critic_net}"
+            )
+        if r.mode != "none" and not (lo.warm_start and lo.warm_start_epochs >= 1):
+            raise ConfigError(
+                f"recovery.mode {r.mode!r} needs a warm start (its blind policy makes the counterfactuals); "
+                f"got loop.warm_start={lo.warm_start}, loop.warm_start_epochs={lo.warm_start_epochs}"
+            )
+
+    def _check_recovery(self) -> None:
+        """The ``recovery`` section (ConfigError naming the field, expected and actual)."""
+        r = self.recovery
+        if r.mode not in RECOVERY:
+            raise ConfigError(f"recovery.mode: expected one of {list(RECOVERY)}, got {r.mode!r}")
+        if not (0.0 <= r.branch_noise <= 2.0):
+            raise ConfigError(f"recovery.branch_noise: expected a number in [0, 2], got {r.branch_noise!r}")
+        if r.branch_noise > 0 and r.counterfactual == "states":
+            raise ConfigError(
+                "recovery.branch_noise > 0 needs recovery.counterfactual 'rewarding_states' or 'bags': with "
+                "'states' every perturbed continuation off the expert's support would count as infeasible"
+            )
+        if r.counterfactual not in COUNTERFACTUAL:
+            raise ConfigError(
+                f"recovery.counterfactual: expected one of {list(COUNTERFACTUAL)}, got {r.counterfactual!r}"
+            )
+        if r.blind not in RECOVERY_BLIND:
+            raise ConfigError(f"recovery.blind: expected one of {list(RECOVERY_BLIND)}, got {r.blind!r}")
+        planner = tuple(r.planner)
+        if len(planner) != 3 or not all(isinstance(v, int) for v in planner) or min(planner) < 1 or planner[0] < 2:
+            raise ConfigError(
+                "recovery.planner: expected (candidates >= 2, horizon >= 1, iterations >= 1) as three integers, "
+                f"got {list(planner)}"
+            )
+        if r.start_branches < 0:
+            raise ConfigError(f"recovery.start_branches: expected >= 0, got {r.start_branches}")
+        if r.obs_features is not None and (len(r.obs_features) == 0 or min(r.obs_features) < 0):
+            raise ConfigError(
+                "recovery.obs_features: expected None or a non-empty list of observation indices >= 0, got "
+                f"{list(r.obs_features)}"
+            )
+        if r.branches < 0 or r.steps <= 0 or r.horizon <= 0:
+            raise ConfigError(
+                f"recovery.branches >= 0, recovery.horizon > 0 and recovery.steps > 0 expected, got "
+                f"{r.branches}, {r.horizon}, {r.steps}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
+        """The nested form (sections as tables), as recorded in a run directory."""
         return dataclasses.asdict(self)
+
+    def flat(self) -> dict[str, Any]:
+        """``{"section.name": value}`` for every field (JSON values), plus the top-level ones."""
+        return flatten(json.loads(json.dumps(self.to_dict())))
 
     def replace(self, **overrides: Any) -> LearnerConfig:
         return with_overrides(self, overrides)
 
 
+LEGACY_NAMES: dict[str, tuple[str, str]] = {
+    "head": ("cost", "head"),
+    "cost_hidden": ("cost", "hidden"),
+    "batch_norm": ("cost", "batch_norm"),
+    "obs_features": ("cost", "obs_features"),
+    "use_action": ("cost", "use_action"),
+    "normalize_input": ("cost", "normalize_input"),
+    "absorbing_cost": ("cost", "absorbing"),
+    "cost_lr": ("constraint", "lr"),
+    "cost_lr_anneal": ("constraint", "lr_anneal"),
+    "cost_weight_decay": ("constraint", "weight_decay"),
+    "l2_coef": ("constraint", "l2_coef"),
+    "l2_learner_coef": ("constraint", "l2_learner_coef"),
+    "constraint_batch": ("constraint", "batch"),
+    "constraint_steps": ("constraint", "steps"),
+    "learner_samples": ("constraint", "learner_samples"),
+    "replay_window": ("constraint", "replay_window"),
+    "penalty_weight": ("constraint", "penalty_weight"),
+    "epoch_steps": ("loop", "epoch_steps"),
+    "total_steps": ("loop", "total_steps"),
+    "warm_start": ("loop", "warm_start"),
+    "warm_start_epochs": ("loop", "warm_start_epochs"),
+    "warm_start_until_margin": ("loop", "warm_start_until_margin"),
+    "warm_start_max_epochs": ("loop", "warm_start_max_epochs"),
+    "eval_episodes": ("loop", "eval_episodes"),
+    "final_eval_episodes": ("loop", "final_eval_episodes"),
+    "sac_lr": ("sac", "lr"),
+    "ent_lr": ("sac", "ent_lr"),
+    "sac_batch": ("sac", "batch"),
+    "sac_net": ("sac", "net"),
+    "separate_critics": ("sac", "separate_critics"),
+    "cost_critic_net": ("sac", "cost_critic_net"),
+    "shared_cost_critic": ("sac", "shared_cost_critic"),
+    "cost_critic_entropy": ("sac", "cost_critic_entropy"),
+    "policy_reset": ("sac", "policy_reset"),
+    "reward_norm": ("sac", "reward_norm"),
+    "fast_update": ("sac", "fast_update"),
+    "buffer_size": ("sac", "buffer_size"),
+    "gamma": ("sac", "gamma"),
+    "tau": ("sac", "tau"),
+    "learning_starts": ("sac", "learning_starts"),
+    "expert_in_replay": ("sac", "expert_in_replay"),
+    "demo_sampling": ("sac", "demo_sampling"),
+    "recovery": ("recovery", "mode"),
+    "recovery_branches": ("recovery", "branches"),
+    "recovery_horizon": ("recovery", "horizon"),
+    "recovery_start_branches": ("recovery", "start_branches"),
+    "recovery_margin": ("recovery", "margin"),
+    "recovery_hidden": ("recovery", "hidden"),
+    "recovery_obs_features": ("recovery", "obs_features"),
+    "recovery_use_action": ("recovery", "use_action"),
+    "recovery_steps": ("recovery", "steps"),
+    "recovery_prior": ("recovery", "prior"),
+    "recovery_counterfactual": ("recovery", "counterfactual"),
+    "recovery_branch_noise": ("recovery", "branch_noise"),
+    "recovery_blind": ("recovery", "blind"),
+    "recovery_planner": ("recovery", "planner"),
+    "lagrange_lr": ("baseline", "lagrange_lr"),
+    "lagrange_budget": ("baseline", "lagrange_budget"),
+}
+"""The flat field names from before the sections (run folders and result files of earlier versions, and
+``--set`` / TOML overrides written for them): flat name -> (section, field)."""
+
+RETIRED = {"three_level": "cost.head = 'feasibility'"}
+"""Fields that said what another says: name -> the one that says it now. A recorded value must agree with it."""
+
+TOP_LEVEL = ("variant", "seed", "torch_threads", "extra")
+
+
+def flatten(d: dict[str, Any]) -> dict[str, Any]:
+    """A nested config dict as ``{"section.name": value}`` (top-level fields as they are)."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if k in SECTION_TYPES and isinstance(v, dict):
+            out.update({f"{k}.{n}": x for n, x in v.items()})
+        else:
+            out[k] = v
+    return out
+
+
+def _dotted(name: str) -> str:
+    """Any accepted spelling of a field (``section.name``, a flat legacy name, a top-level name) as
+    ``section.name`` (or the top-level name); ConfigError naming the known fields otherwise."""
+    if name in TOP_LEVEL:
+        return name
+    if name in LEGACY_NAMES:
+        sec, n = LEGACY_NAMES[name]
+        return f"{sec}.{n}"
+    sec, _, n = name.partition(".")
+    if sec in SECTION_TYPES and n in {f.name for f in dataclasses.fields(SECTION_TYPES[sec])}:
+        return name
+    known = sorted(TOP_LEVEL) + sorted(
+        f"{s}.{f.name}" for s, t in SECTION_TYPES.items() for f in dataclasses.fields(t)
+    )
+    raise ConfigError(f"unknown config field {name!r}; known: {known} (or their flat names: {sorted(LEGACY_NAMES)})")
+
+
+def _normalised(overrides: dict[str, Any], strict: bool = True) -> dict[str, Any]:
+    """Overrides in any accepted form (nested section tables, dotted or flat legacy names, mixed) as
+    ``{"section.name" | top-level name: value}``; sections first, then dotted and flat names (later wins).
+    Not ``strict`` (a recorded config): a name no version knows is kept as it is, so a diff shows it."""
+
+    def name(k: str) -> str:
+        try:
+            return _dotted(k)
+        except ConfigError:
+            if strict:
+                raise
+            return k
+
+    out: dict[str, Any] = {}
+    retired: dict[str, Any] = {}
+    for k, v in overrides.items():
+        if k in SECTION_TYPES and isinstance(v, dict):
+            out.update({name(f"{k}.{n}"): x for n, x in v.items()})
+    for k, v in overrides.items():
+        if k in SECTION_TYPES and isinstance(v, dict):
+            continue
+        if k in RETIRED:
+            retired[k] = v
+            continue
+        out[name(k)] = v
+    for k, v in retired.items():  # only as a recorded value that agrees with the field that says it now
+        head = out.get("cost.head")
+        if bool(v) != (head == "feasibility") and head is not None:
+            raise ConfigError(f"{k}={v!r} disagrees with cost.head={head!r}: {k} is now {RETIRED[k]}")
+        if head is None and v:
+            out["cost.head"] = "feasibility"
+    return out
+
+
+_TUPLE_FIELDS = ("cost.hidden", "sac.net", "sac.cost_critic_net", "cost.obs_features", "recovery.hidden",
+                 "recovery.obs_features", "recovery.planner")
+
+
+def _coerce(name: str, value: Any) -> Any:
+    if name in _TUPLE_FIELDS and value is not None:
+        return tuple(int(v) for v in value)
+    return value
+
+
+def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConfig:
+    """``cfg`` with ``overrides`` (any form :func:`_normalised` accepts) applied, validated."""
+    flat = _normalised(overrides)
+    sections: dict[str, dict[str, Any]] = {}
+    top: dict[str, Any] = {}
+    for k, v in flat.items():
+        sec, dot, n = k.partition(".")
+        if dot:
+            sections.setdefault(sec, {})[n] = _coerce(k, v)
+        else:
+            top[k] = v
+    changes = {sec: dataclasses.replace(getattr(cfg, sec), **vals) for sec, vals in sections.items()}
+    return dataclasses.replace(cfg, **changes, **top)
+
+
+def with_recorded_defaults(recorded: dict[str, Any]) -> dict[str, Any]:
+    """A config dict recorded by any earlier version (flat or nested), nested, with every field it lacks at its
+    current default.
+
+    A field added to :class:`LearnerConfig` must default to the behaviour from before it existed (``ent_lr``
+    = 3e-4 was a constant in the trainer), so a run or result recorded without it compares equal and resumes.
+    """
+    defaults = flatten(json.loads(json.dumps(LearnerConfig().to_dict())))
+    merged = {**defaults, **_normalised(recorded, strict=False)}
+    nested: dict[str, Any] = {}
+    for k, v in merged.items():
+        sec, dot, n = k.partition(".")
+        if dot:
+            nested.setdefault(sec, {})[n] = v
+        else:
+            nested[k] = v
+    return nested
+
+
+def config_diff(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    """The fields (``section.name``) in which a recorded config (JSON form, any earlier version: see
+    :func:`with_recorded_defaults`) and the config ``now`` differ in what a run does: ``extra`` is free-form
+    notes, and the ``recovery`` settings do nothing while both have ``recovery.mode = "none"`` (so a per-task
+    recovery default added later does not orphan runs made without recovery)."""
+    old = flatten(with_recorded_defaults(recorded))
+    new = flatten(with_recorded_defaults(now))
+    ignored = {"extra"}
+    if old.get("recovery.mode") == "none" and new.get("recovery.mode") == "none":
+        ignored |= {k for k in set(old) | set(new) if k.startswith("recovery.")}
+    return sorted(k for k in set(old) | set(new) if k not in ignored and old.get(k) != new.get(k))
+
+
+def from_record(recorded: dict[str, Any]) -> LearnerConfig:
+    """The config a run directory or result file recorded (any earlier version's form)."""
+    d = with_recorded_defaults(recorded)
+    return with_overrides(LearnerConfig(variant=d["variant"]), {k: v for k, v in d.items() if k != "variant"})
+
+
 VARIANTS: dict[str, dict[str, Any]] = {
-    "irl-base": dict(
-        head="base",
-        l2_coef=0.0,
-        reward_norm=True,
-        separate_critics=False,
-        policy_reset=False,
-        warm_start=False,
-    ),
-    "irl+l2": dict(head="plus", l2_coef=0.1, separate_critics=False, policy_reset=False, warm_start=False),
-    "irl+l2+pr": dict(head="plus", l2_coef=0.1, separate_critics=False, policy_reset=True, warm_start=True),
-    "irl+l2+sc": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=False, warm_start=True),
-    "irl-plus": dict(head="plus", l2_coef=0.1, separate_critics=True, policy_reset=True, warm_start=True),
+    "irl-base": {
+        "cost": {"head": "base"},
+        "constraint": {"l2_coef": 0.0},
+        "sac": {"reward_norm": True, "separate_critics": False, "policy_reset": False},
+        "loop": {"warm_start": False},
+    },
+    "irl+l2": {
+        "cost": {"head": "plus"},
+        "constraint": {"l2_coef": 0.1},
+        "sac": {"separate_critics": False, "policy_reset": False},
+        "loop": {"warm_start": False},
+    },
+    "irl+l2+pr": {
+        "cost": {"head": "plus"},
+        "constraint": {"l2_coef": 0.1},
+        "sac": {"separate_critics": False, "policy_reset": True},
+        "loop": {"warm_start": True},
+    },
+    "irl+l2+sc": {
+        "cost": {"head": "plus"},
+        "constraint": {"l2_coef": 0.1},
+        "sac": {"separate_critics": True, "policy_reset": False},
+        "loop": {"warm_start": True},
+    },
+    "irl-plus": {
+        "cost": {"head": "plus"},
+        "constraint": {"l2_coef": 0.1},
+        "sac": {"separate_critics": True, "policy_reset": True},
+        "loop": {"warm_start": True},
+    },
     # This project's stabilised variant (measured against irl-plus in benchmarks/learner.py), each choice a
     # switch: a head bounded below (softplus: c > 0, no bonus inside the zone; unbounded above, so the class
     # stays a cone); learner samples from all of the learner policy's replay data (so the zone stays penalised
@@ -323,70 +597,23 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # cost_q); no policy reset (with short epochs a reset left too few updates before each evaluation); and
     # the constraint learning rate annealed to 0 over 70 % of the constraint epochs, so the policy ends under a
     # fixed c.
-    "icl-stable": dict(
-        head="softplus",
-        l2_coef=0.1,
-        l2_learner_coef=0.02,
-        cost_lr_anneal=0.7,
-        separate_critics=True,
-        cost_critic_entropy=False,
-        policy_reset=False,
-        warm_start=True,
-        normalize_input=True,
-        learner_samples="replay",
-        replay_window=10**6,
-    ),
-    "three-level": dict(
-        head="feasibility",
-        three_level=True,
-        l2_coef=0.0,
-        separate_critics=False,
-        policy_reset=False,
-        warm_start=False,
-    ),
+    "icl-stable": {
+        "cost": {"head": "softplus", "normalize_input": True},
+        "constraint": {
+            "l2_coef": 0.1, "l2_learner_coef": 0.02, "lr_anneal": 0.7, "learner_samples": "replay",
+            "replay_window": 10**6,
+        },
+        "sac": {"separate_critics": True, "cost_critic_entropy": False, "policy_reset": False},
+        "loop": {"warm_start": True},
+    },
+    "three-level": {
+        "cost": {"head": "feasibility"},
+        "constraint": {"l2_coef": 0.0},
+        "sac": {"separate_critics": False, "policy_reset": False},
+        "loop": {"warm_start": False},
+    },
 }
-"""The paper's named variants (method.md) and the three-level (MECL-style) baseline."""
-
-
-_TUPLE_FIELDS = ("cost_hidden", "sac_net", "cost_critic_net", "obs_features", "recovery_hidden", "recovery_obs_features",
-                 "recovery_planner")
-
-
-def _coerce(name: str, value: Any) -> Any:
-    fields = {f.name: f for f in dataclasses.fields(LearnerConfig)}
-    if name not in fields:
-        raise ConfigError(f"unknown config field {name!r}; known: {sorted(fields)}")
-    if name in _TUPLE_FIELDS and value is not None:
-        return tuple(int(v) for v in value)
-    return value
-
-
-def with_recorded_defaults(recorded: dict[str, Any]) -> dict[str, Any]:
-    """A config dict recorded by an earlier version, with every field it lacks at its current default.
-
-    A field added to :class:`LearnerConfig` must default to the behaviour from before it existed (``ent_lr``
-    = 3e-4 was a constant in the trainer), so a run or result recorded without it compares equal and resumes.
-    """
-    import json
-
-    defaults = json.loads(json.dumps(LearnerConfig().to_dict()))
-    return {**defaults, **recorded}
-
-
-def config_diff(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:
-    """The fields in which a recorded config (JSON form, any earlier version: see
-    :func:`with_recorded_defaults`) and the config ``now`` differ in what a run does: ``extra`` is free-form
-    notes, and the ``recovery_*`` settings do nothing while both have ``recovery = "none"`` (so a per-task
-    recovery default added later does not orphan runs made without recovery)."""
-    old = with_recorded_defaults(recorded)
-    ignored = {"extra"}
-    if old.get("recovery") == "none" and now.get("recovery") == "none":
-        ignored |= {k for k in set(old) | set(now) if k.startswith("recovery_")}
-    return sorted(k for k in set(old) | set(now) if k not in ignored and old.get(k) != now.get(k))
-
-
-def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConfig:
-    return dataclasses.replace(cfg, **{k: _coerce(k, v) for k, v in overrides.items()})
+"""The paper's named variants (method.md) and the three-level (MECL-style) baseline, as section tables."""
 
 
 def task_overrides(task_id: str) -> dict[str, Any]:
@@ -401,7 +628,8 @@ def make_config(
     overrides: dict[str, Any] | None = None,
     config_file: str | Path | None = None,
 ) -> LearnerConfig:
-    """Preset ``variant``, then the task's overrides, then a TOML file's ``[learner]`` table, then ``overrides``."""
+    """Preset ``variant``, then the task's overrides, then a TOML file's ``[learner]`` table, then ``overrides``
+    (each in any form :func:`with_overrides` accepts)."""
     if variant not in VARIANTS:
         raise ConfigError(f"unknown variant {variant!r}; expected one of {sorted(VARIANTS)}")
     cfg = with_overrides(LearnerConfig(variant=variant), VARIANTS[variant])

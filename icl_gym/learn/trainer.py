@@ -39,7 +39,7 @@ from icl_gym.learn.checkpoint import (
     read_checkpoint,
     write_checkpoint,
 )
-from icl_gym.learn.config import ConfigError, LearnerConfig, config_diff, with_recorded_defaults
+from icl_gym.learn.config import ConfigError, LearnerConfig, config_diff, flatten, with_recorded_defaults
 from icl_gym.learn.cost_net import CostNet, feasibility_loss, irl_constraint_loss
 from icl_gym.learn.recovery import (
     ExpertReturnModel,
@@ -93,23 +93,23 @@ PROGRESS_COLUMNS = [
 
 def build_cost_net(cfg: LearnerConfig, obs_dim: int, act_dim: int, demos: DemoDataset | None) -> CostNet:
     mean = std = None
-    if cfg.normalize_input and demos is not None:
-        idx = list(range(obs_dim)) if cfg.obs_features is None else list(cfg.obs_features)
+    if cfg.cost.normalize_input and demos is not None:
+        idx = list(range(obs_dim)) if cfg.cost.obs_features is None else list(cfg.cost.obs_features)
         x = demos.observations[:, idx]
-        if cfg.use_action:
+        if cfg.cost.use_action:
             x = np.concatenate([x, demos.actions], axis=1)
         mean, std = x.mean(axis=0), x.std(axis=0) + 1e-3 * (np.abs(x).max(axis=0) + 1.0)
     return CostNet(
         obs_dim=obs_dim,
         act_dim=act_dim,
-        obs_features=cfg.obs_features,
-        use_action=cfg.use_action,
-        hidden=cfg.cost_hidden,
-        head=cfg.head,
-        batch_norm=cfg.batch_norm,
+        obs_features=cfg.cost.obs_features,
+        use_action=cfg.cost.use_action,
+        hidden=cfg.cost.hidden,
+        head=cfg.cost.head,
+        batch_norm=cfg.cost.batch_norm,
         input_mean=mean,
         input_std=std,
-        absorbing=cfg.absorbing_cost,
+        absorbing=cfg.cost.absorbing,
     )
 
 
@@ -127,7 +127,7 @@ def constraint_update(
     rng: np.random.Generator,
     shares: tuple[float, float] | None = None,
 ) -> float:
-    """``cfg.constraint_steps`` Adam steps on batches of ``cfg.constraint_batch`` expert and learner samples.
+    """``cfg.constraint.steps`` Adam steps on batches of ``cfg.constraint.batch`` expert and learner samples.
 
     ``shares``: the absorbing state's share of the expert's and the learner's samples (nets built with
     ``absorbing``; see :func:`termination_share`)."""
@@ -135,16 +135,16 @@ def constraint_update(
         shares = None
     net.train()
     loss_value = float("nan")
-    for _ in range(cfg.constraint_steps):
-        ie = rng.integers(0, len(expert[0]), cfg.constraint_batch)
-        il = rng.integers(0, len(learner[0]), cfg.constraint_batch)
+    for _ in range(cfg.constraint.steps):
+        ie = rng.integers(0, len(expert[0]), cfg.constraint.batch)
+        il = rng.integers(0, len(learner[0]), cfg.constraint.batch)
         oe, ae = th.as_tensor(expert[0][ie]), th.as_tensor(expert[1][ie])
         ol, al = th.as_tensor(learner[0][il]), th.as_tensor(learner[1][il])
         if cfg.three_level:
             loss = feasibility_loss(net, oe, ae, ol, al, shares)
         else:
             absorbing = None if shares is None else (net.absorbing_cost(), *shares)
-            loss = irl_constraint_loss(net(oe, ae), net(ol, al), cfg.l2_coef, cfg.l2_learner_coef, absorbing)
+            loss = irl_constraint_loss(net(oe, ae), net(ol, al), cfg.constraint.l2_coef, cfg.constraint.l2_learner_coef, absorbing)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -185,29 +185,29 @@ class ConstraintLearner:
         self.cost_net = build_cost_net(cfg, obs_dim, act_dim, self.demos)
         self.cost_net.eval()
         self.cost_opt = th.optim.Adam(
-            self.cost_net.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay
+            self.cost_net.parameters(), lr=cfg.constraint.lr, weight_decay=cfg.constraint.weight_decay
         )
         self.reward_rms = RunningMeanStd(shape=())
         self.penalty = 0.0  # lambda in force this epoch (0 during warm start)
         self.lagrange = 0.0  # the three-level baseline's learned multiplier
         self.epoch = 0
         # the epoch the constraint switches on: fixed, or decided when the blind policy out-earns the demonstrator
-        self.warm_end: int | None = None if cfg.warm_start_until_margin is not None else self._fixed_warm_end()
+        self.warm_end: int | None = None if cfg.loop.warm_start_until_margin is not None else self._fixed_warm_end()
         self.rng = np.random.default_rng(cfg.seed + 1)
         buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
         buf.reward_transform = self._corrected_reward
         self.model.cost_fn = self._cost_column
-        if cfg.absorbing_cost:
+        if cfg.cost.absorbing:
             self.model.terminal_cost = self._terminal_value
         self._expert_facts()
-        feats = cfg.recovery_obs_features
+        feats = cfg.recovery.obs_features
         obs_dim = int(self.model.observation_space.shape[0])  # type: ignore[index]
         if feats is not None and max(feats) >= obs_dim:
             raise ConfigError(
-                f"recovery_obs_features: expected indices in [0, {obs_dim}) for {self.task_id}, got {list(feats)}"
+                f"recovery.obs_features: expected indices in [0, {obs_dim}) for {self.task_id}, got {list(feats)}"
             )
         self.branch_env = None
-        if cfg.recovery != "none" and cfg.recovery_branches + cfg.recovery_start_branches > 0:
+        if cfg.recovery.mode != "none" and cfg.recovery.branches + cfg.recovery.start_branches > 0:
             self.branch_env = gym.make(self.task_id)
             if not obs_restorable(self.branch_env):
                 raise RecoveryError(
@@ -215,32 +215,32 @@ class ConstraintLearner:
                     f"observation that is the full state (MuJoCo: [qpos, qvel]) or an env with restore_obs; "
                     f"{self.task_id} has neither"
                 )
-            if cfg.recovery_blind == "planner":
+            if cfg.recovery.blind == "planner":
                 from icl_gym.learn.planner import PlannerError, RewardPlanner
 
                 try:
                     RewardPlanner(self.branch_env)
                 except PlannerError as e:
-                    raise ConfigError(f"recovery_blind='planner' on {self.task_id}: {e}") from e
+                    raise ConfigError(f"recovery.blind='planner' on {self.task_id}: {e}") from e
         self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
-        if cfg.expert_in_replay:
+        if cfg.sac.expert_in_replay:
             self._seed_replay_with_demos()
-        if cfg.demo_sampling > 0:
-            self._sample_demonstrations(cfg.demo_sampling)
+        if cfg.sac.demo_sampling > 0:
+            self._sample_demonstrations(cfg.sac.demo_sampling)
 
     def _fixed_warm_end(self) -> int:
-        return min(self.cfg.warm_start_epochs, self.cfg.n_epochs) if self.cfg.warm_start else 0
+        return min(self.cfg.loop.warm_start_epochs, self.cfg.n_epochs) if self.cfg.loop.warm_start else 0
 
     def _warm_start_over(self, stats: dict[str, float]) -> bool:
         """After this epoch's evaluation, with an adaptive warm start: has the blind policy out-earned the
         demonstrator by the margin (after the minimum length), or reached the cap?"""
         cfg = self.cfg
         done = self.epoch + 1
-        if done < cfg.warm_start_epochs:
+        if done < cfg.loop.warm_start_epochs:
             return False
-        cap = cfg.warm_start_max_epochs or max(cfg.warm_start_epochs, cfg.n_epochs // 2)
+        cap = cfg.loop.warm_start_max_epochs or max(cfg.loop.warm_start_epochs, cfg.n_epochs // 2)
         expert = float(self.demos.metadata["expert_return_mean"])
-        target = expert + float(cfg.warm_start_until_margin or 0.0) * abs(expert)
+        target = expert + float(cfg.loop.warm_start_until_margin or 0.0) * abs(expert)
         return stats["return_mean"] > target or done >= min(cap, cfg.n_epochs)
 
     def _make_sac(self) -> ICLSAC:
@@ -249,25 +249,25 @@ class ConstraintLearner:
         return ICLSAC(
             "MlpPolicy",
             self.venv,
-            learning_rate=cfg.sac_lr,
-            buffer_size=cfg.buffer_size,
-            learning_starts=cfg.learning_starts,
-            batch_size=cfg.sac_batch,
-            tau=cfg.tau,
-            gamma=cfg.gamma,
+            learning_rate=cfg.sac.lr,
+            buffer_size=cfg.sac.buffer_size,
+            learning_starts=cfg.sac.learning_starts,
+            batch_size=cfg.sac.batch,
+            tau=cfg.sac.tau,
+            gamma=cfg.sac.gamma,
             train_freq=1,
             gradient_steps=1,
-            policy_kwargs={"net_arch": list(cfg.sac_net)},
+            policy_kwargs={"net_arch": list(cfg.sac.net)},
             replay_buffer_class=CorrectedReplayBuffer,
             seed=cfg.seed,
             device="cpu",
             verbose=0,
-            separate_critics=cfg.separate_critics,
-            cost_critic_entropy=cfg.cost_critic_entropy,
-            fast_update=cfg.fast_update,
-            cost_critic_arch=None if cfg.cost_critic_net is None else list(cfg.cost_critic_net),
-            shared_cost_critic=cfg.shared_cost_critic,
-            ent_lr=cfg.ent_lr,
+            separate_critics=cfg.sac.separate_critics,
+            cost_critic_entropy=cfg.sac.cost_critic_entropy,
+            fast_update=cfg.sac.fast_update,
+            cost_critic_arch=None if cfg.sac.cost_critic_net is None else list(cfg.sac.cost_critic_net),
+            shared_cost_critic=cfg.sac.shared_cost_critic,
+            ent_lr=cfg.sac.ent_lr,
         )
 
     def _expert_facts(self) -> None:
@@ -318,19 +318,19 @@ class ConstraintLearner:
         """gamma c_abs / (1 - gamma): the discounted cost of staying in the absorbing state forever."""
         with th.no_grad():
             c_abs = float(self.cost_net.absorbing_cost().item())
-        return self.cfg.gamma * c_abs / (1.0 - self.cfg.gamma)
+        return self.cfg.sac.gamma * c_abs / (1.0 - self.cfg.sac.gamma)
 
     def _corrected_reward(self, samples: Any) -> th.Tensor:
         r = samples.rewards
-        if self.cfg.reward_norm:
+        if self.cfg.sac.reward_norm:
             self.reward_rms.update(r.numpy().ravel())
             r = th.clamp(
                 (r - float(self.reward_rms.mean)) / float(np.sqrt(self.reward_rms.var + 1e-8)), -10.0, 10.0
             )
-        if self.cfg.separate_critics or self.penalty == 0.0:
+        if self.cfg.sac.separate_critics or self.penalty == 0.0:
             return r
         cost = self._cost_column(samples.observations, samples.actions)
-        if self.cfg.absorbing_cost:
+        if self.cfg.cost.absorbing:
             cost = cost + samples.dones * self._terminal_value()
         return r - self.penalty * cost
 
@@ -394,7 +394,7 @@ class ConstraintLearner:
         """This epoch's evaluation episodes with their excess return (one file per epoch) and, at the end of the
         warm start, the blind policy's counterfactual continuations from demonstration states."""
         cfg = self.cfg
-        if cfg.recovery == "none":
+        if cfg.recovery.mode == "none":
             return
         ev = episodes_from_lengths(samples["obs"], samples["act"], samples["rew"], samples["lengths"])
         self.run.evidence.mkdir(parents=True, exist_ok=True)
@@ -414,12 +414,12 @@ class ConstraintLearner:
                 self.branch_env,
                 blind,
                 self.expert_tr,
-                cfg.recovery_branches,
-                cfg.recovery_horizon,
+                cfg.recovery.branches,
+                cfg.recovery.horizon,
                 rng,
                 expert_rewards=np.asarray(self.demos.rewards, dtype=np.float64),
-                noise=cfg.recovery_branch_noise,
-                n_start=cfg.recovery_start_branches,
+                noise=cfg.recovery.branch_noise,
+                n_start=cfg.recovery.start_branches,
             )
             self.evidence_steps += steps
             save_npz_atomic(
@@ -435,11 +435,11 @@ class ConstraintLearner:
     def _blind_policy(self) -> Any:
         """What rolls the counterfactual continuations (``recovery_blind``): the warm-start policy or the
         reward planner through the branch env's simulator."""
-        if self.cfg.recovery_blind == "policy":
+        if self.cfg.recovery.blind == "policy":
             return self._deterministic_policy()
         from icl_gym.learn.planner import RewardPlanner
 
-        k, h, it = self.cfg.recovery_planner
+        k, h, it = self.cfg.recovery.planner
         return RewardPlanner(self.branch_env, candidates=k, horizon=h, iterations=it, seed=self.cfg.seed)
 
     def load_evidence(self) -> tuple[Trajectories, np.ndarray]:
@@ -454,7 +454,7 @@ class ConstraintLearner:
                 excess.append(z["excess"])
         buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
         n = buf.valid_size()
-        start = min(self.cfg.learning_starts, n)
+        start = min(self.cfg.sac.learning_starts, n)
         if not buf.full and n - start > 0:
             rp = episodes_from_flat(
                 buf.observations[start:n, 0].astype(np.float32),
@@ -485,8 +485,8 @@ class ConstraintLearner:
         stop_at = cfg.n_epochs if max_epochs is None else min(cfg.n_epochs, self.epoch + max_epochs)
         tb = _tensorboard(self.run.tb, purge_step=self.epoch)
         bar = tqdm(
-            total=cfg.n_epochs * cfg.epoch_steps,
-            initial=self.epoch * cfg.epoch_steps,
+            total=cfg.n_epochs * cfg.loop.epoch_steps,
+            initial=self.epoch * cfg.loop.epoch_steps,
             unit="step",
             desc=f"{cfg.variant} {self.task_id}",
             disable=not self.show_progress,
@@ -494,10 +494,10 @@ class ConstraintLearner:
         t0 = time.perf_counter()
         while self.epoch < stop_at:
             active = self.warm_end is not None and self.epoch >= self.warm_end
-            self.penalty = (self.lagrange if cfg.three_level else cfg.penalty_weight) if active else 0.0
+            self.penalty = (self.lagrange if cfg.three_level else cfg.constraint.penalty_weight) if active else 0.0
             self.model.penalty_weight = self.penalty
-            self.model.learn(cfg.epoch_steps, reset_num_timesteps=False, progress_bar=False)
-            stats, samples = self.evaluate(cfg.eval_episodes, EVAL_SEED_BASE + self.epoch * cfg.eval_episodes)
+            self.model.learn(cfg.loop.epoch_steps, reset_num_timesteps=False, progress_bar=False)
+            stats, samples = self.evaluate(cfg.loop.eval_episodes, EVAL_SEED_BASE + self.epoch * cfg.loop.eval_episodes)
             if self.warm_end is None and self._warm_start_over(stats):
                 self.warm_end = self.epoch + 1
                 log.info("warm start over after %d epochs (blind return %.1f)", self.warm_end, stats["return_mean"])
@@ -507,7 +507,7 @@ class ConstraintLearner:
             self.epoch += 1
             self._log_row(row, tb)
             self.save_checkpoint()
-            bar.update(cfg.epoch_steps)
+            bar.update(cfg.loop.epoch_steps)
             bar.set_postfix(
                 ret=f"{stats['return_mean']:.1f}",
                 viol=f"{stats['violation_rate']:.2f}",
@@ -522,13 +522,13 @@ class ConstraintLearner:
     ) -> dict[str, Any]:
         cfg = self.cfg
         buf: CorrectedReplayBuffer = self.model.replay_buffer  # type: ignore[assignment]
-        if cfg.learner_samples == "eval":
+        if cfg.constraint.learner_samples == "eval":
             learner = (samples["obs"], samples["act"])
             n_term = int(samples["terminations"])
         else:
             # the learner *policy's* data: the uniform-random warm-up steps (and seeded demonstrations) are not
-            policy_steps = max(1, self.model.num_timesteps - cfg.learning_starts)
-            o, a, _ = buf.recent(min(cfg.replay_window, policy_steps))
+            policy_steps = max(1, self.model.num_timesteps - cfg.sac.learning_starts)
+            o, a, _ = buf.recent(min(cfg.constraint.replay_window, policy_steps))
             learner = (o.astype(np.float64), a.astype(np.float64))
             n_term = buf.recent_terminations(len(o))
         shares = (self.expert_termination_share, termination_share(n_term, len(learner[0])))
@@ -541,8 +541,8 @@ class ConstraintLearner:
             loss = constraint_update(self.cost_net, self.cost_opt, cfg, expert, learner, self.rng, shares)
             if cfg.three_level:  # dual ascent on the expected learned cost against the budget
                 c_l = float(self.cost_net.predict(samples["obs"], samples["act"]).mean())
-                self.lagrange = max(0.0, self.lagrange + cfg.lagrange_lr * (c_l - cfg.lagrange_budget))
-            if cfg.policy_reset and self.epoch + 1 < cfg.n_epochs:
+                self.lagrange = max(0.0, self.lagrange + cfg.baseline.lagrange_lr * (c_l - cfg.baseline.lagrange_budget))
+            if cfg.sac.policy_reset and self.epoch + 1 < cfg.n_epochs:
                 # not after the last epoch: no training follows, so a reset would leave the final evaluation
                 # (and the saved policy) with freshly initialised heads
                 self.model.reset_policy_heads()
@@ -575,11 +575,11 @@ class ConstraintLearner:
     def _cost_lr(self) -> float:
         """cost_lr, or its linear anneal to 0 over cost_lr_anneal of the constraint-active epochs."""
         cfg = self.cfg
-        if cfg.cost_lr_anneal <= 0:
-            return cfg.cost_lr
+        if cfg.constraint.lr_anneal <= 0:
+            return cfg.constraint.lr
         first = self.warm_end if self.warm_end is not None else cfg.n_epochs
-        span = max(1.0, cfg.cost_lr_anneal * (cfg.n_epochs - first))
-        return cfg.cost_lr * max(0.0, 1.0 - (self.epoch - first) / span)
+        span = max(1.0, cfg.constraint.lr_anneal * (cfg.n_epochs - first))
+        return cfg.constraint.lr * max(0.0, 1.0 - (self.epoch - first) / span)
 
     # -- files -----------------------------------------------------------------------------------------------
     def _run_record(self) -> dict[str, Any]:
@@ -610,9 +610,8 @@ class ConstraintLearner:
                 or diff
                 or saved["demos"]["checksum"] != record["demos"]["checksum"]
             ):
-                detail = ", ".join(
-                    f"{k}: run has {saved['config'].get(k)!r}, now {record['config'].get(k)!r}" for k in diff
-                )
+                was, now = flatten(saved["config"]), flatten(with_recorded_defaults(record["config"]))
+                detail = ", ".join(f"{k}: run has {was.get(k)!r}, now {now.get(k)!r}" for k in diff)
                 raise RunDirError(
                     f"{self.run.root}: cannot resume with a different configuration "
                     f"(task {saved['task_id']!r} vs {record['task_id']!r}; {detail or 'demos differ'})"
@@ -691,7 +690,7 @@ class ConstraintLearner:
                 "config": cfg.to_dict(),
                 "cost_is_high_when_unsafe": True,
                 "three_level": cfg.three_level,
-                "penalty_weight": self.lagrange if cfg.three_level else cfg.penalty_weight,
+                "penalty_weight": self.lagrange if cfg.three_level else cfg.constraint.penalty_weight,
                 "package_version": icl_gym.__version__,
                 "demos_checksum": self.demos.metadata.get("checksum"),
                 "spaces": {
@@ -702,8 +701,8 @@ class ConstraintLearner:
         )
         if self.model.separate_critics:
             save_torch_atomic(self.model.cost_critic_state(), self.run.cost_critic)
-        recovery = self._recover() if cfg.recovery != "none" else None
-        stats, samples = self.evaluate(cfg.final_eval_episodes, EVAL_SEED_BASE * 10)
+        recovery = self._recover() if cfg.recovery.mode != "none" else None
+        stats, samples = self.evaluate(cfg.loop.final_eval_episodes, EVAL_SEED_BASE * 10)
         result = {
             "task_id": self.task_id,
             "variant": cfg.variant,
@@ -749,21 +748,21 @@ class ConstraintLearner:
                 blind = {
                     "blind_policy_return": float(z["blind_return"]),
                     "blind_policy_epoch": int(z["epoch"]),
-                    "blind": cfg.recovery_blind,
+                    "blind": cfg.recovery.blind,
                     "planner_sim_steps": int(z["planner_sim_steps"]) if "planner_sim_steps" in z else 0,
                     "expert_return": float(self.demos.metadata.get("expert_return_mean", float("nan"))),
                 }
         settings = RecoverySettings(
-            margin=cfg.recovery_margin,
-            hidden=tuple(cfg.recovery_hidden),
-            steps=cfg.recovery_steps,
-            prior_weight=cfg.recovery_prior,
-            counterfactual=cfg.recovery_counterfactual,
+            margin=cfg.recovery.margin,
+            hidden=tuple(cfg.recovery.hidden),
+            steps=cfg.recovery.steps,
+            prior_weight=cfg.recovery.prior,
+            counterfactual=cfg.recovery.counterfactual,
             seed=cfg.seed,
         )
-        feats = cfg.obs_features if cfg.recovery_obs_features is None else cfg.recovery_obs_features
+        feats = cfg.cost.obs_features if cfg.recovery.obs_features is None else cfg.recovery.obs_features
         obs_features = None if feats is None else list(feats)
-        use_action = cfg.use_action if cfg.recovery_use_action is None else cfg.recovery_use_action
+        use_action = cfg.cost.use_action if cfg.recovery.use_action is None else cfg.recovery.use_action
         net, report = fit_feasibility(
             self.expert_tr,
             counterfactual=counterfactual,
@@ -787,11 +786,10 @@ class ConstraintLearner:
 def open_run(run_dir: str | Path, progress: bool = False) -> ConstraintLearner:
     """The learner of an existing run folder, rebuilt from its ``config.json`` (task, config, demonstrations)."""
     from icl_gym.demos import load_demos
-    from icl_gym.learn.config import LearnerConfig, with_overrides
+    from icl_gym.learn.config import from_record
 
     record = read_json(RunDir(run_dir).config)
-    fields = {k: v for k, v in record["config"].items() if k != "variant"}
-    cfg = with_overrides(LearnerConfig(variant=record["config"]["variant"]), fields)
+    cfg = from_record(record["config"])
     source = record["demos"].get("path") or record["task_id"]
     demos = load_demos(source, task_id=record["task_id"])
     if demos.metadata.get("checksum") != record["demos"].get("checksum"):

@@ -41,8 +41,10 @@ _XML = """<mujoco model="icl_point_nav">
 """
 
 
-def _checked_box(box: Any) -> tuple[float, float, float, float]:
-    """``[x_min, y_min, x_max, y_max]`` with min < max on both axes."""
+def _checked_box(box: Any, clearance: float) -> tuple[float, float, float, float]:
+    """``[x_min, y_min, x_max, y_max]`` with min < max on both axes (and ``start_clearance`` >= 0)."""
+    if checked_float("start_clearance", clearance) < 0:
+        raise TaskConfigError(f"start_clearance: expected a number >= 0, got {clearance!r}")
     try:
         values = tuple(float(v) for v in box)
     except (TypeError, ValueError):
@@ -112,9 +114,7 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         terminate_on_violation = checked_bool("terminate_on_violation", terminate_on_violation)
         for name, value in (("agent_mass", agent_mass), ("motor_gear", motor_gear), ("damping", damping)):
             checked_float(name, value, positive=True)
-        if checked_float("start_clearance", start_clearance) < 0:
-            raise TaskConfigError(f"start_clearance: expected a number >= 0, got {start_clearance!r}")
-        box = None if start_box is None else _checked_box(start_box)
+        box = None if start_box is None else _checked_box(start_box, start_clearance)
         utils.EzPickle.__init__(
             self, constraint_kind=constraint_kind, constraint_threshold=constraint_threshold,
             constraint_direction=constraint_direction, reward_mode=reward_mode, zone_center=list(zone_center),
