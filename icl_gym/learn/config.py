@@ -504,6 +504,15 @@ def _coerce(name: str, value: Any) -> Any:
     return value
 
 
+def merged_overrides(*layers: dict[str, Any]) -> dict[str, Any]:
+    """Override layers (each in any form :func:`with_overrides` accepts) as one ``{"section.name": value}`` dict,
+    a later layer winning field by field (a section table in a later layer replaces only the fields it names)."""
+    out: dict[str, Any] = {}
+    for layer in layers:
+        out.update(_normalised(layer))
+    return out
+
+
 def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConfig:
     """``cfg`` with ``overrides`` (any form :func:`_normalised` accepts) applied, validated."""
     flat = _normalised(overrides)
@@ -636,7 +645,7 @@ def make_config(
     if task_id is not None:
         per_task = task_overrides(task_id)
         per_variant = per_task.pop("variants", {}).get(variant, {})
-        cfg = with_overrides(cfg, {**per_task, **per_variant})
+        cfg = with_overrides(cfg, merged_overrides(per_task, per_variant))
     if config_file is not None:
         table = read_toml(config_file, ConfigError, "config file")
         cfg = with_overrides(cfg, table.get("learner", table))

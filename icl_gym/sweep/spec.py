@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from icl_gym.atomic import read_toml
-from icl_gym.learn.config import VARIANTS, ConfigError, LearnerConfig, make_config
+from icl_gym.learn.config import VARIANTS, ConfigError, LearnerConfig, make_config, merged_overrides
 
 PLAIN_SAC = "sac"
 """The variant name of plain SAC on the true reward, run by the same harness (the constraint never switches on)."""
@@ -99,10 +99,16 @@ class SweepSpec:
     def config(self, key: RunKey) -> LearnerConfig:
         """The learner config of one run (see the module docstring for the precedence)."""
         v = self.variant(key.variant)
-        extra = {**self.overrides, **self.task_overrides.get(key.task, {}), **v.overrides}
-        extra.update(total_steps=key.budget, seed=key.seed, variant=v.name)
+        extra = merged_overrides(
+            self.overrides,
+            self.task_overrides.get(key.task, {}),
+            v.overrides,
+            {"loop.total_steps": key.budget, "seed": key.seed, "variant": v.name},
+        )
         if v.preset == PLAIN_SAC:
-            return make_config("irl+l2", key.task, overrides={**extra, "warm_start": True, "warm_start_epochs": 10**9})
+            return make_config(
+                "irl+l2", key.task, overrides={**extra, "loop.warm_start": True, "loop.warm_start_epochs": 10**9}
+            )
         return make_config(v.preset, key.task, overrides=extra)
 
     def to_dict(self) -> dict[str, Any]:
@@ -142,12 +148,15 @@ class SweepSpec:
         stray = sorted(set(task_overrides) - set(tasks))
         if stray:
             raise SweepError(f"{where}: task_overrides for tasks not in 'tasks': {stray}")
-        for reserved in ("total_steps", "seed", "variant"):
-            for label, table in [("overrides", overrides)] + [
-                (f"task_overrides.{t}", o) for t, o in task_overrides.items()
-            ] + [(f"variants.{v.name}", v.overrides) for v in variants]:
-                if reserved in table:
-                    raise SweepError(f"{where}: {label}.{reserved}: set by the sweep (budgets, seeds, variant names)")
+        for label, table in [("overrides", overrides)] + [
+            (f"task_overrides.{t}", o) for t, o in task_overrides.items()
+        ] + [(f"variants.{v.name}", v.overrides) for v in variants]:
+            try:
+                names = set(merged_overrides(table))
+            except ConfigError as exc:
+                raise SweepError(f"{where}: {label}: {exc}") from None
+            for reserved in sorted(names & {"loop.total_steps", "seed", "variant"}):
+                raise SweepError(f"{where}: {label}.{reserved}: set by the sweep (budgets, seeds, variant names)")
         reference = data.get("reference")
         if reference is not None and reference not in [v.name for v in variants]:
             raise SweepError(f"{where}: reference {reference!r} is not one of the variants {[v.name for v in variants]}")
