@@ -133,18 +133,12 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         self.start_box = box
         self.start_clearance = float(start_clearance)
         xml = self._xml(float(agent_mass), float(motor_gear), float(damping))
-        obs_space = spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float64)
         MujocoEnv.__init__(
             self,
             write_cached_xml("point_nav", xml),
             frame_skip,
-            observation_space=obs_space,
-            default_camera_config={
-                "distance": 6.0,
-                "elevation": -90.0,
-                "azimuth": 90.0,
-                "lookat": np.zeros(3),
-            },
+            observation_space=spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float64),
+            default_camera_config={"distance": 6.0, "elevation": -90.0, "azimuth": 90.0, "lookat": np.zeros(3)},
             **kwargs,
         )
         self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
