@@ -101,19 +101,17 @@ def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormal
         from stable_baselines3.common.running_mean_std import RunningMeanStd
 
         venv.obs_rms = RunningMeanStd(shape=venv.observation_space.shape)
+    common = dict(
+        learning_rate=cfg["learning_rate"],
+        batch_size=cfg["batch_size"],
+        gamma=cfg["gamma"],
+        policy_kwargs={"net_arch": list(cfg["net_arch"])},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
     if cfg["algo"] in OFF_POLICY:
-        kwargs = dict(
-            learning_rate=cfg["learning_rate"],
-            buffer_size=cfg["buffer_size"],
-            learning_starts=cfg["learning_starts"],
-            batch_size=cfg["batch_size"],
-            gamma=cfg["gamma"],
-            tau=cfg["tau"],
-            policy_kwargs={"net_arch": list(cfg["net_arch"])},
-            seed=seed,
-            device="cpu",
-            verbose=0,
-        )
+        kwargs = dict(common, buffer_size=cfg["buffer_size"], learning_starts=cfg["learning_starts"], tau=cfg["tau"])
         if cfg["algo"] == "tqc":  # sb3-contrib's Truncated Quantile Critics (Kuznetsov et al., ICML 2020)
             from sb3_contrib import TQC
 
@@ -125,17 +123,11 @@ def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormal
         "MlpPolicy",
         venv,
         n_steps=cfg["n_steps"],
-        batch_size=cfg["batch_size"],
         n_epochs=cfg["n_epochs"],
-        learning_rate=cfg["learning_rate"],
-        gamma=cfg["gamma"],
         gae_lambda=cfg["gae_lambda"],
         clip_range=cfg["clip_range"],
         ent_coef=cfg["ent_coef"],
-        policy_kwargs={"net_arch": list(cfg["net_arch"])},
-        seed=seed,
-        device="cpu",
-        verbose=0,
+        **common,
     )
     return model, venv
 
