@@ -127,3 +127,28 @@ def test_tqc_expert_trains_saves_resumes_and_loads(tmp_path):
 def test_unknown_expert_algo_is_a_clear_error(tmp_path):
     with pytest.raises(ExpertError, match=r"expert algo: expected one of \['ppo', 'sac', 'tqc'\], got 'ddpg'"):
         train_expert(TASK, tmp_path / "x", total_steps=10, progress=False, overrides={"algo": "ddpg"})
+
+
+def test_end_when_upside_down_ends_training_episodes_on_the_back_only():
+    """The Ant recipe's training wrapper: an episode ends once the torso's up axis points down (not before); a
+    task without a free-floating root is refused; the task env itself never ends for health."""
+    import gymnasium as gym
+
+    from icl_gym.demos.expert import _make_env
+
+    env = _make_env("ICL/AntConstrained-v0", {"end_when_upside_down": True, "drop_obs": [], "clip_obs": []})
+    env.reset(seed=0)
+    u = env.unwrapped
+    zero = np.zeros(env.action_space.shape)
+    assert not env.step(zero)[2]
+    q = u.data.qpos.copy()
+    q[3:7] = [0.0, 1.0, 0.0, 0.0]  # rotated 180 degrees about x: on its back
+    u.set_state(q, np.zeros_like(u.data.qvel))
+    _, _, terminated, _, info = env.step(zero)
+    assert terminated and info["ended_upside_down"]
+    bare = gym.make("ICL/AntConstrained-v0")
+    bare.reset(seed=0)
+    bare.unwrapped.set_state(q, np.zeros_like(bare.unwrapped.data.qvel))
+    assert not bare.step(zero)[2]
+    with pytest.raises(ExpertError, match="needs a free-floating root joint"):
+        _make_env("ICL/HalfCheetahConstrained-v0", {"end_when_upside_down": True, "drop_obs": [], "clip_obs": []})

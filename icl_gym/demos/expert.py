@@ -54,7 +54,8 @@ def read_json(path: Path) -> Any:
     return atomic.read_json(path, ExpertError, "expert file")
 
 
-_DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": []}  # records written before these keys existed
+_DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": [], "end_when_upside_down": False}
+"""Recipe entries at the value they had before each existed (records written earlier resume with them)."""
 OFF_POLICY = ("sac", "tqc")
 """The off-policy algorithms (entropy-regularised actor-critics; their replay buffer is not checkpointed)."""
 
@@ -83,8 +84,31 @@ def _obs_transform(n_obs: int, cfg: dict[str, Any]) -> tuple[Any, int]:
     return transform, len(keep)
 
 
+class _EndWhenUpsideDown(gym.Wrapper):
+    """Expert training only (recipe ``end_when_upside_down``): the episode ends when the root body's up axis points
+    below the horizon. A task that never ends for health (the Blocked Ant) lets a policy lunge outwards, land on
+    its back and collect the distance reward lying still (experts/ant-sac: on its back at 2-4 m from step ~100,
+    return 1184-1917 against the paper's 8034); ending there costs every later step's reward. The task itself,
+    the checkpoint evaluation and the demonstrations are unchanged."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        model = env.unwrapped.model  # type: ignore[attr-defined]
+        if model.njnt == 0 or int(model.jnt_type[0]) != 0:  # mjJNT_FREE
+            raise ExpertError(f"end_when_upside_down needs a free-floating root joint; {env.spec.id if env.spec else env} has none")
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        _, x, y, _ = self.env.unwrapped.data.qpos[3:7]  # type: ignore[attr-defined]
+        if 1.0 - 2.0 * (x * x + y * y) < 0.0:  # the body z axis' world z component
+            terminated, info = True, {**info, "ended_upside_down": True}
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+
 def _make_env(task_id: str, cfg: dict[str, Any]) -> Any:
     env = gym.make(task_id, terminate_on_violation=True)
+    if cfg.get("end_when_upside_down", False):
+        env = _EndWhenUpsideDown(env)
     box = env.observation_space
     transform, n = _obs_transform(box.shape[0], cfg)
     if transform is None:
