@@ -375,6 +375,13 @@ def sweep_section(folder: Path) -> list[str]:
                 f"| IQM {pa['violation_rate_iqm']:.2f} |",
                 "",
             ]
+            later = [v for v in spec["variants"] if v not in entry["aggregate"]]
+            for v in later:
+                n = sum(len(entry["per_task"][t].get(v, {}).get("seeds", [])) for t in entry["per_task"])
+                total = len(spec["tasks"]) * len(spec["seeds"])
+                out.append(f"- {v}: not in the aggregate until all its runs are done ({n} of {total}; per task above)")
+            if later:
+                out.append("")
             for v, p in entry["probability_of_improvement"].items():
                 out.append(f"- P({v} > {spec['reference']}) = {ci(p)}")
             out.append("")

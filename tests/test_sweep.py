@@ -245,3 +245,20 @@ def test_the_spec_in_the_docs_is_valid():
     spec = SweepSpec.from_dict(tomllib.loads(block))
     assert spec.variant("icl-stable-abs").overrides == {"absorbing_cost": True}
     assert spec.config(RunKey("ICL/Walker2dConstrained-v0", "sac", 0, 30000)).loop.eval_episodes == 3
+
+
+def test_a_variant_added_to_a_finished_sweep_stays_out_of_the_aggregate_until_done(pool_sweep):
+    """The aggregate keeps the finished variants over all tasks; a new variant with no or some runs is listed per
+    task only (it would otherwise shrink everyone's aggregate to the tasks it has reached)."""
+    from icl_gym.sweep.summary import summarize
+
+    out, summary = pool_sweep
+    base = load_spec(SMOKE).to_dict()
+    grown = SweepSpec.from_dict({**base, "variants": {**base["variants"], "late": {"preset": "irl-plus", "cost_lr": 0.5}}})
+    results = read_results(out)
+    entry = summarize(grown, results, reps=200)["budgets"]["400"]
+    assert entry["tasks"] == [PN, IP] and "late" not in entry["aggregate"]
+    assert entry["aggregate_variants"] == [v for v in base["variants"]]
+    one = [dict(r, variant="late") for r in results if r["variant"] == "irl-plus" and r["task"] == PN]
+    partial = summarize(grown, results + one, reps=200)["budgets"]["400"]
+    assert "late" in partial["per_task"][PN] and "late" not in partial["aggregate"]

@@ -4,7 +4,9 @@
 
 - ``per_task[task][variant]``: IQM [95 % CI] over seeds of the feasible return, the normalised feasible return
   (by the demonstrations' expert) and the violation rate, and the seeds present;
-- ``aggregate[variant]``: over the tasks where every variant has every seed (``tasks``), rliable's IQM, median,
+- ``aggregate[variant]``: over the tasks where every variant in it has every seed (``tasks``; the variants in it,
+  ``aggregate_variants``, are those with every run done when there are any, so a variant added to a finished sweep
+  does not shrink the others' aggregate to the tasks it has reached; else all), rliable's IQM, median,
   mean and optimality gap with stratified-bootstrap CIs of the normalised feasible return (and of the return
   normalised by the *paper's* expert where every task has one), and of the violation rate;
 - ``probability_of_improvement[variant]``: P(variant > reference) on normalised feasible return, with CI;
@@ -89,8 +91,20 @@ def _budget_entry(spec: SweepSpec, rows: list[dict[str, Any]], reps: int) -> dic
                 m: iqm_ci({t: [_metric(r, m) for r in runs]}, reps=reps, seed=BOOTSTRAP_SEED)
                 for m in ("feasible_return", "normalised_feasible_return", "violation_rate")
             }
-    complete = [t for t in spec.tasks if all(len(cell[(t, v)]) == len(spec.seeds) for v in variants)]
-    entry: dict[str, Any] = {"tasks": complete, "per_task": per_task, "aggregate": {}, "probability_of_improvement": {}}
+    def done(t: str, v: str) -> bool:
+        return len(cell[(t, v)]) == len(spec.seeds)
+
+    finished = [v for v in variants if all(done(t, v) for t in spec.tasks)]
+    if finished and (spec.reference is None or spec.reference in finished):
+        variants = finished
+    complete = [t for t in spec.tasks if all(done(t, v) for v in variants)]
+    entry: dict[str, Any] = {
+        "tasks": complete,
+        "aggregate_variants": variants,
+        "per_task": per_task,
+        "aggregate": {},
+        "probability_of_improvement": {},
+    }
     if not complete:
         return entry
     metrics = ["normalised_feasible_return", "violation_rate"]
