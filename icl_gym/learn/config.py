@@ -443,6 +443,22 @@ def flatten(d: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _unflatten(flat: dict[str, Any]) -> dict[str, Any]:
+    """The inverse of :func:`flatten`: ``{"section.name": value}`` back into section tables."""
+    nested: dict[str, Any] = {}
+    for k, v in flat.items():
+        sec, dot, n = k.partition(".")
+        if dot:
+            nested.setdefault(sec, {})[n] = v
+        else:
+            nested[k] = v
+    return nested
+
+
+_FIELDS = {sec: {f.name for f in dataclasses.fields(t)} for sec, t in SECTION_TYPES.items()}
+"""Each section's field names."""
+
+
 def _dotted(name: str) -> str:
     """Any accepted spelling of a field (``section.name``, a flat legacy name, a top-level name) as
     ``section.name`` (or the top-level name); ConfigError naming the known fields otherwise."""
@@ -452,11 +468,9 @@ def _dotted(name: str) -> str:
         sec, n = LEGACY_NAMES[name]
         return f"{sec}.{n}"
     sec, _, n = name.partition(".")
-    if sec in SECTION_TYPES and n in {f.name for f in dataclasses.fields(SECTION_TYPES[sec])}:
+    if n in _FIELDS.get(sec, ()):
         return name
-    known = sorted(TOP_LEVEL) + sorted(
-        f"{s}.{f.name}" for s, t in SECTION_TYPES.items() for f in dataclasses.fields(t)
-    )
+    known = sorted(TOP_LEVEL) + sorted(f"{s}.{f}" for s, names in _FIELDS.items() for f in names)
     raise ConfigError(f"unknown config field {name!r}; known: {known} (or their flat names: {sorted(LEGACY_NAMES)})")
 
 
@@ -515,17 +529,9 @@ def merged_overrides(*layers: dict[str, Any]) -> dict[str, Any]:
 
 def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConfig:
     """``cfg`` with ``overrides`` (any form :func:`_normalised` accepts) applied, validated."""
-    flat = _normalised(overrides)
-    sections: dict[str, dict[str, Any]] = {}
-    top: dict[str, Any] = {}
-    for k, v in flat.items():
-        sec, dot, n = k.partition(".")
-        if dot:
-            sections.setdefault(sec, {})[n] = _coerce(k, v)
-        else:
-            top[k] = v
-    changes = {sec: dataclasses.replace(getattr(cfg, sec), **vals) for sec, vals in sections.items()}
-    return dataclasses.replace(cfg, **changes, **top)
+    nested = _unflatten({k: _coerce(k, v) for k, v in _normalised(overrides).items()})
+    changes = {k: dataclasses.replace(getattr(cfg, k), **v) if k in SECTION_TYPES else v for k, v in nested.items()}
+    return dataclasses.replace(cfg, **changes)
 
 
 def with_recorded_defaults(recorded: dict[str, Any]) -> dict[str, Any]:
@@ -536,15 +542,7 @@ def with_recorded_defaults(recorded: dict[str, Any]) -> dict[str, Any]:
     = 3e-4 was a constant in the trainer), so a run or result recorded without it compares equal and resumes.
     """
     defaults = flatten(json.loads(json.dumps(LearnerConfig().to_dict())))
-    merged = {**defaults, **_normalised(recorded, strict=False)}
-    nested: dict[str, Any] = {}
-    for k, v in merged.items():
-        sec, dot, n = k.partition(".")
-        if dot:
-            nested.setdefault(sec, {})[n] = v
-        else:
-            nested[k] = v
-    return nested
+    return _unflatten({**defaults, **_normalised(recorded, strict=False)})
 
 
 def config_diff(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:

@@ -155,8 +155,9 @@ class SweepSpec:
                 names = set(merged_overrides(table))
             except ConfigError as exc:
                 raise SweepError(f"{where}: {label}: {exc}") from None
-            for reserved in sorted(names & {"loop.total_steps", "seed", "variant"}):
-                raise SweepError(f"{where}: {label}.{reserved}: set by the sweep (budgets, seeds, variant names)")
+            taken = sorted(names & {"loop.total_steps", "seed", "variant"})
+            if taken:
+                raise SweepError(f"{where}: {label}.{taken[0]}: set by the sweep (budgets, seeds, variant names)")
         reference = data.get("reference")
         if reference is not None and reference not in [v.name for v in variants]:
             raise SweepError(f"{where}: reference {reference!r} is not one of the variants {[v.name for v in variants]}")
