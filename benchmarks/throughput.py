@@ -5,11 +5,13 @@
 All use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
 IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps and
 one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in four
-settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop, Q_c as wide as Q_r), ``fast``
-(``fast_update``: the same update with less work, see ``icl_gym/learn/sac.py``), ``fast+qc64`` (also a
-[64, 64] cost critic, ``cost_critic_net``) and ``fast+shared`` (Q_c a second output of the reward critic's
-twins, full width: ``shared_cost_critic``). Interleaved repeats; medians and the ratios to plain SAC go to
-``results/throughput.json``; a cProfile of one ``fast`` learner run goes to ``results/throughput_profile.txt``.
+settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop and a cost critic of its own as wide
+as the reward critic, as in the paper's code), ``separate`` (the same critics with ``sac.fast_update``: the same
+update with less work, see ``icl_gym/learn/sac.py``), ``separate+qc64`` (also a [64, 64] cost critic,
+``sac.cost_critic_net``) and ``default`` (the learner's defaults: the fast update, and Q_c a second output of
+the reward critic's twins, full width: ``sac.shared_cost_critic``). Interleaved repeats; medians and the ratios
+to plain SAC go to ``results/throughput.json``; a cProfile of one ``default`` learner run goes to
+``results/throughput_profile.txt``.
 """
 
 from __future__ import annotations
@@ -65,10 +67,10 @@ def plain_sac(task: str, steps: int, warmup: int) -> float:
 
 
 SETTINGS: dict[str, dict] = {
-    "paper": {"fast_update": False},
-    "fast": {"fast_update": True},
-    "fast+qc64": {"fast_update": True, "cost_critic_net": (64, 64)},
-    "fast+shared": {"fast_update": True, "shared_cost_critic": True},
+    "paper": {"sac.fast_update": False, "sac.shared_cost_critic": False},
+    "separate": {"sac.fast_update": True, "sac.shared_cost_critic": False},
+    "separate+qc64": {"sac.fast_update": True, "sac.shared_cost_critic": False, "sac.cost_critic_net": (64, 64)},
+    "default": {},
 }
 
 
@@ -143,7 +145,7 @@ def main() -> None:
         )
         print(rows[-1])
     prof = cProfile.Profile()
-    learner(args.tasks[-1], args.steps, args.warmup, demos_for(args.tasks[-1]), SETTINGS["fast"], prof)
+    learner(args.tasks[-1], args.steps, args.warmup, demos_for(args.tasks[-1]), SETTINGS["default"], prof)
     buf = io.StringIO()
     pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(35)
     (RESULTS / "throughput_profile.txt").write_text(buf.getvalue())

@@ -105,7 +105,7 @@ def test_narrow_cost_critic_trains_and_exports(fast_update, tmp_path):
     from conftest import TASK, TINY
 
     cfg = make_config(
-        "irl-plus", TASK, overrides={**TINY, "cost_critic_net": (8,), "fast_update": fast_update}
+        "irl-plus", TASK, overrides={**TINY, "cost_critic_net": (8,), "shared_cost_critic": False, "fast_update": fast_update}
     )
     learner = ConstraintLearner(
         task_id=TASK, demos=load_demos(TASK), config=cfg, run_dir=tmp_path / "run", progress=False

@@ -85,11 +85,11 @@ def test_cost_lr_anneal_schedule(demos, tmp_path):
 def test_separate_critics_and_policy_reset_branches_change_the_update(demos, tmp_path):
     """Separate critics: a SAC step trains Q_c (and the actor feels lambda Q_c) only while the constraint is
     on; off, Q_c is untouched and the step is plain SAC. Policy reset re-initialises the actor's heads and
-    Q_c's last layers (target synced)."""
+    Q_c's last layers (target synced). Here with a cost critic of its own (the shared head has its test below)."""
     learner = ConstraintLearner(
         task_id=TASK,
         demos=demos,
-        config=make_config("irl-plus", TASK, overrides=TINY),
+        config=make_config("irl-plus", TASK, overrides={**TINY, "sac.shared_cost_critic": False}),
         run_dir=tmp_path,
         progress=False,
     )
@@ -280,11 +280,14 @@ def test_bad_inputs_are_clear_errors(demos, tmp_path):
 
 @pytest.mark.parametrize("variant", ["irl-plus", "icl-stable", "three-level"])
 def test_absorbing_cost_rises_when_only_the_learner_terminates(variant):
-    """DAC-style absorbing state: the learner terminates, the expert never does, so c_abs must rise."""
+    """DAC-style absorbing state: the learner terminates, the expert never does, so c_abs must rise (50 steps:
+    with 20, IRL-Plus's leaky head left it at 0 for 3 of 10 initialisations; with 50 it rose for all 10 in
+    every variant)."""
+    th.manual_seed(0)
     rng = np.random.default_rng(0)
     expert = (rng.normal(0, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
     learner = (rng.normal(0, 1, (500, 4)), rng.uniform(-1, 1, (500, 2)))
-    cfg = make_config(variant, overrides=dict(absorbing_cost=True, constraint_batch=256, constraint_steps=20))
+    cfg = make_config(variant, overrides=dict(absorbing_cost=True, constraint_batch=256, constraint_steps=50))
     from icl_gym.learn.trainer import build_cost_net, termination_share
 
     net = build_cost_net(cfg, 4, 2, None)
@@ -510,11 +513,26 @@ def test_shared_cost_critic_trains_its_head_only_with_a_cost_and_exports_it(demo
     np.testing.assert_allclose(c.evaluate(obs, act)["cost_q"], want, rtol=1e-5, atol=1e-5)
 
 
-def test_shared_cost_critic_needs_separate_critics():
-    with pytest.raises(ConfigError, match="sac.shared_cost_critic: expected sac.separate_critics=True"):
-        make_config("irl-base", TASK, overrides={"shared_cost_critic": True})
-    with pytest.raises(ConfigError, match=r"cost_critic_net=\(64, 64\)"):
-        make_config("irl-plus", TASK, overrides={"shared_cost_critic": True, "cost_critic_net": [64, 64]})
+def test_the_shared_cost_critic_is_the_default_and_its_settings_are_checked():
+    """Q_c shares the reward critic's trunk by default (separate-critic presets); a width of its own needs
+    ``sac.shared_cost_critic=false``; without separate critics the setting does nothing and is not a difference
+    between two runs; a record made before the field existed ran a cost critic of its own."""
+    from icl_gym.learn.config import config_diff, from_record
+
+    assert make_config("irl-plus", TASK).sac.shared_cost_critic is True
+    with pytest.raises(ConfigError, match=r"sac.cost_critic_net: expected None .* got \(64, 64\)"):
+        make_config("irl-plus", TASK, overrides={"cost_critic_net": [64, 64]})
+    own = make_config("irl-plus", TASK, overrides={"shared_cost_critic": False, "cost_critic_net": [64, 64]})
+    assert own.sac.cost_critic_net == (64, 64)
+    base = make_config("irl-base", TASK).to_dict()
+    other = make_config("irl-base", TASK, overrides={"shared_cost_critic": False}).to_dict()
+    assert config_diff(base, other) == []
+    plus = make_config("irl-plus", TASK).to_dict()
+    assert config_diff(plus, make_config("irl-plus", TASK, overrides={"shared_cost_critic": False}).to_dict()) == [
+        "sac.shared_cost_critic"
+    ]
+    before = {**plus, "sac": {k: v for k, v in plus["sac"].items() if k != "shared_cost_critic"}}
+    assert from_record(before).sac.shared_cost_critic is False
 
 
 def test_the_evaluation_policy_is_sb3s_deterministic_predict_bit_for_bit(demos, tmp_path):

@@ -43,11 +43,20 @@ def test_iclsac_matches_sb3_sac_without_a_cost():
 
 
 def test_fast_update_equals_sb3_up_to_rounding():
-    """The fast path (foreach Adam / Polyak, no discarded critic weight gradients) is the same update."""
-    ours = _train(ICLSAC, replay_buffer_class=CorrectedReplayBuffer, fast_update=True)
-    ref = _train(SAC)
+    """The fast path (foreach Adam / Polyak, no discarded critic weight gradients, the temperature's gradient in
+    closed form, flat mode switches) is the same update, and leaves every module in SB3's mode."""
+    fast = _trained(ICLSAC, replay_buffer_class=CorrectedReplayBuffer, fast_update=True)
+    sb3 = _trained(SAC)
+    ours, ref = fast.policy.state_dict(), sb3.policy.state_dict()
     for k in ref:
         assert th.allclose(ours[k], ref[k], rtol=1e-4, atol=1e-5), f"{k}: fast update drifts from SB3's SAC"
+    assert th.allclose(fast.log_ent_coef, sb3.log_ent_coef, rtol=1e-5, atol=1e-6)
+    for mode in (False, True, True, False):
+        fast.policy.set_training_mode(mode)
+        sb3.policy.set_training_mode(mode)
+        flags = [(name, m.training) for name, m in fast.policy.named_modules()]
+        assert flags == [(name, m.training) for name, m in sb3.policy.named_modules()]
+        assert {t for name, t in flags if name.startswith(("actor", "critic."))} == {mode}
 
 
 def test_fast_update_with_separate_critics_equals_the_slow_path():

@@ -129,10 +129,12 @@ class ForwardConfig:
     cost_critic_net: tuple[int, ...] | None = None
     """Hidden sizes of the separate cost critic Q_c; None means sac.net (the paper). Q_c sums a small
     network's output over time, so a narrower one is a fair speed switch (measured in benchmarks/throughput.py)."""
-    shared_cost_critic: bool = False
+    shared_cost_critic: bool = True
     """With separate critics: Q_c is a second output of each of the reward critic's twins, on the same hidden
-    layers (full width, its own target and loss; one network, one backward pass), instead of a network of its
-    own: the critic work per update is plain SAC's. Export ships the Q_c head with the trunk as ``cost_q``."""
+    layers (full width, its own target and loss; one network, one backward pass), so the critic work per update
+    is plain SAC's; False: a network of its own, as in the paper's code (about 1.5x the critic work). Export
+    ships the Q_c head with the trunk as ``cost_q``. No effect without separate critics. Runs recorded before
+    the field existed had a network of their own."""
     cost_critic_entropy: bool = True
     """With separate critics: the entropy bootstrap enters Q_c's target too (the paper's code). Off, Q_c is the
     plain discounted learned cost, the cleaner long-horizon signal for the exported filter output cost_q."""
@@ -302,11 +304,11 @@ class LearnerConfig:
                 f"loop.total_steps: expected a whole number of epochs of {lo.epoch_steps} steps, got "
                 f"{lo.total_steps} (use {low} or {low + lo.epoch_steps})"
             )
-        if s.shared_cost_critic and (not s.separate_critics or s.cost_critic_net is not None):
+        if s.separate_critics and s.shared_cost_critic and s.cost_critic_net is not None:
             raise ConfigError(
-                "sac.shared_cost_critic: expected sac.separate_critics=True and sac.cost_critic_net=None (the Q_c "
-                f"head shares the reward critic's layers), got separate_critics={s.separate_critics}, "
-                f"cost_critic_net={s.cost_critic_net}"
+                "sac.cost_critic_net: expected None with sac.shared_cost_critic=True (the Q_c head shares the "
+                f"reward critic's layers; set sac.shared_cost_critic=false for a cost critic of its own), got "
+                f"{s.cost_critic_net}"
             )
         if r.mode != "none" and not (lo.warm_start and lo.warm_start_epochs >= 1):
             raise ConfigError(
@@ -534,25 +536,33 @@ def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConf
     return dataclasses.replace(cfg, **changes)
 
 
+BEFORE_FIELD: dict[str, Any] = {"sac.shared_cost_critic": False}
+"""Fields whose default is not the behaviour from before they existed: the value a record without them ran."""
+
+
 def with_recorded_defaults(recorded: dict[str, Any]) -> dict[str, Any]:
     """A config dict recorded by any earlier version (flat or nested), nested, with every field it lacks at its
     current default.
 
-    A field added to :class:`LearnerConfig` must default to the behaviour from before it existed (``ent_lr``
-    = 3e-4 was a constant in the trainer), so a run or result recorded without it compares equal and resumes.
+    A field added to :class:`LearnerConfig` defaults to the behaviour from before it existed (``ent_lr``
+    = 3e-4 was a constant in the trainer), so a run or result recorded without it compares equal and resumes;
+    where a later default differs, :data:`BEFORE_FIELD` holds the old behaviour.
     """
     defaults = flatten(json.loads(json.dumps(LearnerConfig().to_dict())))
-    return _unflatten({**defaults, **_normalised(recorded, strict=False)})
+    return _unflatten({**defaults, **BEFORE_FIELD, **_normalised(recorded, strict=False)})
 
 
 def config_diff(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:
     """The fields (``section.name``) in which a recorded config (JSON form, any earlier version: see
     :func:`with_recorded_defaults`) and the config ``now`` differ in what a run does: ``extra`` is free-form
-    notes, and the ``recovery`` settings do nothing while both have ``recovery.mode = "none"`` (so a per-task
-    recovery default added later does not orphan runs made without recovery)."""
+    notes, the ``recovery`` settings do nothing while both have ``recovery.mode = "none"`` (so a per-task
+    recovery default added later does not orphan runs made without recovery), and the cost critic's settings
+    nothing while both have ``sac.separate_critics = false``."""
     old = flatten(with_recorded_defaults(recorded))
     new = flatten(with_recorded_defaults(now))
     ignored = {"extra"}
+    if old.get("sac.separate_critics") is False and new.get("sac.separate_critics") is False:
+        ignored |= {"sac.shared_cost_critic", "sac.cost_critic_net", "sac.cost_critic_entropy"}
     if old.get("recovery.mode") == "none" and new.get("recovery.mode") == "none":
         ignored |= {k for k in set(old) | set(new) if k.startswith("recovery.")}
     return sorted(k for k in set(old) | set(new) if k not in ignored and old.get(k) != new.get(k))

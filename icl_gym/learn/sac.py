@@ -11,8 +11,9 @@ Two small pieces against SB3 (tested against its behaviour in ``tests/test_sac_p
 ``fast_update=True`` computes the same update with less work (``benchmarks/throughput.py`` measures it):
 fused Adam and multi-tensor Polyak averaging instead of per-parameter loops, the critics' weights held
 out of the actor loss's backward pass (SB3 computes those gradients and then discards them: only the
-gradient w.r.t. the actions is needed), one backward pass for Q_r's and Q_c's losses, one actor pass over s and
-s' together, and no module walk on every ``predict`` (:class:`ModeCachedSACPolicy`). The result equals
+gradient w.r.t. the actions is needed), one backward pass for Q_r's and Q_c's losses, the entropy
+temperature's gradient in closed form (its loss is linear in log alpha), and no module walk on the two mode
+switches per env step (:class:`ModeCachedSACPolicy`). The result equals
 SB3's update up to float rounding (tested). ``cost_critic_arch`` lets Q_c be narrower than Q_r: it
 approximates the discounted sum of a small network's output, so it need not be as wide as the reward critic.
 """
@@ -101,18 +102,30 @@ class CorrectedReplayBuffer(ReplayBuffer):
 
 
 class ModeCachedSACPolicy(SACPolicy):
-    """SB3's SAC policy whose ``set_training_mode`` is a no-op when the mode is unchanged.
+    """SB3's SAC policy whose ``set_training_mode`` is cheap: a no-op when the mode is unchanged, else one flag
+    set per module of actor and critic (the modules SB3's recursive ``train(mode)`` walk reaches; the target
+    critic stays in eval mode, as in SB3).
 
-    SB3 calls it on every ``predict`` (every env step while collecting), and each call walks every module of
-    actor and critics; all mode changes of the learner go through this method, so caching the last mode is exact.
+    SB3 calls it on every ``predict`` (every env step while collecting) and the update switches back, so the mode
+    flips twice per env step; the module list is gathered once, and :meth:`forget_modules` drops it when a
+    module is replaced (the shared cost heads).
     """
 
     _mode: bool | None = None
+    _flat: list[th.nn.Module] | None = None
 
     def set_training_mode(self, mode: bool) -> None:
-        if mode is not self._mode:
-            super().set_training_mode(mode)
-            self._mode = mode
+        if mode is self._mode:
+            return
+        if self._flat is None:
+            self._flat = [self, *self.actor.modules(), *self.critic.modules()]
+        for module in self._flat:
+            module.__dict__["training"] = mode
+        self._mode = mode
+
+    def forget_modules(self) -> None:
+        """Gather the module list afresh at the next mode switch (after a module was replaced)."""
+        self._flat, self._mode = None, None
 
 
 class ICLSAC(SAC):
@@ -185,6 +198,8 @@ class ICLSAC(SAC):
                     head.weight[:1].copy_(last.weight)
                     head.bias[:1].copy_(last.bias)
                 q[-1] = head
+        if isinstance(self.policy, ModeCachedSACPolicy):
+            self.policy.forget_modules()
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic.optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
             self.critic.parameters(), lr=self.lr_schedule(1), **self.policy.optimizer_kwargs
@@ -246,9 +261,9 @@ class ICLSAC(SAC):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             if self.use_sde:
                 self.actor.reset_noise()
-            actions_pi, log_prob, next_pi = self._policy_samples(data)
+            actions_pi, log_prob = self._policy_samples(data)
             ent_coef = self._entropy_step(log_prob, logs)
-            target_q, target_qc = self._targets(data, next_pi, ent_coef, use_qc)
+            target_q, target_qc = self._targets(data, ent_coef, use_qc)
             self._critic_step(data, target_q, target_qc, logs)
             self._actor_step(data, actions_pi, log_prob, ent_coef, use_qc, logs)
             if gradient_step % self.target_update_interval == 0:
@@ -263,15 +278,11 @@ class ICLSAC(SAC):
             if logs[key] or key in ("ent_coef", "actor_loss", "critic_loss"):
                 self.logger.record(f"train/{key}", np.mean(logs[key]))
 
-    def _policy_samples(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor, Any]:
-        """a ~ pi(s) with its log-prob; on the fast path also a' ~ pi(s') from the same pass (the same noise
-        draws in the same order), else None (drawn later, as SB3 does)."""
-        if not self.fast_update:
-            actions_pi, log_prob = self.actor.action_log_prob(data.observations)
-            return actions_pi, log_prob.reshape(-1, 1), None
-        n = data.observations.shape[0]
-        both_a, both_lp = self.actor.action_log_prob(th.cat([data.observations, data.next_observations]))
-        return both_a[:n], both_lp[:n].reshape(-1, 1), (both_a[n:].detach(), both_lp[n:].detach())
+    def _policy_samples(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor]:
+        """a ~ pi(s) with its log-prob (a' ~ pi(s') is drawn later, in :meth:`_targets`, as SB3 does: one actor
+        pass over s and s' together would double the actor's backward pass, whose s' half has zero gradient)."""
+        actions_pi, log_prob = self.actor.action_log_prob(data.observations)
+        return actions_pi, log_prob.reshape(-1, 1)
 
     def _entropy_step(self, log_prob: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
         """The entropy coefficient alpha (one Adam step on it when it is learned)."""
@@ -280,21 +291,27 @@ class ICLSAC(SAC):
             return self.ent_coef_tensor
         ent_coef = th.exp(self.log_ent_coef.detach())
         assert isinstance(self.target_entropy, float)
-        ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
+        self.ent_coef_optimizer.zero_grad()
+        if self.fast_update:  # the loss is linear in log alpha: its gradient without an autograd pass
+            with th.no_grad():
+                grad = -(log_prob.detach() + self.target_entropy).mean()
+                self.log_ent_coef.grad = grad.expand_as(self.log_ent_coef).clone()
+                ent_coef_loss = (self.log_ent_coef * grad).sum()
+        else:
+            ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
+            ent_coef_loss.backward()
         logs["ent_coef_loss"].append(ent_coef_loss.item())
         logs["ent_coef"].append(ent_coef.item())
-        self.ent_coef_optimizer.zero_grad()
-        ent_coef_loss.backward()
         self.ent_coef_optimizer.step()
         return ent_coef
 
     @th.no_grad()
     def _targets(
-        self, data: ReplayBufferSamples, next_pi: Any, ent_coef: th.Tensor, use_qc: bool
+        self, data: ReplayBufferSamples, ent_coef: th.Tensor, use_qc: bool
     ) -> tuple[th.Tensor, th.Tensor | None]:
         """Soft Bellman targets of Q_r (true reward) and, when a cost is in play, of Q_c (learned cost)."""
         discounts = data.discounts if data.discounts is not None else self.gamma
-        next_actions, next_log_prob = next_pi if next_pi is not None else self.actor.action_log_prob(data.next_observations)
+        next_actions, next_log_prob = self.actor.action_log_prob(data.next_observations)
         next_log_prob = next_log_prob.reshape(-1, 1)
         next_all = self.critic_target(data.next_observations, next_actions)
         next_q = self._twin_min(next_all, 0)

@@ -266,7 +266,7 @@ class ConstraintLearner:
             cost_critic_entropy=cfg.sac.cost_critic_entropy,
             fast_update=cfg.sac.fast_update,
             cost_critic_arch=None if cfg.sac.cost_critic_net is None else list(cfg.sac.cost_critic_net),
-            shared_cost_critic=cfg.sac.shared_cost_critic,
+            shared_cost_critic=cfg.sac.separate_critics and cfg.sac.shared_cost_critic,
             ent_lr=cfg.sac.ent_lr,
         )
 
