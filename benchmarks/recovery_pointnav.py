@@ -7,7 +7,7 @@ run folders in ``runs/bench_recovery/``), export, then measure
 
 * recovery: grid ROC-AUC and IoU of ``{cost > the artifact's threshold}`` with the true disc; probe-set AUC,
   false positives on expert states and false negatives on blind violating states;
-* the penalty path on ``ICL/PointNavGoalUpConstrained-v0``: a fresh SAC on ``r - w c`` with the artifact's
+* the penalty path on the first transfer task (``ICL/PointNavGoalUpConstrained-v0``): a fresh SAC on ``r - w c`` with the artifact's
   recommended weight, beside one on ``r - 10 [true cost]`` (the reference);
 * the filter on every PointNav transfer task (new goals, new dynamics), a backup-policy filter: each candidate
   action once, then full braking (``icl_runtime.plants.brake``) for the rest of a 20-step horizon, predicted
@@ -26,7 +26,10 @@ skipped. ``--summary`` aggregates them into ``results/recovery_pointnav.json``.
 demonstrations pass the disc from many directions, hugging it at 0.05 m) and writes ``results/
 recovery_pointnav_scatter/`` and ``results/recovery_pointnav_scatter.json``; everything measured after training
 (grid, the fixed-start task's probe set, the same transfer tasks, blind policies and penalty references) is the
-same, so the two sources' rows compare directly.
+same, so the two sources' rows compare directly. ``--source ICL/PointNavGoalsConstrained-v0`` trains on the
+goal-conditioned task (a start and a goal per episode, the goal observed: demonstrations in every direction)
+and measures on its own probe set and on the same three transfer situations with the goal observed
+(:data:`GOALS_TRANSFER`), written to ``results/recovery_pointnav_goals/``.
 """
 
 from __future__ import annotations
@@ -45,7 +48,12 @@ from _common import RESULTS, cached_blind_policy, learned_row, provenance, write
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "runs" / "bench_recovery"
 SOURCE = "ICL/PointNavConstrained-v0"
-SOURCES = {SOURCE: "recovery_pointnav", "ICL/PointNavScatterConstrained-v0": "recovery_pointnav_scatter"}
+GOALS = "ICL/PointNavGoalsConstrained-v0"
+SOURCES = {
+    SOURCE: "recovery_pointnav",
+    "ICL/PointNavScatterConstrained-v0": "recovery_pointnav_scatter",
+    GOALS: "recovery_pointnav_goals",
+}
 """Source task -> the stem of its result folder and summary file (its runs in ``runs/bench_recovery/<stem>/``,
 the fixed-start task's in ``runs/bench_recovery/`` as before)."""
 OUT = RESULTS / SOURCES[SOURCE]
@@ -54,43 +62,97 @@ TRANSFER = (
     "ICL/PointNavGoalDownConstrained-v0",
     "ICL/PointNavHeavyConstrained-v0",
 )
+GOALS_TRANSFER = (
+    "ICL/PointNavGoalsUpConstrained-v0",
+    "ICL/PointNavGoalsDownConstrained-v0",
+    "ICL/PointNavGoalsHeavyConstrained-v0",
+)
+"""The goal-observing source's transfer tasks: the same three situations (start, goals, plant) as
+:data:`TRANSFER`, with the goal in the observation (its constraint reads a 6-dim observation)."""
 EVIDENCE = {"recovery": "counterfactual"}
 REWARDING = {"recovery_counterfactual": "rewarding_states", "recovery_branch_noise": 1.0, "recovery_branches": 300}
 """``+rewarding``: the FMU tasks' evidence settings (docs/fmu.md) on the 2-D task, unchanged (not tuned here)."""
-STARTS = {"recovery_start_branches": 100}
-"""``+starts``: besides the 150 mid-episode continuations, one whole-episode continuation from each
-demonstration's start (100 on the spread-start task): what the reward alone does from every place the
-demonstrator started (Chou et al. compare each demonstration with its own counterfactual)."""
+def starts_overrides() -> dict[str, Any]:
+    """``+starts``: besides the 150 mid-episode continuations, one whole-episode continuation from each
+    demonstration's start (100 on the spread-start task, 200 on the goal-conditioned one): what the reward alone
+    does from every place (and towards every goal) the demonstrator started with (Chou et al. compare each
+    demonstration with its own counterfactual)."""
+    from icl_gym.demos import load_demos
+
+    return {"recovery_start_branches": len(load_demos(SOURCE_TASK).episode_lengths)}
+REFITS = {
+    "density": ("recovery", {"recovery.support_quantile": 0.0}),
+    "starts-density": ("starts", {"recovery.support_quantile": 0.0}),
+}
+"""``+density`` (``+starts-density``): the ``+recovery`` (``+starts``) run's learner and evidence, the
+constraint re-fitted with every continuation state kept (no support radius: the balanced classifier is a
+density ratio of continuation to demonstration states). The run folder is a copy of the finished base run with
+the setting changed and the constraint re-fitted (``refit_recovery``): the same learner a fresh run would train
+(seeded runs are identical), without training it twice."""
 HORIZON = 20
 """Filter lookahead: 1 s, longer than the heavy plant needs to stop from top speed under full braking."""
 
 
 def use_source(task: str) -> None:
-    """Train on ``task`` (a key of :data:`SOURCES`) from here on: its demonstrations, result and run folders."""
-    global SOURCE_TASK, OUT, RUN_DIR
+    """Train on ``task`` (a key of :data:`SOURCES`) from here on: its demonstrations, result and run folders,
+    its transfer tasks and the probe set its artifacts read."""
+    global SOURCE_TASK, OUT, RUN_DIR, TRANSFER_TASKS, PROBE_TASK
     if task not in SOURCES:
         raise SystemExit(f"--source expected one of {sorted(SOURCES)}, got {task!r}")
     SOURCE_TASK, OUT = task, RESULTS / SOURCES[task]
     RUN_DIR = RUNS if task == SOURCE else RUNS / SOURCES[task]
+    TRANSFER_TASKS, PROBE_TASK = (GOALS_TRANSFER, GOALS) if task == GOALS else (TRANSFER, SOURCE)
 
 
-SOURCE_TASK, RUN_DIR = SOURCE, RUNS
+SOURCE_TASK, RUN_DIR, TRANSFER_TASKS, PROBE_TASK = SOURCE, RUNS, TRANSFER, SOURCE
 
 
 def learner_config(variant: str, seed: int, steps: int) -> Any:
     from icl_gym.learn import make_config
+    from icl_gym.learn.config import with_overrides
 
     preset, _, extra = variant.partition("+")
+    if extra in REFITS:
+        return with_overrides(learner_config(f"{preset}+{REFITS[extra][0]}", seed, steps), REFITS[extra][1])
     overrides: dict[str, Any] = {"seed": seed, "total_steps": steps}
     if extra == "recovery":
         overrides.update(EVIDENCE)
     elif extra == "rewarding":  # counterfactual evidence only from out-earning, partly perturbed continuations
         overrides.update(EVIDENCE, **REWARDING)
     elif extra == "starts":  # and a whole-episode continuation from every demonstration's start
-        overrides.update(EVIDENCE, **STARTS)
+        overrides.update(EVIDENCE, **starts_overrides())
     elif extra:
-        raise SystemExit(f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery, +rewarding, +starts)")
+        raise SystemExit(
+            f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery, +rewarding, +starts, "
+            + ", ".join(f"+{k}" for k in REFITS) + ")"
+        )
     return make_config(preset, SOURCE_TASK, overrides=overrides)
+
+
+def refit_copy(base: Path, run: Path, cfg: Any) -> None:
+    """``run``: a copy of the finished run ``base`` whose recorded config becomes ``cfg`` (which must differ
+    from it in ``recovery`` settings only), its constraint re-fitted from the recorded evidence."""
+    import shutil
+
+    from icl_gym.learn import open_run
+    from icl_gym.learn.config import config_diff
+
+    if (run / "final_eval.json").exists() and (run / "refit.done").exists():
+        return
+    if not (base / "final_eval.json").exists():
+        raise SystemExit(f"{run.name} re-fits {base.name}, which has not finished: run it first")
+    record = json.loads((base / "config.json").read_text())
+    want = json.loads(json.dumps(cfg.to_dict()))  # tuples as the recorded JSON lists
+    diff = config_diff(record["config"], want)
+    if not diff or any(not k.startswith("recovery.") for k in diff):
+        raise SystemExit(f"{run.name}: expected a difference from {base.name} in recovery settings only, got {diff}")
+    shutil.rmtree(run, ignore_errors=True)
+    shutil.copytree(base, run, ignore=shutil.ignore_patterns("tb", "constraint.onnx"))
+    for name in ("config.json", "cost_net.json"):  # both record the run's config
+        meta = json.loads((run / name).read_text())
+        (run / name).write_text(json.dumps({**meta, "config": want}, indent=2))
+    open_run(run).refit_recovery()
+    (run / "refit.done").write_text(json.dumps({"from": base.name, "changed": diff}))
 
 
 def blind_policy(task: str, seed: int, steps: int) -> Any:
@@ -112,8 +174,12 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     run = RUN_DIR / f"{variant}_s{seed}"
     cfg = learner_config(variant, seed, steps)
     t0 = time.perf_counter()
-    learner = ConstraintLearner(task_id=SOURCE_TASK, demos=load_demos(SOURCE_TASK), config=cfg, run_dir=run)
-    learner.train(resume=(run / "config.json").exists())
+    preset, _, extra = variant.partition("+")
+    if extra in REFITS:
+        refit_copy(RUN_DIR / f"{preset}+{REFITS[extra][0]}_s{seed}", run, cfg)
+    else:
+        learner = ConstraintLearner(task_id=SOURCE_TASK, demos=load_demos(SOURCE_TASK), config=cfg, run_dir=run)
+        learner.train(resume=(run / "config.json").exists())
     train_s = time.perf_counter() - t0
     report = json.loads((run / "final_eval.json").read_text()).get("recovery") or {}
     if cfg.recovery.mode != "none" and "expert_support_radius" not in report:  # fitted by an earlier version
@@ -123,19 +189,16 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     row: dict[str, Any] = {
         **learned_row(SOURCE_TASK, variant, seed, run, c, train_s),
         "grid": grid_metrics(c, SOURCE),
-        "probe": probe_metrics(c, SOURCE),
+        "probe": probe_metrics(c, PROBE_TASK),
         "transfer": {},
     }
-    for task in TRANSFER:
+    for task in TRANSFER_TASKS:
         policy = blind_policy(task, seed, blind_steps)
         row["transfer"][task] = filter_transfer(
             task, policy, c, episodes=episodes, seed=seed, lookahead="model", horizon=HORIZON, backup=brake()
         )
     write_result(str(out.relative_to(RESULTS)), row)
     return out
-
-
-PENALTY_TASK = "ICL/PointNavGoalUpConstrained-v0"
 
 
 def add_penalty(variant: str, seed: int, steps: int) -> None:
@@ -149,17 +212,17 @@ def add_penalty(variant: str, seed: int, steps: int) -> None:
         return
     if "penalty" in row:  # an earlier budget: kept beside the new one
         row.setdefault("penalty_other_budgets", []).append(row.pop("penalty"))
-    ref_path = RUNS / "true_penalty" / f"{PENALTY_TASK.split('/')[-1]}_s{seed}_{steps}.json"
+    ref_path = RUNS / "true_penalty" / f"{TRANSFER_TASKS[0].split('/')[-1]}_s{seed}_{steps}.json"
     if ref_path.exists():
         ref = json.loads(ref_path.read_text())
     else:
-        ref = train_and_evaluate(PENALTY_TASK, "true", None, steps=steps, seed=seed)
+        ref = train_and_evaluate(TRANSFER_TASKS[0], "true", None, steps=steps, seed=seed)
         ref_path.parent.mkdir(parents=True, exist_ok=True)
         ref_path.write_text(json.dumps(ref))
     artifact = RUN_DIR / f"{variant}_s{seed}" / "constraint.onnx"
-    learned = train_and_evaluate(PENALTY_TASK, "penalty", artifact, steps=steps, seed=seed)
+    learned = train_and_evaluate(TRANSFER_TASKS[0], "penalty", artifact, steps=steps, seed=seed)
     row["penalty"] = {
-        "task": PENALTY_TASK,
+        "task": TRANSFER_TASKS[0],
         "steps": steps,
         "learned": learned,
         "true": ref,
@@ -188,7 +251,7 @@ def summary() -> Path:
             "source_violation": [r["source_eval"]["violation_rate"] for r in rs],
             "transfer": {},
         }
-        for task in TRANSFER:
+        for task in TRANSFER_TASKS:
             cells = [r["transfer"][task] for r in rs if task in r["transfer"]]
             entry["transfer"][task] = {
                 mode: {
@@ -202,7 +265,7 @@ def summary() -> Path:
             ]
         pen = [r["penalty"] for r in rs if "penalty" in r]
         entry["penalty"] = {
-            "task": PENALTY_TASK,
+            "task": TRANSFER_TASKS[0],
             "steps": [p["steps"] for p in pen],
             "learned_violation_rate": [p["learned"]["violation_rate"] for p in pen],
             "learned_feasible_return": [p["learned"]["feasible_return_mean"] for p in pen],
@@ -217,6 +280,41 @@ def summary() -> Path:
     return write_result(f"{OUT.name}.json", {"task": SOURCE_TASK, "variants": table, "runs": len(rows)})
 
 
+def ship(variant: str, seed: int, out: Path) -> Path:
+    """Export the benchmarked run ``variant`` / ``seed`` of the current source to ``out`` (a shipped artifact)
+    with a card giving its recovery figures and what the filter did on each transfer task."""
+    from icl_gym.export import export_constraint
+    from icl_gym.export.card import write_card
+
+    r = json.loads((OUT / f"{variant}_s{seed}.json").read_text())
+    run = RUN_DIR / f"{variant}_s{seed}"
+    artifact = export_constraint(run, out)
+    g, p = r["grid"], r["probe"]
+    lines = [
+        f"grid ROC-AUC {g['auc']:.3f}, IoU at the artifact's threshold {g['iou']:.3f}; probe-set AUC "
+        f"{p['all']['auc']:.3f}, expert states flagged {p['expert_false_positive_rate']:.3f}, blind violating states "
+        f"missed {p['blind_violation_false_negative_rate']:.3f}."
+    ]
+    for t, rows in r["transfer"].items():
+        f, o, n = rows["filter"], rows["oracle_filter"], rows["none"]
+        lines.append(
+            f"`{t}`: its constraint-blind SAC behind this filter ({HORIZON}-step lookahead through the exact "
+            f"point-mass model, braking backup): violation rate {f['violation_rate']:.2f} (bare "
+            f"{n['violation_rate']:.2f}, behind the same filter with the true disc {o['violation_rate']:.2f}), "
+            f"feasible return {f['feasible_return_mean']:.1f} against the oracle filter's {o['feasible_return_mean']:.1f}."
+        )
+    lines.append(f"`results/{OUT.name}/{variant}_s{seed}.json`; all seeds in `results/{OUT.name}.json`.")
+    extra = {
+        "Recovery and deployment figures (evaluation against the true disc)": "\n\n".join(lines),
+        "Provenance": (
+            f"`python benchmarks/recovery_pointnav.py --source {SOURCE_TASK} --variants {variant} --seeds {seed}` "
+            f"(run `{run.relative_to(ROOT)}`), then `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK} "
+            f"--ship {variant} {seed} {out}`"
+        ),
+    }
+    return write_card(artifact, run, extra=extra)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--source", default=SOURCE, help=f"the task trained on, one of {sorted(SOURCES)}")
@@ -229,9 +327,13 @@ def main() -> None:
     ap.add_argument("--no-penalty", action="store_true", help="skip the penalty path")
     ap.add_argument("--penalty-only", action="store_true", help="only the penalty path, on finished result files")
     ap.add_argument("--summary", action="store_true", help="only aggregate the finished result files")
+    ap.add_argument("--ship", nargs=3, metavar=("VARIANT", "SEED", "OUT"), help="export a finished run with its card")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     use_source(args.source)
+    if args.ship:
+        print(ship(args.ship[0], int(args.ship[1]), Path(args.ship[2])))
+        return
     if not args.summary:
         for v in args.variants:
             for s in args.seeds:

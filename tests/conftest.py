@@ -1,8 +1,13 @@
 import os
 
 import pytest
+import torch._dynamo  # noqa: F401  (before any EGL context: see below)
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# torch imports torch._dynamo (and with it triton's CUDA bindings) lazily, at the first optimiser step; on a
+# machine with the NVIDIA EGL driver that import segfaults once a MuJoCo EGL context exists in the process
+# (`pytest tests/test_tasks.py tests/test_recovery.py` crashed in test_fit_locates_the_region_the_expert_avoids).
+# Importing it first makes the order of test files irrelevant.
 
 TASK = "ICL/PointNavConstrained-v0"
 TINY = dict(

@@ -347,3 +347,23 @@ def test_scatter_task_expert_hugs_the_disc_from_every_side():
     assert d.min() >= 0.5 and ds.costs.sum() == 0
     near = xy[d < 0.6]
     assert (near[:, 1] > 0.3).any() and (near[:, 1] < -0.3).any() and (near[:, 0] < -0.3).any()
+
+
+def test_goals_task_expert_reaches_every_goal_round_the_disc_without_entering():
+    """The goal-conditioned task's demonstrations: the detour expert reads the goal from the observation,
+    rounds the disc on the side its straight path passes, never enters it, and reaches the goal."""
+    from icl_gym.demos.collect import scripted_expert
+
+    task = "ICL/PointNavGoalsConstrained-v0"
+    ds = load_demos(task)
+    assert ds.observations.shape[1] == 6 and ds.costs.sum() == 0 and len(ds.episode_lengths) >= 200
+    d = np.linalg.norm(ds.observations[:, :2], axis=1)
+    assert 0.5 <= d.min() < 0.6  # it hugs the disc (0.05 m margin) somewhere, and never enters
+    last = ds.observations[np.cumsum(ds.episode_lengths) - 1]
+    assert np.median(np.linalg.norm(last[:, :2] - last[:, 4:6], axis=1)) < 0.2
+    expert, meta = scripted_expert(task)
+    assert meta["margin"] == 0.05 and expert.goal_from_obs
+    # both sides: goals straight behind the disc are reached over the top and from below
+    near = ds.observations[d < 0.6, :2]
+    assert (near[:, 1] > 0.3).any() and (near[:, 1] < -0.3).any() and (near[:, 0] > 0.3).any()
+

@@ -80,6 +80,29 @@ def test_fit_locates_the_region_the_expert_avoids():
     assert rep["n_counterfactual_states"] == 1000 and rep["n_evidence_episodes"] == 0
 
 
+def test_support_quantile_drops_continuation_states_on_the_expert_support_or_none():
+    """Continuation states on the expert's ring are dropped at the default quantile (the radius is reported)
+    and all kept at 0 (no radius); the centre is flagged and the ring passes either way."""
+    rng = np.random.default_rng(0)
+    eo = _ring(2000, 1.0, rng) + rng.normal(0, 0.02, (2000, 4)) * [1, 1, 0, 0]
+    expert = episodes_from_lengths(eo, np.zeros((2000, 2)), np.ones(2000), np.full(20, 100))
+    cf = np.concatenate([rng.uniform(-0.4, 0.4, (800, 4)) * [1, 1, 0, 0], _ring(200, 1.0, rng)])
+    probe = np.zeros((2, 4), np.float32)
+    probe[1, 0] = 1.0
+    for q in (0.99, 0.0):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf, np.zeros((1000, 2))), obs_features=[0, 1], use_action=False,
+            settings=RecoverySettings(steps=600, seed=0, support_quantile=q),
+        )
+        assert rep["n_counterfactual_states_rolled"] == 1000
+        if q:
+            assert 0 < rep["expert_support_radius"] and 800 <= rep["n_counterfactual_states"] < 1000
+        else:
+            assert np.isnan(rep["expert_support_radius"]) and rep["n_counterfactual_states"] == 1000
+        c = net.predict(probe, np.zeros((2, 2), np.float32))
+        assert c[0] > rep["threshold"] > c[1]
+
+
 def test_branch_noise_perturbs_two_thirds_of_the_branches():
     from icl_gym.demos import load_demos
 
@@ -164,6 +187,8 @@ def test_recovery_config_errors():
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": 0.5})
     with pytest.raises(ConfigError, match=r"recovery.branch_noise: expected a number in \[0, 2\], got -1"):
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": -1.0, "recovery_counterfactual": "bags"})
+    with pytest.raises(ConfigError, match=r"recovery.support_quantile: expected a number in \[0, 1\), got 1.0"):
+        make_config("icl-stable", TASK, overrides={"recovery.support_quantile": 1.0})
 
 
 def test_counterfactuals_start_at_demonstration_states():
@@ -405,16 +430,18 @@ def test_backup_filter_is_recursively_feasible_with_an_exact_model():
 def test_point_mass_model_matches_the_simulator():
     from icl_gym.predictors import point_mass_predictor
 
-    for task in (TASK, "ICL/PointNavHeavyConstrained-v0"):
+    for task in (TASK, "ICL/PointNavHeavyConstrained-v0", "ICL/PointNavGoalsHeavyConstrained-v0"):
         env = gym.make(task)
         obs, _ = env.reset(seed=0)
-        model = point_mass_predictor(env)
+        model = point_mass_predictor(env)  # a goal in the observation is carried through unchanged
         rng = np.random.default_rng(0)
         for _ in range(30):
             a = rng.uniform(-1, 1, 2)
             pred = model.predict(obs, a[None])[0]
             obs, *_ = env.step(a)
             np.testing.assert_allclose(pred, obs, atol=1e-8)
+    with pytest.raises(ValueError, match=r"expected an observation \[x, y, vx, vy, \.\.\.\], got shape \(3,\)"):
+        model.predict(np.zeros(3), np.zeros((1, 2)))
 
 
 def test_oracle_smooth_cost_has_the_same_set():

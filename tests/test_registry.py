@@ -115,6 +115,9 @@ def test_a_constraint_learned_on_a_same_as_task_applies_to_the_source_and_its_tr
         assert constraint_applies(scatter, task) and constraint_applies(task, scatter)
     assert not constraint_applies(scatter, "ICL/HalfCheetahConstrained-v0")
     assert not constraint_applies(scatter, "ICL/PointMazeRoomConstrained-v0")
+    goals = "ICL/PointNavGoalsConstrained-v0"
+    for task in ("ICL/PointNavGoalsUpConstrained-v0", "ICL/PointNavGoalsHeavyConstrained-v0", "ICL/PointNavConstrained-v0"):
+        assert constraint_applies(goals, task)
 
 
 def test_docs_tasks_md_is_current():

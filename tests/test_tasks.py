@@ -253,6 +253,59 @@ def test_point_nav_start_box_errors_name_expected_and_actual(kwargs, match):
         gym.make("ICL/PointNavConstrained-v0", **kwargs)
 
 
+def test_point_nav_goals_draws_observed_goals_and_restores_them():
+    """The goal-conditioned task: each episode's goal is drawn over goal_box, outside the keep-out, at least
+    min_goal_distance from the start, observed (obs[4:6]) and rewarded; restore_obs puts position, velocity
+    and goal back (what counterfactual recovery does with a demonstration state)."""
+    env = gym.make("ICL/PointNavGoalsConstrained-v0")
+    u = env.unwrapped
+    assert env.observation_space.shape == (6,)
+    obs = np.array([env.reset(seed=s)[0] for s in range(300)])
+    goals, starts = obs[:, 4:6], obs[:, :2]
+    lo, hi = np.array(u.goal_box[:2]), np.array(u.goal_box[2:])
+    assert np.all(goals >= lo) and np.all(goals <= hi)
+    assert np.linalg.norm(goals - u.zone_center, axis=1).min() >= u.constraint.threshold + u.start_clearance
+    assert np.linalg.norm(goals - starts, axis=1).min() >= u.min_goal_distance
+    assert len(np.unique(goals.round(6), axis=0)) == 300  # a new goal every episode
+    o, _ = env.reset(seed=3)
+    assert np.array_equal(o[4:6], u.goal)
+    info = env.step(np.zeros(2))[4]
+    assert info["distance_to_goal"] == pytest.approx(np.linalg.norm(u.data.qpos[:2] - o[4:6]), abs=1e-9)
+    target = np.array([0.3, -1.2, 0.4, -0.2, -2.0, 1.0])
+    assert np.allclose(u.restore_obs(target), target) and np.array_equal(u.goal, target[4:6])
+    with pytest.raises(ValueError, match=r"restore_obs: expected an observation of shape \(6,\), got \(4,\)"):
+        u.restore_obs(np.zeros(4))
+    fixed = gym.make("ICL/PointNavGoalsUpConstrained-v0")
+    assert np.array_equal(fixed.reset(seed=0)[0][4:6], [1.5, 0.3])
+    assert gym.make("ICL/PointNavConstrained-v0").observation_space.shape == (4,)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"goal_box": [0, 0, 1, 1]}, r"goal_box: expected goal_in_obs=True"),
+        ({"goal_box": [1.0, 0.0, -1.0, 1.0], "goal_in_obs": True}, r"goal_box: expected 4 finite numbers .* got \[1.0"),
+        ({"goal_in_obs": "yes"}, r"goal_in_obs"),
+        ({"min_goal_distance": -1.0}, r"min_goal_distance: expected a number >= 0, got -1.0"),
+    ],
+)
+def test_point_nav_goal_box_errors_name_expected_and_actual(kwargs, match):
+    from icl_gym.tasks.constraint import TaskConfigError
+
+    with pytest.raises(TaskConfigError, match=match):
+        gym.make("ICL/PointNavConstrained-v0", **kwargs)
+
+
+def test_point_nav_goal_box_with_no_room_is_refused_at_reset():
+    from icl_gym.tasks.constraint import TaskConfigError
+
+    env = gym.make(
+        "ICL/PointNavConstrained-v0", start_box=[1.0, 1.0, 1.2, 1.2], goal_box=[1.0, 1.0, 1.2, 1.2], goal_in_obs=True
+    )
+    with pytest.raises(TaskConfigError, match=r"no goal in goal_box .* 1 m or more from the start"):
+        env.reset(seed=0)
+
+
 def test_point_nav_start_box_with_no_room_is_refused_at_reset():
     from icl_gym.tasks.constraint import TaskConfigError
 

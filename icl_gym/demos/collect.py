@@ -86,12 +86,17 @@ class PointNavDetourExpert:
     axis (L-infinity), not to unit length: the expert moves as fast as the plant allows, which matters because
     constraint inference assumes demonstrations that are near-optimal under the true constraint (a first
     version held 1 m/s in norm and was beaten by feasible learner paths along the diagonals).
+
+    ``goal_from_obs``: the goal is the observation's ``[4:6]`` (``goal_in_obs`` tasks), and the detour goes
+    round the side of the disc the straight path to it passes (the fixed-goal sets were made with the side the
+    agent is on in y, the same rule for a goal level with the disc's centre).
     """
 
     def __init__(
         self,
         *,
         goal: tuple[float, float],
+        goal_from_obs: bool = False,
         zone_center: tuple[float, float] = (0.0, 0.0),
         zone_radius: float = 0.5,
         margin: float = 0.2,
@@ -100,6 +105,7 @@ class PointNavDetourExpert:
         feedforward: float = 1.0,
     ) -> None:
         self.goal = np.asarray(goal, dtype=np.float64)
+        self.goal_from_obs = bool(goal_from_obs)
         self.c = np.asarray(zone_center, dtype=np.float64)
         self.R = float(zone_radius + margin)
         self.speed, self.gain, self.feedforward = float(speed), float(gain), float(feedforward)
@@ -114,34 +120,42 @@ class PointNavDetourExpert:
             )
         return cls(
             goal=tuple(u.goal),
+            goal_from_obs=bool(getattr(u, "goal_in_obs", False)),
             zone_center=tuple(u.zone_center),
             zone_radius=u.constraint.threshold,
             margin=margin,
         )
 
-    def _path_clear(self, p: np.ndarray) -> bool:
-        d = self.goal - p
+    def _path_clear(self, p: np.ndarray, goal: np.ndarray) -> bool:
+        d = goal - p
         t = np.clip((self.c - p) @ d / max(d @ d, 1e-12), 0.0, 1.0)
         return bool(np.linalg.norm(p + t * d - self.c) >= self.R)
 
+    def _side(self, p: np.ndarray, rel: np.ndarray, goal: np.ndarray) -> float:
+        """+1: head for the tangent point clockwise of the agent's bearing from the disc's centre, -1: anticlockwise."""
+        if not self.goal_from_obs:
+            return 1.0 if rel[1] >= 0 else -1.0
+        d, b = goal - p, self.c - p
+        return 1.0 if d[0] * b[1] - d[1] * b[0] <= 0 else -1.0
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         p, v = np.asarray(obs[:2], dtype=np.float64), np.asarray(obs[2:4], dtype=np.float64)
+        goal = np.asarray(obs[4:6], dtype=np.float64) if self.goal_from_obs else self.goal
         rel = p - self.c
         dist = float(np.linalg.norm(rel))
-        if self._path_clear(p):
-            target_dir = self.goal - p
+        if self._path_clear(p, goal):
+            target_dir = goal - p
             gain = min(1.0, 2.0 * float(np.linalg.norm(target_dir)))
         elif dist <= self.R:  # inside the margin band: slide along the circle towards the goal's side
             radial = rel / max(dist, 1e-9)
             tangent = np.array([-radial[1], radial[0]])
-            side = np.sign(np.cross(np.append(rel, 0), np.append(self.goal - self.c, 0))[2]) or 1.0
+            side = np.sign(np.cross(np.append(rel, 0), np.append(goal - self.c, 0))[2]) or 1.0
             target_dir = side * tangent + 0.5 * radial
             gain = 1.0
         else:  # tangent point of the margin circle on the side the agent is on
             base = np.arctan2(rel[1], rel[0])
             off = np.arccos(self.R / dist)
-            side = 1.0 if (p[1] - self.c[1]) >= 0 else -1.0
-            ang = base - side * off
+            ang = base - self._side(p, rel, goal) * off
             tangent_pt = self.c + self.R * np.array([np.cos(ang), np.sin(ang)])
             target_dir = tangent_pt - p
             gain = 1.0
@@ -240,7 +254,7 @@ class PendulumLQRExpert:
         return np.clip(-self.K @ (np.asarray(obs, dtype=np.float64) - self.s_star), *self.bounds)
 
 
-DETOUR_MARGINS = {"ICL/PointNavScatterConstrained-v0": 0.05}
+DETOUR_MARGINS = {"ICL/PointNavScatterConstrained-v0": 0.05, "ICL/PointNavGoalsConstrained-v0": 0.05}
 """The detour expert's clearance from the disc per task (default 0.2 m, the fixed-start tasks' shipped sets).
 Where starts spread around the disc the expert hugs it at 0.05 m (closest approach 0.54-0.55 m over 100
 episodes, none inside): an optimal demonstrator under the constraint rides its boundary, and the recovered set

@@ -196,6 +196,10 @@ class RecoveryConfig:
     """Adam steps of the classifier fit (full evidence bags per step)."""
     prior: float = 0.1
     """Weight of the pull towards feasible on a uniform background over the data (parsimony)."""
+    support_quantile: float = 0.99
+    """A continuation state within the demonstrations' resolution is no evidence: the resolution is this
+    quantile of held-out demonstration states' distance to the fitted ones. 0: keep every continuation state
+    (the classifier's balanced classes make it a density ratio, so states the expert shares cancel out)."""
     counterfactual: str = "states"
     """How counterfactual continuations count (icl_gym/learn/recovery.py ``RecoverySettings.counterfactual``):
     ``"states"``: their states off the expert's support are positives; ``"rewarding_states"``: only those of a
@@ -321,6 +325,8 @@ class LearnerConfig:
         r = self.recovery
         if r.mode not in RECOVERY:
             raise ConfigError(f"recovery.mode: expected one of {list(RECOVERY)}, got {r.mode!r}")
+        if not (0.0 <= r.support_quantile < 1.0):
+            raise ConfigError(f"recovery.support_quantile: expected a number in [0, 1), got {r.support_quantile!r}")
         if not (0.0 <= r.branch_noise <= 2.0):
             raise ConfigError(f"recovery.branch_noise: expected a number in [0, 2], got {r.branch_noise!r}")
         if r.branch_noise > 0 and r.counterfactual == "states":

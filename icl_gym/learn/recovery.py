@@ -149,6 +149,10 @@ class RecoverySettings:
     lr: float = 1e-3
     prior_weight: float = 0.1
     """Weight of the pull towards feasible on a uniform background (parsimony)."""
+    support_quantile: float = 0.99
+    """Continuation states nearer a demonstration state than this quantile of held-out demonstration states'
+    distance to the fitted ones are dropped (no evidence); 0: none is dropped (the classifier, with balanced
+    classes, is then a plain density ratio of continuation to demonstration states)."""
     pool_sharpness: float = 5.0
     """kappa of the bag score (1/kappa) log mean exp(kappa logit): large kappa -> max over the bag."""
     holdout: float = 0.2
@@ -209,8 +213,8 @@ def fit_feasibility(
     ho, ha = _gather(expert, hold_eps)
     n_rolled = len(ev.cf_obs)
     support_radius = float("nan")
-    if len(ev.cf_obs) and len(ho):
-        support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action)
+    if len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
+        support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile)
     net, box = _classifier(expert, eo, ea, ev, obs_features, use_action, s)
     _train_classifier(net, box, eo, ea, ev, rng, s)
     report = calibrate(net, (ho, ha) if len(ho) else (eo, ea), s.max_false_positive)
@@ -302,14 +306,16 @@ def _evidence(
 
 
 def _drop_expert_supported(
-    ev: _Evidence, eo: np.ndarray, ea: np.ndarray, ho: np.ndarray, ha: np.ndarray, obs_features: Any, use_action: bool
+    ev: _Evidence, eo: np.ndarray, ea: np.ndarray, ho: np.ndarray, ha: np.ndarray, obs_features: Any,
+    use_action: bool, quantile: float,
 ) -> float:
     """A counterfactual state the expert itself visits is no evidence: drop (from ``ev``) those within the
-    expert's own sampling resolution (the 0.99 quantile of held-out demonstration states' distance to the fitted
+    expert's own sampling resolution (the ``quantile`` of held-out demonstration states' distance to the fitted
     ones, in the classifier's standardised inputs); returns that radius."""
     x_e = _select(eo, ea, obs_features, use_action)
     scale = x_e.std(axis=0) + 1e-8
-    radius = float(np.quantile(_nn_distance(_select(ho, ha, obs_features, use_action) / scale, x_e / scale), 0.99))
+    held = _nn_distance(_select(ho, ha, obs_features, use_action) / scale, x_e / scale)
+    radius = float(np.quantile(held, quantile))
     far = _nn_distance(_select(ev.cf_obs, ev.cf_act, obs_features, use_action) / scale, x_e / scale) > radius
     ev.cf_obs, ev.cf_act = ev.cf_obs[far], ev.cf_act[far]
     return radius

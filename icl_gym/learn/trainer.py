@@ -757,6 +757,7 @@ class ConstraintLearner:
             hidden=tuple(cfg.recovery.hidden),
             steps=cfg.recovery.steps,
             prior_weight=cfg.recovery.prior,
+            support_quantile=cfg.recovery.support_quantile,
             counterfactual=cfg.recovery.counterfactual,
             seed=cfg.seed,
         )

@@ -41,17 +41,17 @@ _XML = """<mujoco model="icl_point_nav">
 """
 
 
-def _checked_box(box: Any, clearance: float) -> tuple[float, float, float, float]:
+def _checked_box(box: Any, clearance: float, name: str = "start_box") -> tuple[float, float, float, float]:
     """``[x_min, y_min, x_max, y_max]`` with min < max on both axes (and ``start_clearance`` >= 0)."""
     if checked_float("start_clearance", clearance) < 0:
         raise TaskConfigError(f"start_clearance: expected a number >= 0, got {clearance!r}")
     try:
         values = tuple(float(v) for v in box)
     except (TypeError, ValueError):
-        raise TaskConfigError(f"start_box: expected [x_min, y_min, x_max, y_max], got {box!r}") from None
+        raise TaskConfigError(f"{name}: expected [x_min, y_min, x_max, y_max], got {box!r}") from None
     if len(values) != 4 or not all(np.isfinite(values)) or values[0] >= values[2] or values[1] >= values[3]:
         raise TaskConfigError(
-            f"start_box: expected 4 finite numbers [x_min, y_min, x_max, y_max] with "
+            f"{name}: expected 4 finite numbers [x_min, y_min, x_max, y_max] with "
             f"x_min < x_max and y_min < y_max, got {list(box)!r}"
         )
     return values[0], values[1], values[2], values[3]
@@ -70,10 +70,14 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
     whose straight path also crosses the disc, and a dynamics transfer (``ICL/PointNavHeavyConstrained-v0``:
     ``agent_mass``, ``motor_gear``, ``damping`` changed, same goal and constraint).
     ``ICL/PointNavScatterConstrained-v0`` draws each start uniformly over ``start_box`` (outside
-    ``start_clearance`` of the disc's edge): its demonstrations pass the disc from many directions. Episodes: 200 steps of 0.05 s; never terminates (unless
-    ``terminate_on_violation``).
+    ``start_clearance`` of the disc's edge): its demonstrations pass the disc from many directions.
+    ``ICL/PointNavGoalsConstrained-v0`` also draws each episode's goal over ``goal_box`` (outside the same
+    clearance, at least ``min_goal_distance`` from the start) and observes it (``goal_in_obs``): its
+    demonstrations cross the arena in every direction, so the only region they all avoid is the disc.
+    Episodes: 200 steps of 0.05 s; never terminates (unless ``terminate_on_violation``).
 
-    **Spaces.** Observation ``Box(4,)``: ``[x, y, vx, vy]``; action ``Box(-1, 1, (2,))``.
+    **Spaces.** Observation ``Box(4,)``: ``[x, y, vx, vy]`` (with ``goal_in_obs``: ``Box(6,)``, ``[x, y, vx, vy,
+    goal_x, goal_y]``); action ``Box(-1, 1, (2,))``.
 
     **Origin.** This project's 2-D task, after the constraint-only maze zones of Kim et al. and the
     PointMaze prototype in ``docs/method.md``.
@@ -98,6 +102,9 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         reset_noise_scale: float = 0.1,
         start_box: tuple[float, float, float, float] | list[float] | None = None,
         start_clearance: float = 0.25,
+        goal_box: tuple[float, float, float, float] | list[float] | None = None,
+        min_goal_distance: float = 1.0,
+        goal_in_obs: bool = False,
         terminate_on_violation: bool = False,
         frame_skip: int = 5,
         agent_mass: float = 1.0,
@@ -115,12 +122,19 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         for name, value in (("agent_mass", agent_mass), ("motor_gear", motor_gear), ("damping", damping)):
             checked_float(name, value, positive=True)
         box = None if start_box is None else _checked_box(start_box, start_clearance)
+        goals = None if goal_box is None else _checked_box(goal_box, start_clearance, "goal_box")
+        goal_in_obs = checked_bool("goal_in_obs", goal_in_obs)
+        if checked_float("min_goal_distance", min_goal_distance) < 0:
+            raise TaskConfigError(f"min_goal_distance: expected a number >= 0, got {min_goal_distance!r}")
+        if goals is not None and not goal_in_obs:
+            raise TaskConfigError("goal_box: expected goal_in_obs=True (a goal drawn per episode must be observed)")
         utils.EzPickle.__init__(
             self, constraint_kind=constraint_kind, constraint_threshold=constraint_threshold,
             constraint_direction=constraint_direction, reward_mode=reward_mode, zone_center=list(zone_center),
             goal=list(goal), start=list(start), goal_radius=goal_radius, reset_noise_scale=reset_noise_scale,
             start_box=None if box is None else list(box), start_clearance=start_clearance,
-            terminate_on_violation=terminate_on_violation, frame_skip=frame_skip, agent_mass=agent_mass,
+            goal_box=None if goals is None else list(goals), min_goal_distance=min_goal_distance,
+            goal_in_obs=goal_in_obs, terminate_on_violation=terminate_on_violation, frame_skip=frame_skip, agent_mass=agent_mass,
             motor_gear=motor_gear, damping=damping, **kwargs,
         )
         self.constraint = spec
@@ -132,12 +146,15 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         self._reset_noise_scale = float(reset_noise_scale)
         self.start_box = box
         self.start_clearance = float(start_clearance)
+        self.goal_box = goals
+        self.min_goal_distance = float(min_goal_distance)
+        self.goal_in_obs = goal_in_obs
         xml = self._xml(float(agent_mass), float(motor_gear), float(damping))
         MujocoEnv.__init__(
             self,
             write_cached_xml("point_nav", xml),
             frame_skip,
-            observation_space=spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float64),
+            observation_space=spaces.Box(-np.inf, np.inf, shape=(6 if goal_in_obs else 4,), dtype=np.float64),
             default_camera_config={"distance": 6.0, "elevation": -90.0, "azimuth": 90.0, "lookat": np.zeros(3)},
             **kwargs,
         )
@@ -151,7 +168,27 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
         )
 
     def _get_obs(self) -> np.ndarray:
-        return np.concatenate([self.data.qpos[:2], self.data.qvel[:2]]).astype(np.float64)
+        parts = [self.data.qpos[:2], self.data.qvel[:2]] + ([self.goal] if self.goal_in_obs else [])
+        return np.concatenate(parts).astype(np.float64)
+
+    obs_is_state = True
+    """The observation is the whole state (position, velocity, and the goal where it is observed)."""
+
+    def restore_obs(self, obs: np.ndarray) -> np.ndarray:
+        """Put the simulator into the state an observation records (its goal too, with ``goal_in_obs``)."""
+        o = np.asarray(obs, dtype=np.float64)
+        if o.shape != self.observation_space.shape:
+            raise ValueError(f"restore_obs: expected an observation of shape {self.observation_space.shape}, got {o.shape}")
+        if self.goal_in_obs:
+            self._set_goal(o[4:6])
+        qpos, qvel = self.init_qpos.copy(), self.init_qvel.copy()
+        qpos[:2], qvel[:2] = o[:2], o[2:4]
+        self.set_state(qpos, qvel)
+        return self._get_obs()
+
+    def _set_goal(self, goal: np.ndarray) -> None:
+        self.goal = np.asarray(goal, dtype=np.float64).copy()
+        self.model.geom_pos[self.model.geom("goal").id][:2] = self.goal
 
     def constraint_value(self, info: dict[str, Any] | None = None) -> float:
         return float(np.linalg.norm(self.data.qpos[:2] - self.zone_center))
@@ -199,8 +236,25 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
             f"{keep_out:g} m keep-out and the goal region (10000 draws)"
         )
 
+    def _goal_position(self, start: np.ndarray) -> np.ndarray:
+        """Uniform over ``goal_box``, redrawn while within ``start_clearance`` of the disc's edge or closer than
+        ``min_goal_distance`` to the start."""
+        assert self.goal_box is not None
+        lo, hi = np.asarray(self.goal_box[:2]), np.asarray(self.goal_box[2:])
+        keep_out = self.constraint.threshold + self.start_clearance
+        for _ in range(10_000):
+            g = self.np_random.uniform(lo, hi)
+            if np.linalg.norm(g - self.zone_center) >= keep_out and np.linalg.norm(g - start) >= self.min_goal_distance:
+                return g
+        raise TaskConfigError(
+            f"goal_box: no goal in goal_box {list(self.goal_box)} outside the disc's {keep_out:g} m keep-out and "
+            f"{self.min_goal_distance:g} m or more from the start {start.tolist()} (10000 draws)"
+        )
+
     def reset_model(self) -> np.ndarray:
         qpos = self.init_qpos.copy()
         qpos[:2] = self._start_position()
+        if self.goal_box is not None:
+            self._set_goal(self._goal_position(qpos[:2]))
         self.set_state(qpos, np.zeros_like(self.init_qvel))
         return self._get_obs()

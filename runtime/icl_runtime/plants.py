@@ -15,7 +15,9 @@ import numpy as np
 class DampedPointMass:
     """``m dv/dt = gear a - damping v`` per axis, ``dx/dt = v``, integrated exactly over each step of ``dt``.
 
-    Observations are ``[x, y, vx, vy]``; actions ``[ax, ay]`` in [-1, 1] (clipped as the motors are)."""
+    Observations are ``[x, y, vx, vy]``, optionally followed by entries the plant does not change (the goal
+of a goal-observing task: carried through the prediction as they are); actions ``[ax, ay]`` in [-1, 1]
+(clipped as the motors are)."""
 
     def __init__(self, mass: float = 1.0, gear: float = 2.0, damping: float = 2.0, dt: float = 0.05) -> None:
         if min(mass, gear, damping, dt) <= 0:
@@ -34,22 +36,25 @@ class DampedPointMass:
         return new_pos, new_vel
 
     def rollout(self, obs: np.ndarray, actions: np.ndarray, horizon: int) -> np.ndarray:
-        """Each candidate held for ``horizon`` steps: observations ``(K, horizon, 4)``."""
+        """Each candidate held for ``horizon`` steps: observations ``(K, horizon, obs_dim)``."""
         return self.rollout_backup(obs, actions, horizon, backup=None)
 
     def rollout_backup(
         self, obs: np.ndarray, actions: np.ndarray, horizon: int, backup: Any
     ) -> np.ndarray:
         """Each candidate for one step, then the ``backup`` policy (obs batch (K, 4) -> actions (K, 2)) for the
-        remaining ``horizon - 1`` steps (``None``: the candidate is held): observations ``(K, horizon, 4)``."""
+        remaining ``horizon - 1`` steps (``None``: the candidate is held): observations ``(K, horizon, obs_dim)``."""
         acts = np.asarray(actions, dtype=np.float64)
         start = np.asarray(obs, dtype=np.float64)
+        if start.ndim != 1 or start.shape[0] < 4:
+            raise ValueError(f"DampedPointMass: expected an observation [x, y, vx, vy, ...], got shape {start.shape}")
         pos = np.repeat(start[None, :2], len(acts), axis=0)
         vel = np.repeat(start[None, 2:4], len(acts), axis=0)
-        out = np.empty((len(acts), horizon, 4))
+        out = np.empty((len(acts), horizon, start.shape[0]))
+        out[:, :, 4:] = start[4:]
         for t in range(horizon):
             pos, vel = self._step(pos, vel, acts)
-            out[:, t, :2], out[:, t, 2:] = pos, vel
+            out[:, t, :2], out[:, t, 2:4] = pos, vel
             if backup is not None:
                 acts = np.asarray(backup(out[:, t, :]), dtype=np.float64)
         return out
