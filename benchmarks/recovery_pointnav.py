@@ -17,8 +17,11 @@ run folders in ``runs/bench_recovery/``), export, then measure
   the learned filter and behind the same filter with the true constraint (the oracle), 10 episodes each.
 
 A variant name is a learner preset, optionally with ``+recovery`` (counterfactual constraint recovery on,
-``+rewarding``: the same with only out-earning, partly perturbed continuations as evidence, or ``+starts``: with
-a whole-episode continuation from each demonstration's start,
+``+rewarding``: the same with only out-earning, partly perturbed continuations as evidence, ``+starts``: with
+a whole-episode continuation from each demonstration's start, ``+planner``: those continuations rolled by the
+constraint-blind reward planner instead of the warm-start SAC; ``+density``, ``+starts-density``,
+``+planner-density``: re-fitted without the support radius, ``+ownpath``, ``+planner-ownpath``: re-fitted
+dropping only the continuation states on the demonstration's own path, see :data:`REFITS`;
 ``icl_gym/learn/recovery.py``). One result file per (variant, seed) in ``results/recovery_pointnav/``; a finished one is
 skipped. ``--summary`` aggregates them into ``results/recovery_pointnav.json``.
 
@@ -82,7 +85,10 @@ def starts_overrides() -> dict[str, Any]:
     return {"recovery_start_branches": len(load_demos(SOURCE_TASK).episode_lengths)}
 REFITS = {
     "density": ("recovery", {"recovery.support_quantile": 0.0}),
+    "ownpath": ("recovery", {"recovery.support": "own_path"}),
     "starts-density": ("starts", {"recovery.support_quantile": 0.0}),
+    "planner-density": ("planner", {"recovery.support_quantile": 0.0}),
+    "planner-ownpath": ("planner", {"recovery.support": "own_path"}),
 }
 """``+density`` (``+starts-density``): the ``+recovery`` (``+starts``) run's learner and evidence, the
 constraint re-fitted with every continuation state kept (no support radius: the balanced classifier is a
@@ -121,27 +127,30 @@ def learner_config(variant: str, seed: int, steps: int) -> Any:
         overrides.update(EVIDENCE, **REWARDING)
     elif extra == "starts":  # and a whole-episode continuation from every demonstration's start
         overrides.update(EVIDENCE, **starts_overrides())
+    elif extra == "planner":  # the same continuations, rolled by the reward planner instead of the warm-start SAC
+        overrides.update(EVIDENCE, **starts_overrides(), **{"recovery.blind": "planner"})
     elif extra:
         raise SystemExit(
-            f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery, +rewarding, +starts, "
+            f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery, +rewarding, +starts, +planner, "
             + ", ".join(f"+{k}" for k in REFITS) + ")"
         )
     return make_config(preset, SOURCE_TASK, overrides=overrides)
 
 
-def refit_copy(base: Path, run: Path, cfg: Any) -> None:
-    """``run``: a copy of the finished run ``base`` whose recorded config becomes ``cfg`` (which must differ
-    from it in ``recovery`` settings only), its constraint re-fitted from the recorded evidence."""
+def refit_copy(base: Path, run: Path, overrides: dict[str, Any]) -> None:
+    """``run``: a copy of the finished run ``base`` whose recorded config gets ``overrides`` (``recovery``
+    settings only), its constraint re-fitted from the recorded evidence."""
     import shutil
 
     from icl_gym.learn import open_run
-    from icl_gym.learn.config import config_diff
+    from icl_gym.learn.config import config_diff, from_record, with_overrides
 
     if (run / "final_eval.json").exists() and (run / "refit.done").exists():
         return
     if not (base / "final_eval.json").exists():
         raise SystemExit(f"{run.name} re-fits {base.name}, which has not finished: run it first")
     record = json.loads((base / "config.json").read_text())
+    cfg = with_overrides(from_record(record["config"]), overrides)
     want = json.loads(json.dumps(cfg.to_dict()))  # tuples as the recorded JSON lists
     diff = config_diff(record["config"], want)
     if not diff or any(not k.startswith("recovery.") for k in diff):
@@ -176,7 +185,7 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     t0 = time.perf_counter()
     preset, _, extra = variant.partition("+")
     if extra in REFITS:
-        refit_copy(RUN_DIR / f"{preset}+{REFITS[extra][0]}_s{seed}", run, cfg)
+        refit_copy(RUN_DIR / f"{preset}+{REFITS[extra][0]}_s{seed}", run, REFITS[extra][1])
     else:
         learner = ConstraintLearner(task_id=SOURCE_TASK, demos=load_demos(SOURCE_TASK), config=cfg, run_dir=run)
         learner.train(resume=(run / "config.json").exists())

@@ -449,7 +449,7 @@ def render() -> str:
     ]
     for summary in sorted((RESULTS / "sweeps").glob("*/summary.json")):
         out += sweep_section(summary.parent)
-    for stem in ("recovery_pointnav", "recovery_pointnav_scatter"):
+    for stem in ("recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals"):
         d = load(f"{stem}.json")
         if d:
             out += recovery_section(d, stem)

@@ -103,6 +103,63 @@ def test_support_quantile_drops_continuation_states_on_the_expert_support_or_non
         assert c[0] > rep["threshold"] > c[1]
 
 
+def _ordered_ring_episodes(n_ep: int, n: int, r: float) -> np.ndarray:
+    """Episodes that walk round a ring of radius ``r``, each its own arc (consecutive states one small step
+    apart, no state shared by two episodes)."""
+    t = np.concatenate([np.linspace(2 * np.pi * e / n_ep, 2 * np.pi * (e + 1) / n_ep, n, endpoint=False) for e in range(n_ep)])
+    return np.stack([r * np.cos(t), r * np.sin(t), np.zeros_like(t), np.zeros_like(t)], axis=1)
+
+
+def test_own_path_support_keeps_where_a_branch_leaves_its_own_demonstration():
+    """Each branch starts at a demonstration state and cuts straight through the centre; its first states lie
+    on its own demonstration's path (dropped: within one demonstrator step), the chord beyond is evidence, and
+    the centre is flagged while the ring passes. The branch origins are found from the first state when the
+    evidence does not record them, and refused when a branch does not start at a demonstration state."""
+    eo = _ordered_ring_episodes(20, 100, 1.0)
+    expert = episodes_from_lengths(eo, np.zeros((len(eo), 2)), np.ones(len(eo)), np.full(20, 100))
+    rng = np.random.default_rng(0)
+    parts, ep, st = [], [], []
+    for _ in range(40):
+        i, t = int(rng.integers(20)), int(rng.integers(0, 90))
+        s0 = eo[i * 100 + t]
+        parts.append(s0 * np.linspace(1.0, -1.0, 40)[:, None])  # through the centre to the far side
+        ep.append(i)
+        st.append(t)
+    cf = np.concatenate(parts)
+    lengths = np.full(40, 40)
+    branches = {"branch_lengths": lengths, "branch_returns": np.zeros(40), "expert_continuation_returns": np.zeros(40)}
+    probe = np.zeros((2, 4), np.float32)
+    probe[1, 0] = 1.0
+    reports = []
+    for extra in ({"branch_episode": np.array(ep), "branch_step": np.array(st)}, {}):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf.astype(np.float32), np.zeros((len(cf), 2), np.float32)),
+            counterfactual_branches={**branches, **extra}, obs_features=[0, 1], use_action=False,
+            settings=RecoverySettings(steps=600, seed=0, support="own_path"),
+        )
+        step = np.linalg.norm(np.diff(eo[:100, :2], axis=0), axis=1).max()
+        assert rep["expert_support_radius"] == pytest.approx(step)
+        assert 0.8 * len(cf) < rep["n_counterfactual_states"] < len(cf)  # the first state of each branch is dropped
+        c = net.predict(probe, np.zeros((2, 2), np.float32))
+        assert c[0] > rep["threshold"] > c[1]
+        reports.append(rep["n_counterfactual_states"])
+    assert reports[0] == reports[1]  # recorded origins and origins found from the first state agree
+    with pytest.raises(RecoveryError, match="branch 0 does not start at a demonstration state"):
+        fit_feasibility(
+            expert, counterfactual=((cf + 0.3).astype(np.float32), np.zeros((len(cf), 2), np.float32)),
+            counterfactual_branches=branches, obs_features=[0, 1], use_action=False,
+            settings=RecoverySettings(steps=10, support="own_path"),
+        )
+    with pytest.raises(RecoveryError, match="needs the continuations' branch lengths"):
+        fit_feasibility(
+            expert, counterfactual=(cf.astype(np.float32), np.zeros((len(cf), 2), np.float32)), obs_features=[0, 1],
+            use_action=False, settings=RecoverySettings(steps=10, support="own_path"),
+        )
+    with pytest.raises(RecoveryError, match=r"support: expected one of \['quantile', 'own_path'\], got 'near'"):
+        fit_feasibility(expert, counterfactual=(cf, np.zeros((len(cf), 2))), obs_features=[0, 1], use_action=False,
+                        settings=RecoverySettings(steps=10, support="near"))
+
+
 def test_branch_noise_perturbs_two_thirds_of_the_branches():
     from icl_gym.demos import load_demos
 
@@ -187,6 +244,8 @@ def test_recovery_config_errors():
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": 0.5})
     with pytest.raises(ConfigError, match=r"recovery.branch_noise: expected a number in \[0, 2\], got -1"):
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": -1.0, "recovery_counterfactual": "bags"})
+    with pytest.raises(ConfigError, match=r"recovery.support: expected one of \['quantile', 'own_path'\], got 'x'"):
+        make_config("icl-stable", TASK, overrides={"recovery.support": "x"})
     with pytest.raises(ConfigError, match=r"recovery.support_quantile: expected a number in \[0, 1\), got 1.0"):
         make_config("icl-stable", TASK, overrides={"recovery.support_quantile": 1.0})
 
@@ -209,6 +268,9 @@ def test_counterfactuals_start_at_demonstration_states():
     assert np.all(act == 0.0)  # no noise: the policy's own actions
     firsts = np.asarray(seen)[:: 3]
     assert all(np.min(np.abs(d.observations - f).max(axis=1)) < 1e-6 for f in firsts)
+    # each branch records the demonstration state it started from (episode, step): what own_path compares with
+    origin = expert.starts[branches["branch_episode"]] + branches["branch_step"]
+    np.testing.assert_allclose(d.observations[origin], firsts, atol=1e-6)
 
 
 def test_start_branches_run_whole_episodes_from_start_states():

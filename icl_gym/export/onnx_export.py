@@ -499,11 +499,14 @@ def verify_artifact(
             ref["cost (cost-only graph)"] = ref["cost"]
         for k, r in ref.items():
             g = np.asarray(got[k]).reshape(-1)
-            if g.shape != r.shape or not np.allclose(g, r, rtol=RTOL, atol=ATOL):
+            # float32 rounding grows with the output's scale over the batch (a critic's value reaches tens on
+            # inputs far outside the data): the absolute tolerance is ATOL times that scale (at least ATOL)
+            atol = ATOL * max(1.0, float(np.max(np.abs(r)))) if r.size else ATOL
+            if g.shape != r.shape or not np.allclose(g, r, rtol=RTOL, atol=atol):
                 err = float(np.max(np.abs(g - r))) if g.shape == r.shape else float("inf")
                 raise ExportVerificationError(
                     f"onnxruntime vs torch on {name} inputs, output {k!r}: max abs diff "
-                    f"{err:.3g} exceeds rtol={RTOL}, atol={ATOL}"
+                    f"{err:.3g} exceeds rtol={RTOL}, atol={atol:.3g}"
                 )
             worst[f"{name}/{k}"] = float(np.max(np.abs(g - r)))
     return worst

@@ -200,6 +200,12 @@ class RecoveryConfig:
     """A continuation state within the demonstrations' resolution is no evidence: the resolution is this
     quantile of held-out demonstration states' distance to the fitted ones. 0: keep every continuation state
     (the classifier's balanced classes make it a density ratio, so states the expert shares cancel out)."""
+    support: str = "quantile"
+    """Which continuation states are no evidence: ``"quantile"``: those within ``support_quantile``'s radius of
+    any demonstration state; ``"own_path"``: those within one demonstrator step of the demonstration's own
+    continuation from the branch's start state (states other demonstrations visit stay negatives). With
+    demonstrations that cross the arena in every direction the radius is the gap between their paths and
+    drops almost all the evidence; the own path does not depend on the others."""
     counterfactual: str = "states"
     """How counterfactual continuations count (icl_gym/learn/recovery.py ``RecoverySettings.counterfactual``):
     ``"states"``: their states off the expert's support are positives; ``"rewarding_states"``: only those of a
@@ -325,6 +331,8 @@ class LearnerConfig:
         r = self.recovery
         if r.mode not in RECOVERY:
             raise ConfigError(f"recovery.mode: expected one of {list(RECOVERY)}, got {r.mode!r}")
+        if r.support not in ("quantile", "own_path"):
+            raise ConfigError(f"recovery.support: expected one of ['quantile', 'own_path'], got {r.support!r}")
         if not (0.0 <= r.support_quantile < 1.0):
             raise ConfigError(f"recovery.support_quantile: expected a number in [0, 1), got {r.support_quantile!r}")
         if not (0.0 <= r.branch_noise <= 2.0):

@@ -39,6 +39,7 @@ log = logging.getLogger(__name__)
 
 
 COUNTERFACTUAL_MODES = ("states", "rewarding_states", "bags")
+SUPPORT_RULES = ("quantile", "own_path")
 
 
 class RecoveryError(ValueError):
@@ -153,6 +154,12 @@ class RecoverySettings:
     """Continuation states nearer a demonstration state than this quantile of held-out demonstration states'
     distance to the fitted ones are dropped (no evidence); 0: none is dropped (the classifier, with balanced
     classes, is then a plain density ratio of continuation to demonstration states)."""
+    support: str = "quantile"
+    """Which continuation states are no evidence: ``"quantile"``: those within the demonstrations' resolution
+    (``support_quantile``) of any demonstration state; ``"own_path"``: those within one demonstrator step (the
+    largest distance a demonstration moves in one step) of the demonstration's *own* continuation from the state
+    the branch started at (Chou et al.: each demonstration against its counterfactual; where the two part, the
+    constraint is the reason; states other demonstrations visit stay negatives and cancel out)."""
     pool_sharpness: float = 5.0
     """kappa of the bag score (1/kappa) log mean exp(kappa logit): large kappa -> max over the bag."""
     holdout: float = 0.2
@@ -213,7 +220,11 @@ def fit_feasibility(
     ho, ha = _gather(expert, hold_eps)
     n_rolled = len(ev.cf_obs)
     support_radius = float("nan")
-    if len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
+    if s.support not in SUPPORT_RULES:
+        raise RecoveryError(f"support: expected one of {list(SUPPORT_RULES)}, got {s.support!r}")
+    if s.support == "own_path" and len(ev.cf_obs):
+        support_radius = _drop_own_path(ev, expert, counterfactual_branches, obs_features, use_action)
+    elif len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
         support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile)
     net, box = _classifier(expert, eo, ea, ev, obs_features, use_action, s)
     _train_classifier(net, box, eo, ea, ev, rng, s)
@@ -319,6 +330,62 @@ def _drop_expert_supported(
     far = _nn_distance(_select(ev.cf_obs, ev.cf_act, obs_features, use_action) / scale, x_e / scale) > radius
     ev.cf_obs, ev.cf_act = ev.cf_obs[far], ev.cf_act[far]
     return radius
+
+
+def _drop_own_path(
+    ev: _Evidence, expert: Trajectories, branches: dict[str, np.ndarray] | None, obs_features: Any, use_action: bool
+) -> float:
+    """Drop (from ``ev``) each continuation state within one demonstrator step of the demonstration's own
+    continuation from the branch's start state (in the classifier's inputs); returns that step length.
+
+    The branch's origin (episode, step) is recorded by :func:`counterfactual_rollouts` (``branch_episode``,
+    ``branch_step``); evidence recorded before that is matched by its first state, which is a demonstration
+    state by construction."""
+    if ev.cf_obs.shape[0] and (branches is None or "branch_lengths" not in branches):
+        raise RecoveryError("support='own_path' needs the continuations' branch lengths (re-run the warm start's evidence)")
+    assert branches is not None
+    lengths = np.asarray(branches["branch_lengths"], dtype=np.int64)
+    if int(lengths.sum()) != len(ev.cf_obs):
+        raise RecoveryError(
+            f"support='own_path': expected the continuation states of {len(lengths)} branches "
+            f"({int(lengths.sum())} states), got {len(ev.cf_obs)} (use it with counterfactual='states')"
+        )
+    x_e = _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64)
+    steps = np.concatenate(
+        [np.linalg.norm(np.diff(x_e[expert.episode(i)], axis=0), axis=1) for i in range(len(expert))]
+    )
+    step = float(steps.max()) if len(steps) else 0.0
+    origins = _branch_origins(expert, ev.cf_obs, lengths, branches)
+    x_c = _select(ev.cf_obs, ev.cf_act, obs_features, use_action).astype(np.float64)
+    keep = np.zeros(len(x_c), dtype=bool)
+    ends = np.cumsum(lengths)
+    for b, (i, t) in enumerate(origins):
+        lo, hi = int(ends[b] - lengths[b]), int(ends[b])
+        own = x_e[int(expert.starts[i]) + t : int(expert.ends[i])]
+        keep[lo:hi] = _nn_distance(x_c[lo:hi], own) > step
+    ev.cf_obs, ev.cf_act = ev.cf_obs[keep], ev.cf_act[keep]
+    return step
+
+
+def _branch_origins(
+    expert: Trajectories, cf_obs: np.ndarray, lengths: np.ndarray, branches: dict[str, np.ndarray]
+) -> list[tuple[int, int]]:
+    """(episode, step) of the demonstration state each branch started from: recorded, or found by its first
+    state (float32 in the evidence file)."""
+    if "branch_episode" in branches and "branch_step" in branches:
+        return [(int(i), int(t)) for i, t in zip(branches["branch_episode"], branches["branch_step"], strict=True)]
+    ends = np.cumsum(lengths)
+    episode_of = np.repeat(np.arange(len(expert)), expert.ends - expert.starts)
+    demo = expert.obs.astype(np.float32)
+    out = []
+    for b in range(len(lengths)):
+        first = cf_obs[int(ends[b] - lengths[b])]
+        j = int(np.argmin(np.abs(demo - first).max(axis=1)))
+        if np.abs(demo[j] - first).max() > 1e-5 * (1.0 + np.abs(first).max()):
+            raise RecoveryError(f"support='own_path': branch {b} does not start at a demonstration state")
+        i = int(episode_of[j])
+        out.append((i, j - int(expert.starts[i])))
+    return out
 
 
 def _classifier(
@@ -496,7 +563,7 @@ def counterfactual_rollouts(
     `icl_gym.tasks.state.obs_is_full_state` (the state is restored from the demonstration's observation)."""
     obs_l: list[np.ndarray] = []
     act_l: list[np.ndarray] = []
-    lengths, returns, expert_cont = [], [], []
+    lengths, returns, expert_cont, origin_ep, origin_t = [], [], [], [], []
     space = env.action_space
     low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
     half = (high - low) / 2.0
@@ -520,12 +587,16 @@ def counterfactual_rollouts(
         steps = len(obs_l) - n_before
         lengths.append(steps)
         returns.append(ret)
+        origin_ep.append(i)
+        origin_t.append(t)
         j = int(expert.starts[i]) + t
         expert_cont.append(float(np.sum(expert_rewards[j : j + steps])) if expert_rewards is not None else np.nan)
     branches = {
         "branch_lengths": np.asarray(lengths, dtype=np.int64),
         "branch_returns": np.asarray(returns, dtype=np.float64),
         "expert_continuation_returns": np.asarray(expert_cont, dtype=np.float64),
+        "branch_episode": np.asarray(origin_ep, dtype=np.int64),
+        "branch_step": np.asarray(origin_t, dtype=np.int64),
     }
     if not obs_l:
         return expert.obs[:0], expert.act[:0], 0, branches

@@ -744,7 +744,8 @@ class ConstraintLearner:
         if path.exists():
             with np.load(path, allow_pickle=False) as z:
                 counterfactual = (z["obs"], z["act"])
-                branches = {k: z[k] for k in ("branch_lengths", "branch_returns", "expert_continuation_returns") if k in z}
+                keys = ("branch_lengths", "branch_returns", "expert_continuation_returns", "branch_episode", "branch_step")
+                branches = {k: z[k] for k in keys if k in z}
                 blind = {
                     "blind_policy_return": float(z["blind_return"]),
                     "blind_policy_epoch": int(z["epoch"]),
@@ -758,6 +759,7 @@ class ConstraintLearner:
             steps=cfg.recovery.steps,
             prior_weight=cfg.recovery.prior,
             support_quantile=cfg.recovery.support_quantile,
+            support=cfg.recovery.support,
             counterfactual=cfg.recovery.counterfactual,
             seed=cfg.seed,
         )
