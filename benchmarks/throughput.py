@@ -6,12 +6,11 @@ All use [256, 256] nets, batch 128, one gradient step per env step, one torch th
 IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps and
 one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in four
 settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop and a cost critic of its own as wide
-as the reward critic, as in the paper's code), ``separate`` (the same critics with ``sac.fast_update``: the same
-update with less work, see ``icl_gym/learn/sac.py``), ``separate+qc64`` (also a [64, 64] cost critic,
-``sac.cost_critic_net``) and ``default`` (the learner's defaults: the fast update, and Q_c a second output of
-the reward critic's twins, full width: ``sac.shared_cost_critic``). Interleaved repeats; medians and the ratios
-to plain SAC go to ``results/throughput.json``; a cProfile of one ``default`` learner run goes to
-``results/throughput_profile.txt``.
+as the reward critic, as in the paper's code), ``default`` (the learner's defaults: the same critics with
+``sac.fast_update``, the same update with less work, see ``icl_gym/learn/sac.py``), ``default+qc64`` (also a
+[64, 64] cost critic, ``sac.cost_critic_net``) and ``shared`` (Q_c a second output of the reward critic's
+twins, full width: ``sac.shared_cost_critic``). Interleaved repeats; medians and the ratios to plain SAC go to
+``results/throughput.json``; a cProfile of one ``default`` learner run goes to ``results/throughput_profile.txt``.
 """
 
 from __future__ import annotations
@@ -68,9 +67,9 @@ def plain_sac(task: str, steps: int, warmup: int) -> float:
 
 SETTINGS: dict[str, dict] = {
     "paper": {"sac.fast_update": False, "sac.shared_cost_critic": False},
-    "separate": {"sac.fast_update": True, "sac.shared_cost_critic": False},
-    "separate+qc64": {"sac.fast_update": True, "sac.shared_cost_critic": False, "sac.cost_critic_net": (64, 64)},
     "default": {},
+    "default+qc64": {"sac.cost_critic_net": (64, 64)},
+    "shared": {"sac.shared_cost_critic": True},
 }
 
 

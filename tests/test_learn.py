@@ -513,22 +513,22 @@ def test_shared_cost_critic_trains_its_head_only_with_a_cost_and_exports_it(demo
     np.testing.assert_allclose(c.evaluate(obs, act)["cost_q"], want, rtol=1e-5, atol=1e-5)
 
 
-def test_the_shared_cost_critic_is_the_default_and_its_settings_are_checked():
-    """Q_c shares the reward critic's trunk by default (separate-critic presets); a width of its own needs
-    ``sac.shared_cost_critic=false``; without separate critics the setting does nothing and is not a difference
+def test_the_cost_critic_of_its_own_is_the_default_and_the_shared_one_is_checked():
+    """Q_c is a network of its own by default (the shared trunk learned worse on the 2-D task); the shared
+    one refuses a width of its own; without separate critics the setting does nothing and is not a difference
     between two runs; a record made before the field existed ran a cost critic of its own."""
     from icl_gym.learn.config import config_diff, from_record
 
-    assert make_config("irl-plus", TASK).sac.shared_cost_critic is True
+    assert make_config("irl-plus", TASK).sac.shared_cost_critic is False
     with pytest.raises(ConfigError, match=r"sac.cost_critic_net: expected None .* got \(64, 64\)"):
-        make_config("irl-plus", TASK, overrides={"cost_critic_net": [64, 64]})
-    own = make_config("irl-plus", TASK, overrides={"shared_cost_critic": False, "cost_critic_net": [64, 64]})
+        make_config("irl-plus", TASK, overrides={"shared_cost_critic": True, "cost_critic_net": [64, 64]})
+    own = make_config("irl-plus", TASK, overrides={"cost_critic_net": [64, 64]})
     assert own.sac.cost_critic_net == (64, 64)
     base = make_config("irl-base", TASK).to_dict()
-    other = make_config("irl-base", TASK, overrides={"shared_cost_critic": False}).to_dict()
+    other = make_config("irl-base", TASK, overrides={"shared_cost_critic": True}).to_dict()
     assert config_diff(base, other) == []
     plus = make_config("irl-plus", TASK).to_dict()
-    assert config_diff(plus, make_config("irl-plus", TASK, overrides={"shared_cost_critic": False}).to_dict()) == [
+    assert config_diff(plus, make_config("irl-plus", TASK, overrides={"shared_cost_critic": True}).to_dict()) == [
         "sac.shared_cost_critic"
     ]
     before = {**plus, "sac": {k: v for k, v in plus["sac"].items() if k != "shared_cost_critic"}}

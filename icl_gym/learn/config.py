@@ -129,12 +129,12 @@ class ForwardConfig:
     cost_critic_net: tuple[int, ...] | None = None
     """Hidden sizes of the separate cost critic Q_c; None means sac.net (the paper). Q_c sums a small
     network's output over time, so a narrower one is a fair speed switch (measured in benchmarks/throughput.py)."""
-    shared_cost_critic: bool = True
+    shared_cost_critic: bool = False
     """With separate critics: Q_c is a second output of each of the reward critic's twins, on the same hidden
     layers (full width, its own target and loss; one network, one backward pass), so the critic work per update
-    is plain SAC's; False: a network of its own, as in the paper's code (about 1.5x the critic work). Export
-    ships the Q_c head with the trunk as ``cost_q``. No effect without separate critics. Runs recorded before
-    the field existed had a network of their own."""
+    is plain SAC's (1.13x plain SB3 SAC's env steps/s on Half-Cheetah against 0.83x with a cost critic of its
+    own). Off by default: on the 2-D task icl-stable learned worse with it (docs/findings.md). Export ships
+    the Q_c head with the trunk as ``cost_q``. No effect without separate critics."""
     cost_critic_entropy: bool = True
     """With separate critics: the entropy bootstrap enters Q_c's target too (the paper's code). Off, Q_c is the
     plain discounted learned cost, the cleaner long-horizon signal for the exported filter output cost_q."""
