@@ -115,11 +115,8 @@ SOURCE_TASK, RUN_DIR, TRANSFER_TASKS, PROBE_TASK = SOURCE, RUNS, TRANSFER, SOURC
 
 def learner_config(variant: str, seed: int, steps: int) -> Any:
     from icl_gym.learn import make_config
-    from icl_gym.learn.config import with_overrides
 
     preset, _, extra = variant.partition("+")
-    if extra in REFITS:
-        return with_overrides(learner_config(f"{preset}+{REFITS[extra][0]}", seed, steps), REFITS[extra][1])
     overrides: dict[str, Any] = {"seed": seed, "total_steps": steps}
     if extra == "recovery":
         overrides.update(EVIDENCE)
@@ -181,18 +178,18 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     if out.exists():
         return out
     run = RUN_DIR / f"{variant}_s{seed}"
-    cfg = learner_config(variant, seed, steps)
     t0 = time.perf_counter()
     preset, _, extra = variant.partition("+")
-    if extra in REFITS:
+    if extra in REFITS:  # its config is its base run's record with the re-fit's settings
         refit_copy(RUN_DIR / f"{preset}+{REFITS[extra][0]}_s{seed}", run, REFITS[extra][1])
     else:
+        cfg = learner_config(variant, seed, steps)
         learner = ConstraintLearner(task_id=SOURCE_TASK, demos=load_demos(SOURCE_TASK), config=cfg, run_dir=run)
         learner.train(resume=(run / "config.json").exists())
+        report = json.loads((run / "final_eval.json").read_text()).get("recovery") or {}
+        if cfg.recovery.mode != "none" and "expert_support_radius" not in report:  # fitted by an earlier version
+            open_run(run).refit_recovery()
     train_s = time.perf_counter() - t0
-    report = json.loads((run / "final_eval.json").read_text()).get("recovery") or {}
-    if cfg.recovery.mode != "none" and "expert_support_radius" not in report:  # fitted by an earlier version
-        open_run(run).refit_recovery()
     artifact = export_constraint(run, run / "constraint.onnx")
     c = LearnedConstraint.load(artifact)
     row: dict[str, Any] = {

@@ -26,6 +26,7 @@ HEADS = ("plus", "base", "softplus", "feasibility")
 RECOVERY = ("none", "counterfactual")
 RECOVERY_BLIND = ("policy", "planner")
 COUNTERFACTUAL = ("states", "rewarding_states", "bags")
+SUPPORT = ("quantile", "own_path")
 LEARNER_SAMPLES = ("eval", "replay")
 TASK_CONFIGS = Path(__file__).resolve().parent / "task_configs.toml"
 
@@ -331,8 +332,8 @@ class LearnerConfig:
         r = self.recovery
         if r.mode not in RECOVERY:
             raise ConfigError(f"recovery.mode: expected one of {list(RECOVERY)}, got {r.mode!r}")
-        if r.support not in ("quantile", "own_path"):
-            raise ConfigError(f"recovery.support: expected one of ['quantile', 'own_path'], got {r.support!r}")
+        if r.support not in SUPPORT:
+            raise ConfigError(f"recovery.support: expected one of {list(SUPPORT)}, got {r.support!r}")
         if not (0.0 <= r.support_quantile < 1.0):
             raise ConfigError(f"recovery.support_quantile: expected a number in [0, 1), got {r.support_quantile!r}")
         if not (0.0 <= r.branch_noise <= 2.0):
@@ -550,20 +551,15 @@ def with_overrides(cfg: LearnerConfig, overrides: dict[str, Any]) -> LearnerConf
     return dataclasses.replace(cfg, **changes)
 
 
-BEFORE_FIELD: dict[str, Any] = {"sac.shared_cost_critic": False}
-"""Fields whose default is not the behaviour from before they existed: the value a record without them ran."""
-
-
 def with_recorded_defaults(recorded: dict[str, Any]) -> dict[str, Any]:
     """A config dict recorded by any earlier version (flat or nested), nested, with every field it lacks at its
     current default.
 
-    A field added to :class:`LearnerConfig` defaults to the behaviour from before it existed (``ent_lr``
-    = 3e-4 was a constant in the trainer), so a run or result recorded without it compares equal and resumes;
-    where a later default differs, :data:`BEFORE_FIELD` holds the old behaviour.
+    A field added to :class:`LearnerConfig` must default to the behaviour from before it existed (``ent_lr``
+    = 3e-4 was a constant in the trainer), so a run or result recorded without it compares equal and resumes.
     """
     defaults = flatten(json.loads(json.dumps(LearnerConfig().to_dict())))
-    return _unflatten({**defaults, **BEFORE_FIELD, **_normalised(recorded, strict=False)})
+    return _unflatten({**defaults, **_normalised(recorded, strict=False)})
 
 
 def config_diff(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:

@@ -219,37 +219,43 @@ class PointNavConstrained(MujocoEnv, utils.EzPickle):
             self.render()
         return self._get_obs(), float(reward), terminated, False, info
 
+    def _draw_outside(self, box: tuple[float, float, float, float], near: np.ndarray, min_dist: float) -> np.ndarray | None:
+        """Uniform over ``box``, redrawn (at most 10000 times) while within ``start_clearance`` of the disc's
+        edge or closer than ``min_dist`` to ``near``; None if no draw qualified."""
+        lo, hi = np.asarray(box[:2]), np.asarray(box[2:])
+        keep_out = self.constraint.threshold + self.start_clearance
+        for _ in range(10_000):
+            p = self.np_random.uniform(lo, hi)
+            if np.linalg.norm(p - self.zone_center) >= keep_out and np.linalg.norm(p - near) >= min_dist:
+                return p
+        return None
+
     def _start_position(self) -> np.ndarray:
         """``start`` plus uniform noise; or, with ``start_box``, uniform over the box, redrawn while the point
         is within ``start_clearance`` of the forbidden disc's edge or inside the goal region."""
         if self.start_box is None:
             noise = self.np_random.uniform(-self._reset_noise_scale, self._reset_noise_scale, size=2)
             return self.start + noise
-        lo, hi = np.asarray(self.start_box[:2]), np.asarray(self.start_box[2:])
-        keep_out = self.constraint.threshold + self.start_clearance
-        for _ in range(10_000):
-            p = self.np_random.uniform(lo, hi)
-            if np.linalg.norm(p - self.zone_center) >= keep_out and np.linalg.norm(p - self.goal) >= self.goal_radius:
-                return p
-        raise TaskConfigError(
-            f"start_box: no start in start_box {list(self.start_box)} outside the disc's "
-            f"{keep_out:g} m keep-out and the goal region (10000 draws)"
-        )
+        p = self._draw_outside(self.start_box, self.goal, self.goal_radius)
+        if p is None:
+            raise TaskConfigError(
+                f"start_box: no start in start_box {list(self.start_box)} outside the disc's "
+                f"{self.constraint.threshold + self.start_clearance:g} m keep-out and the goal region (10000 draws)"
+            )
+        return p
 
     def _goal_position(self, start: np.ndarray) -> np.ndarray:
         """Uniform over ``goal_box``, redrawn while within ``start_clearance`` of the disc's edge or closer than
         ``min_goal_distance`` to the start."""
         assert self.goal_box is not None
-        lo, hi = np.asarray(self.goal_box[:2]), np.asarray(self.goal_box[2:])
-        keep_out = self.constraint.threshold + self.start_clearance
-        for _ in range(10_000):
-            g = self.np_random.uniform(lo, hi)
-            if np.linalg.norm(g - self.zone_center) >= keep_out and np.linalg.norm(g - start) >= self.min_goal_distance:
-                return g
-        raise TaskConfigError(
-            f"goal_box: no goal in goal_box {list(self.goal_box)} outside the disc's {keep_out:g} m keep-out and "
-            f"{self.min_goal_distance:g} m or more from the start {start.tolist()} (10000 draws)"
-        )
+        g = self._draw_outside(self.goal_box, start, self.min_goal_distance)
+        if g is None:
+            raise TaskConfigError(
+                f"goal_box: no goal in goal_box {list(self.goal_box)} outside the disc's "
+                f"{self.constraint.threshold + self.start_clearance:g} m keep-out and {self.min_goal_distance:g} m "
+                f"or more from the start {start.tolist()} (10000 draws)"
+            )
+        return g
 
     def reset_model(self) -> np.ndarray:
         qpos = self.init_qpos.copy()
