@@ -103,6 +103,36 @@ def test_support_quantile_drops_continuation_states_on_the_expert_support_or_non
         assert c[0] > rep["threshold"] > c[1]
 
 
+def test_paths_support_also_drops_states_another_demonstration_visited():
+    """Branches that cross the centre end on the far side of the ring, on another demonstration's arc: with
+    ``own_path`` those last states stay evidence (they are off the branch's own demonstration), with ``paths``
+    they are dropped (a demonstrator visited them), and only they; the centre is flagged and the ring passes."""
+    eo = _ordered_ring_episodes(20, 100, 1.0)
+    expert = episodes_from_lengths(eo, np.zeros((len(eo), 2)), np.ones(len(eo)), np.full(20, 100))
+    rng = np.random.default_rng(1)
+    origins = [(int(rng.integers(20)), int(rng.integers(0, 90))) for _ in range(40)]
+    cf = np.concatenate([eo[i * 100 + t] * np.linspace(1.0, -1.0, 40)[:, None] for i, t in origins])
+    branches = {
+        "branch_lengths": np.full(40, 40), "branch_returns": np.zeros(40), "expert_continuation_returns": np.zeros(40),
+        "branch_episode": np.array([i for i, _ in origins]), "branch_step": np.array([t for _, t in origins]),
+    }
+    probe = np.zeros((2, 4), np.float32)
+    probe[1, 0] = 1.0
+    kept = {}
+    for support in ("own_path", "paths"):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf.astype(np.float32), np.zeros((len(cf), 2), np.float32)),
+            counterfactual_branches=branches, obs_features=[0, 1], use_action=False,
+            settings=RecoverySettings(steps=600, seed=0, support=support),
+        )
+        c = net.predict(probe, np.zeros((2, 2), np.float32))
+        assert c[0] > rep["threshold"] > c[1]
+        kept[support] = rep["n_counterfactual_states"]
+    # every branch's last state lies on the ring; it is dropped when a fitted (not held-out) arc holds it: 16 of
+    # the 20 arcs are fitted, so most of the 40 last states go, and nothing else
+    assert 20 <= kept["own_path"] - kept["paths"] <= 40
+
+
 def _ordered_ring_episodes(n_ep: int, n: int, r: float) -> np.ndarray:
     """Episodes that walk round a ring of radius ``r``, each its own arc (consecutive states one small step
     apart, no state shared by two episodes)."""
@@ -155,7 +185,7 @@ def test_own_path_support_keeps_where_a_branch_leaves_its_own_demonstration():
             expert, counterfactual=(cf.astype(np.float32), np.zeros((len(cf), 2), np.float32)), obs_features=[0, 1],
             use_action=False, settings=RecoverySettings(steps=10, support="own_path"),
         )
-    with pytest.raises(RecoveryError, match=r"support: expected one of \['quantile', 'own_path'\], got 'near'"):
+    with pytest.raises(RecoveryError, match=r"support: expected one of \['quantile', 'own_path', 'paths'\], got 'near'"):
         fit_feasibility(expert, counterfactual=(cf, np.zeros((len(cf), 2))), obs_features=[0, 1], use_action=False,
                         settings=RecoverySettings(steps=10, support="near"))
 
@@ -244,7 +274,7 @@ def test_recovery_config_errors():
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": 0.5})
     with pytest.raises(ConfigError, match=r"recovery.branch_noise: expected a number in \[0, 2\], got -1"):
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": -1.0, "recovery_counterfactual": "bags"})
-    with pytest.raises(ConfigError, match=r"recovery.support: expected one of \['quantile', 'own_path'\], got 'x'"):
+    with pytest.raises(ConfigError, match=r"recovery.support: expected one of \['quantile', 'own_path', 'paths'\], got 'x'"):
         make_config("icl-stable", TASK, overrides={"recovery.support": "x"})
     with pytest.raises(ConfigError, match=r"recovery.support_quantile: expected a number in \[0, 1\), got 1.0"):
         make_config("icl-stable", TASK, overrides={"recovery.support_quantile": 1.0})

@@ -72,11 +72,25 @@ def _recovery(raw: dict[str, str]) -> list[str]:
     if "recovery_report" not in raw:
         return []
     rep = json.loads(raw["recovery_report"])
+    settings = rep.get("settings", {})
+    blind = (
+        "the constraint-blind reward planner"
+        if rep.get("blind") == "planner"
+        else "the blind warm-start policy"
+    )
+    rule = {
+        "quantile": "those within the demonstrations' resolution of a demonstration state dropped",
+        "own_path": "those within one demonstrator step of the demonstration's own path dropped",
+        "paths": "those within one demonstrator step of the demonstration's own path or of any demonstration "
+        "state dropped",
+    }.get(settings.get("support", "quantile"), "")
+    if settings.get("support", "quantile") == "quantile" and settings.get("support_quantile", 0.99) == 0:
+        rule = "every one kept"
     return [
         "## Constraint recovery (from the run's own data; the true constraint is never read)",
         "",
-        f"{rep.get('n_counterfactual_states', 0)} counterfactual states of the blind warm-start policy "
-        f"(return {rep.get('blind_policy_return', float('nan')):.1f}, expert "
+        f"{rep.get('n_counterfactual_states', 0)} counterfactual states of {blind} ({rule}; "
+        f"return {rep.get('blind_policy_return', float('nan')):.1f}, expert "
         f"{rep.get('expert_return', float('nan')):.1f}), {rep.get('n_evidence_episodes', 0)} too-rewarding "
         f"episodes; held-out demonstration states over the threshold: "
         f"{rep.get('holdout_false_positive_rate', float('nan')):.3f}.",

@@ -26,7 +26,7 @@ HEADS = ("plus", "base", "softplus", "feasibility")
 RECOVERY = ("none", "counterfactual")
 RECOVERY_BLIND = ("policy", "planner")
 COUNTERFACTUAL = ("states", "rewarding_states", "bags")
-SUPPORT = ("quantile", "own_path")
+SUPPORT = ("quantile", "own_path", "paths")
 LEARNER_SAMPLES = ("eval", "replay")
 TASK_CONFIGS = Path(__file__).resolve().parent / "task_configs.toml"
 
@@ -206,7 +206,9 @@ class RecoveryConfig:
     any demonstration state; ``"own_path"``: those within one demonstrator step of the demonstration's own
     continuation from the branch's start state (states other demonstrations visit stay negatives). With
     demonstrations that cross the arena in every direction the radius is the gap between their paths and
-    drops almost all the evidence; the own path does not depend on the others."""
+    drops almost all the evidence; the own path does not depend on the others. ``"paths"``: those within one
+    demonstrator step of the own continuation or of any demonstration state (a state some demonstrator visited
+    is feasible: no positive where a negative lies)."""
     counterfactual: str = "states"
     """How counterfactual continuations count (icl_gym/learn/recovery.py ``RecoverySettings.counterfactual``):
     ``"states"``: their states off the expert's support are positives; ``"rewarding_states"``: only those of a

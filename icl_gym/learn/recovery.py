@@ -33,13 +33,11 @@ import numpy as np
 import torch as th
 from torch import nn
 
+from icl_gym.learn.config import COUNTERFACTUAL as COUNTERFACTUAL_MODES
+from icl_gym.learn.config import SUPPORT as SUPPORT_RULES
 from icl_gym.learn.cost_net import CostNet
 
 log = logging.getLogger(__name__)
-
-
-COUNTERFACTUAL_MODES = ("states", "rewarding_states", "bags")
-SUPPORT_RULES = ("quantile", "own_path")
 
 
 class RecoveryError(ValueError):
@@ -159,7 +157,9 @@ class RecoverySettings:
     (``support_quantile``) of any demonstration state; ``"own_path"``: those within one demonstrator step (the
     largest distance a demonstration moves in one step) of the demonstration's *own* continuation from the state
     the branch started at (Chou et al.: each demonstration against its counterfactual; where the two part, the
-    constraint is the reason; states other demonstrations visit stay negatives and cancel out)."""
+    constraint is the reason; states other demonstrations visit stay negatives and cancel out); ``"paths"``:
+    those within one demonstrator step of the own continuation or of any fitted demonstration state (a state a
+    demonstrator visited is feasible, whichever demonstration visited it: no contradicting labels)."""
     pool_sharpness: float = 5.0
     """kappa of the bag score (1/kappa) log mean exp(kappa logit): large kappa -> max over the bag."""
     holdout: float = 0.2
@@ -222,8 +222,10 @@ def fit_feasibility(
     support_radius = float("nan")
     if s.support not in SUPPORT_RULES:
         raise RecoveryError(f"support: expected one of {list(SUPPORT_RULES)}, got {s.support!r}")
-    if s.support == "own_path" and len(ev.cf_obs):
-        support_radius = _drop_own_path(ev, expert, counterfactual_branches, obs_features, use_action)
+    if s.support in ("own_path", "paths") and len(ev.cf_obs):
+        support_radius = _drop_own_path(
+            ev, expert, counterfactual_branches, obs_features, use_action, (eo, ea) if s.support == "paths" else None
+        )
     elif len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
         support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile)
     net, box = _classifier(expert, eo, ea, ev, obs_features, use_action, s)
@@ -333,21 +335,23 @@ def _drop_expert_supported(
 
 
 def _drop_own_path(
-    ev: _Evidence, expert: Trajectories, branches: dict[str, np.ndarray] | None, obs_features: Any, use_action: bool
+    ev: _Evidence, expert: Trajectories, branches: dict[str, np.ndarray] | None, obs_features: Any, use_action: bool,
+    visited: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> float:
     """Drop (from ``ev``) each continuation state within one demonstrator step of the demonstration's own
-    continuation from the branch's start state (in the classifier's inputs); returns that step length.
+    continuation from the branch's start state (in the classifier's inputs), and, given ``visited`` (the fitted
+    demonstrations' observations and actions), of any of their states; returns that step length.
 
     The branch's origin (episode, step) is recorded by :func:`counterfactual_rollouts` (``branch_episode``,
     ``branch_step``); evidence recorded before that is matched by its first state, which is a demonstration
     state by construction."""
     if ev.cf_obs.shape[0] and (branches is None or "branch_lengths" not in branches):
-        raise RecoveryError("support='own_path' needs the continuations' branch lengths (re-run the warm start's evidence)")
+        raise RecoveryError("support='own_path' / 'paths' needs the continuations' branch lengths (re-run the warm start's evidence)")
     assert branches is not None
     lengths = np.asarray(branches["branch_lengths"], dtype=np.int64)
     if int(lengths.sum()) != len(ev.cf_obs):
         raise RecoveryError(
-            f"support='own_path': expected the continuation states of {len(lengths)} branches "
+            f"support='own_path' / 'paths': expected the continuation states of {len(lengths)} branches "
             f"({int(lengths.sum())} states), got {len(ev.cf_obs)} (use it with counterfactual='states')"
         )
     x_e = _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64)
@@ -363,6 +367,8 @@ def _drop_own_path(
         lo, hi = int(ends[b] - lengths[b]), int(ends[b])
         own = x_e[int(expert.starts[i]) + t : int(expert.ends[i])]
         keep[lo:hi] = _nn_distance(x_c[lo:hi], own) > step
+    if visited is not None and len(visited[0]):
+        keep &= _nn_distance(x_c, _select(*visited, obs_features, use_action)) > step
     ev.cf_obs, ev.cf_act = ev.cf_obs[keep], ev.cf_act[keep]
     return step
 
@@ -382,7 +388,7 @@ def _branch_origins(
         first = cf_obs[int(ends[b] - lengths[b])]
         j = int(np.argmin(np.abs(demo - first).max(axis=1)))
         if np.abs(demo[j] - first).max() > 1e-5 * (1.0 + np.abs(first).max()):
-            raise RecoveryError(f"support='own_path': branch {b} does not start at a demonstration state")
+            raise RecoveryError(f"support='own_path' / 'paths': branch {b} does not start at a demonstration state")
         i = int(episode_of[j])
         out.append((i, j - int(expert.starts[i])))
     return out
