@@ -21,8 +21,8 @@ A variant name is a learner preset, optionally with ``+recovery`` (counterfactua
 a whole-episode continuation from each demonstration's start, ``+planner``: those continuations rolled by the
 constraint-blind reward planner instead of the warm-start SAC; ``+density``, ``+starts-density``,
 ``+planner-density``: re-fitted without the support radius, ``+ownpath``, ``+planner-ownpath``: re-fitted
-dropping only the continuation states on the demonstration's own path, ``+planner-paths``: those on its own
-path or within one demonstrator step of any demonstration state, see :data:`REFITS`;
+dropping only the continuation states on the demonstration's own path, ``+paths``, ``+planner-paths``: those on
+its own path or within one demonstrator step of any demonstration state, see :data:`REFITS`;
 ``icl_gym/learn/recovery.py``). One result file per (variant, seed) in ``results/recovery_pointnav/``; a finished one is
 skipped. ``--summary`` aggregates them into ``results/recovery_pointnav.json``.
 
@@ -87,6 +87,7 @@ def starts_overrides() -> dict[str, Any]:
 REFITS = {
     "density": ("recovery", {"recovery.support_quantile": 0.0}),
     "ownpath": ("recovery", {"recovery.support": "own_path"}),
+    "paths": ("recovery", {"recovery.support": "paths"}),
     "starts-density": ("starts", {"recovery.support_quantile": 0.0}),
     "planner-density": ("planner", {"recovery.support_quantile": 0.0}),
     "planner-ownpath": ("planner", {"recovery.support": "own_path"}),

@@ -420,6 +420,20 @@ def test_adaptive_warm_start_settings_are_checked(over, match):
         make_config("irl-plus", TASK, overrides={**TINY, **over})
 
 
+def test_a_task_warm_start_budget_does_not_break_a_preset_without_a_warm_start():
+    """The goals task's adaptive warm start (task_configs.toml) is a default for the presets that warm-start:
+    three-level (no warm start) builds without it; set by the user with the warm start off it is still refused."""
+    from icl_gym.learn import ConfigError
+
+    goals = "ICL/PointNavGoalsConstrained-v0"
+    c = make_config("three-level", goals)
+    assert not c.loop.warm_start and c.loop.warm_start_until_margin is None and c.loop.warm_start_max_epochs is None
+    w = make_config("icl-stable", goals)
+    assert w.loop.warm_start and w.loop.warm_start_until_margin == 0.0 and w.loop.warm_start_max_epochs == 20
+    with pytest.raises(ConfigError, match="with loop.warm_start on"):
+        make_config("three-level", goals, overrides={"loop.warm_start_until_margin": 0.0})
+
+
 def test_demonstration_sampling_mixes_batches_and_resumes_exactly(demos, tmp_path):
     """demo_sampling: half of every SAC batch from the demonstrations (apart from the replay), the reward
     transform applied to those rows too; a run with it resumes to the same next epoch and differs from one

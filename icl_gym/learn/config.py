@@ -28,6 +28,8 @@ RECOVERY_BLIND = ("policy", "planner")
 COUNTERFACTUAL = ("states", "rewarding_states", "bags")
 SUPPORT = ("quantile", "own_path", "paths")
 LEARNER_SAMPLES = ("eval", "replay")
+WARM_START_ONLY = ("loop.warm_start_until_margin", "loop.warm_start_max_epochs")
+"""Loop fields that need ``loop.warm_start`` on: a task's default for them is dropped under a preset without one."""
 TASK_CONFIGS = Path(__file__).resolve().parent / "task_configs.toml"
 
 
@@ -665,7 +667,12 @@ def make_config(
     if task_id is not None:
         per_task = task_overrides(task_id)
         per_variant = per_task.pop("variants", {}).get(variant, {})
-        cfg = with_overrides(cfg, merged_overrides(per_task, per_variant))
+        layer = merged_overrides(per_task, per_variant)
+        if not layer.get("loop.warm_start", cfg.loop.warm_start):
+            # a task's warm-start budget is for the presets that warm-start; it is not the user's choice, so a
+            # preset without one (three-level) leaves it out instead of failing validation
+            layer = {k: v for k, v in layer.items() if k not in WARM_START_ONLY}
+        cfg = with_overrides(cfg, layer)
     if config_file is not None:
         table = read_toml(config_file, ConfigError, "config file")
         cfg = with_overrides(cfg, table.get("learner", table))
