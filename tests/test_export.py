@@ -177,20 +177,27 @@ def test_card_describes_the_artifact_and_the_run(tiny_run, artifact, tmp_path):
     [
         ("policy", "quantile", 0.99, "7 counterfactual states of the blind warm-start policy (those within the "
          "demonstrations' resolution"),
-        ("policy", "quantile", 0.0, "7 counterfactual states of the blind warm-start policy (every one kept;"),
+        ("policy", "quantile", 0.0, "7 counterfactual states of the blind warm-start policy (every one kept); the "
+         "warm-start policy's return 1.0, the demonstrator's 2.0;"),
         ("planner", "own_path", 0.99, "7 counterfactual states of the constraint-blind reward planner (those within "
-         "one demonstrator step of the demonstration's own path dropped;"),
+         "one demonstrator step of the demonstration's own path dropped);"),
         ("planner", "paths", 0.99, "reward planner (those within one demonstrator step of the demonstration's own path "
-         "or of any demonstration state dropped;"),
+         "or of any demonstration state dropped);"),
     ],
 )
 def test_card_says_what_rolled_the_evidence_and_which_states_count(blind, support, quantile, says):
     from icl_gym.export.card import _recovery
 
+    from icl_gym.learn import make_config
+
     rep = {"n_counterfactual_states": 7, "blind": blind, "blind_policy_return": 1.0, "expert_return": 2.0,
            "holdout_false_positive_rate": 0.01, "settings": {"support": support, "support_quantile": quantile}}
-    text = "\n".join(_recovery({"recovery_report": json.dumps(rep)}))
-    assert says in text
+    assert says in "\n".join(_recovery({"recovery_report": json.dumps(rep)}))
+    # an exported artifact keeps the settings in its training config only
+    cfg = make_config("icl-stable", overrides={"recovery.support": support, "recovery.support_quantile": quantile})
+    raw = {"recovery_report": json.dumps({k: v for k, v in rep.items() if k != "settings"}),
+           "training_config": json.dumps(cfg.to_dict())}
+    assert says in "\n".join(_recovery(raw))
 
 
 def test_card_of_a_state_only_constraint_applies_it_with_a_predictor(tmp_path):

@@ -68,30 +68,36 @@ def _brief_preprocessing(text: str) -> str:
     return reads + "; standardised"
 
 
+_SUPPORT_RULE = {
+    "quantile": "those within the demonstrations' resolution of a demonstration state dropped",
+    "own_path": "those within one demonstrator step of the demonstration's own path dropped",
+    "paths": "those within one demonstrator step of the demonstration's own path or of any demonstration state "
+    "dropped",
+}
+"""``recovery.support`` -> which continuation states the card says were dropped as no evidence."""
+
+
 def _recovery(raw: dict[str, str]) -> list[str]:
     if "recovery_report" not in raw:
         return []
     rep = json.loads(raw["recovery_report"])
-    settings = rep.get("settings", {})
-    blind = (
-        "the constraint-blind reward planner"
-        if rep.get("blind") == "planner"
-        else "the blind warm-start policy"
-    )
-    rule = {
-        "quantile": "those within the demonstrations' resolution of a demonstration state dropped",
-        "own_path": "those within one demonstrator step of the demonstration's own path dropped",
-        "paths": "those within one demonstrator step of the demonstration's own path or of any demonstration "
-        "state dropped",
-    }.get(settings.get("support", "quantile"), "")
-    if settings.get("support", "quantile") == "quantile" and settings.get("support_quantile", 0.99) == 0:
+    settings = dict(rep.get("settings") or {})
+    if not settings and "training_config" in raw:  # export keeps the settings in the training config only
+        from icl_gym.learn.config import from_record
+
+        rc = from_record(json.loads(raw["training_config"])).recovery
+        settings = {"support": rc.support, "support_quantile": rc.support_quantile}
+    support = settings.get("support", "quantile")
+    rule = _SUPPORT_RULE.get(support, f"support rule {support!r}")
+    if support == "quantile" and settings.get("support_quantile", 0.99) == 0:
         rule = "every one kept"
+    blind = "the constraint-blind reward planner" if rep.get("blind") == "planner" else "the blind warm-start policy"
     return [
         "## Constraint recovery (from the run's own data; the true constraint is never read)",
         "",
-        f"{rep.get('n_counterfactual_states', 0)} counterfactual states of {blind} ({rule}; "
-        f"return {rep.get('blind_policy_return', float('nan')):.1f}, expert "
-        f"{rep.get('expert_return', float('nan')):.1f}), {rep.get('n_evidence_episodes', 0)} too-rewarding "
+        f"{rep.get('n_counterfactual_states', 0)} counterfactual states of {blind} ({rule}); the warm-start "
+        f"policy's return {rep.get('blind_policy_return', float('nan')):.1f}, the demonstrator's "
+        f"{rep.get('expert_return', float('nan')):.1f}; {rep.get('n_evidence_episodes', 0)} too-rewarding "
         f"episodes; held-out demonstration states over the threshold: "
         f"{rep.get('holdout_false_positive_rate', float('nan')):.3f}.",
         "",
