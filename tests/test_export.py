@@ -187,7 +187,6 @@ def test_card_describes_the_artifact_and_the_run(tiny_run, artifact, tmp_path):
 )
 def test_card_says_what_rolled_the_evidence_and_which_states_count(blind, support, quantile, says):
     from icl_gym.export.card import _recovery
-
     from icl_gym.learn import make_config
 
     rep = {"n_counterfactual_states": 7, "blind": blind, "blind_policy_return": 1.0, "expert_return": 2.0,
