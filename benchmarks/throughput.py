@@ -70,6 +70,8 @@ SETTINGS: dict[str, dict] = {
     "default": {},
     "default+qc64": {"sac.cost_critic_net": (64, 64)},
     "shared": {"sac.shared_cost_critic": True},
+    "delay2+qc1": {"sac.policy_delay": 2, "sac.cost_critics": 1},
+    "shared+delay2": {"sac.shared_cost_critic": True, "sac.policy_delay": 2},
 }
 
 

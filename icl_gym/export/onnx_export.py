@@ -100,7 +100,7 @@ def load_run(run_dir: str | Path) -> tuple[CostNet, ContinuousCritic | None, dic
             net_arch=list(recorded.sac.cost_critic_net or recorded.sac.net),
             features_extractor=nn.Flatten(),
             features_dim=obs_space.shape[0],
-            n_critics=2,
+            n_critics=recorded.sac.cost_critics,
             share_features_extractor=False,
         )
         critic.load_state_dict(th.load(run.cost_critic, weights_only=True))

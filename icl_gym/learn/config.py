@@ -138,6 +138,15 @@ class ForwardConfig:
     is plain SAC's (1.13x plain SB3 SAC's env steps/s on Half-Cheetah against 0.83x with a cost critic of its
     own). Off by default: on the 2-D task icl-stable learned worse with it (docs/findings.md). Export ships
     the Q_c head with the trunk as ``cost_q``. No effect without separate critics."""
+    cost_critics: int = 2
+    """With a cost critic of its own: how many Q_c networks (the actor and Q_c's target take their minimum).
+    2: the paper's twins. 1: a single Q_c, a third less critic work per update; clipped double-Q guards a
+    maximised value against over-estimation, and Q_c is minimised by the actor, so the twins' minimum is the
+    optimistic side of the cost anyway. The shared trunk has as many as the reward critic (2)."""
+    policy_delay: int = 1
+    """The actor and the entropy temperature take a step every this many gradient steps; the critics and
+    the targets every step (TD3's delayed policy updates, Fujimoto et al. 2018). 1: every step (SAC, the
+    paper); 2 halves the actor's share of an update."""
     cost_critic_entropy: bool = True
     """With separate critics: the entropy bootstrap enters Q_c's target too (the paper's code). Off, Q_c is the
     plain discounted learned cost, the cleaner long-horizon signal for the exported filter output cost_q."""
@@ -325,6 +334,13 @@ class LearnerConfig:
                 f"reward critic's layers; set sac.shared_cost_critic=false for a cost critic of its own), got "
                 f"{s.cost_critic_net}"
             )
+        if s.cost_critics not in (1, 2) or (s.shared_cost_critic and s.separate_critics and s.cost_critics != 2):
+            raise ConfigError(
+                f"sac.cost_critics: expected 1 or 2 (2 with sac.shared_cost_critic=True: the heads sit on the "
+                f"reward critic's twins), got {s.cost_critics!r} (sac.shared_cost_critic={s.shared_cost_critic})"
+            )
+        if s.policy_delay < 1:
+            raise ConfigError(f"sac.policy_delay: expected an integer >= 1, got {s.policy_delay!r}")
         if r.mode != "none" and not (lo.warm_start and lo.warm_start_epochs >= 1):
             raise ConfigError(
                 f"recovery.mode {r.mode!r} needs a warm start (its blind policy makes the counterfactuals); "
@@ -417,6 +433,8 @@ LEGACY_NAMES: dict[str, tuple[str, str]] = {
     "separate_critics": ("sac", "separate_critics"),
     "cost_critic_net": ("sac", "cost_critic_net"),
     "shared_cost_critic": ("sac", "shared_cost_critic"),
+    "cost_critics": ("sac", "cost_critics"),
+    "policy_delay": ("sac", "policy_delay"),
     "cost_critic_entropy": ("sac", "cost_critic_entropy"),
     "policy_reset": ("sac", "policy_reset"),
     "reward_norm": ("sac", "reward_norm"),
@@ -576,7 +594,7 @@ def config_diff(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:
     new = flatten(with_recorded_defaults(now))
     ignored = {"extra"}
     if old.get("sac.separate_critics") is False and new.get("sac.separate_critics") is False:
-        ignored |= {"sac.shared_cost_critic", "sac.cost_critic_net", "sac.cost_critic_entropy"}
+        ignored |= {"sac.shared_cost_critic", "sac.cost_critic_net", "sac.cost_critic_entropy", "sac.cost_critics"}
     if old.get("recovery.mode") == "none" and new.get("recovery.mode") == "none":
         ignored |= {k for k in set(old) | set(new) if k.startswith("recovery.")}
     return sorted(k for k in set(old) | set(new) if k not in ignored and old.get(k) != new.get(k))

@@ -140,10 +140,18 @@ class ICLSAC(SAC):
         fast_update: bool = False,
         cost_critic_arch: list[int] | None = None,
         shared_cost_critic: bool = False,
+        cost_critics: int = 2,
+        policy_delay: int = 1,
         **kwargs: Any,
     ) -> None:
-        if shared_cost_critic and (not separate_critics or cost_critic_arch is not None):
-            raise ValueError("shared_cost_critic needs separate_critics=True and no cost_critic_arch of its own")
+        if shared_cost_critic and (not separate_critics or cost_critic_arch is not None or cost_critics != 2):
+            raise ValueError(
+                "shared_cost_critic needs separate_critics=True, no cost_critic_arch of its own and cost_critics=2"
+            )
+        if cost_critics not in (1, 2) or policy_delay < 1:
+            raise ValueError(f"cost_critics: expected 1 or 2, policy_delay >= 1; got {cost_critics}, {policy_delay}")
+        self.cost_critics = cost_critics
+        self.policy_delay = policy_delay
         self.shared_cost_critic = shared_cost_critic
         self.fast_update = fast_update
         self.cost_critic_arch = cost_critic_arch
@@ -221,6 +229,7 @@ class ICLSAC(SAC):
         kwargs = dict(self.policy.critic_kwargs)
         if self.cost_critic_arch is not None:
             kwargs["net_arch"] = list(self.cost_critic_arch)
+        kwargs["n_critics"] = self.cost_critics
         kwargs = self.policy._update_features_extractor(kwargs, None)
         return ContinuousCritic(**kwargs).to(self.device)
 
@@ -261,11 +270,18 @@ class ICLSAC(SAC):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             if self.use_sde:
                 self.actor.reset_noise()
-            actions_pi, log_prob = self._policy_samples(data)
-            ent_coef = self._entropy_step(log_prob, logs)
+            # delayed policy updates: the actor's pass over s, the temperature and the actor step only every
+            # policy_delay-th update (counted over the run, so a resumed run keeps the phase)
+            actor_turn = (self._n_updates + gradient_step) % self.policy_delay == 0
+            if actor_turn:
+                actions_pi, log_prob = self._policy_samples(data)
+                ent_coef = self._entropy_step(log_prob, logs)
+            else:
+                ent_coef = self._current_ent_coef()
             target_q, target_qc = self._targets(data, ent_coef, use_qc)
             self._critic_step(data, target_q, target_qc, logs)
-            self._actor_step(data, actions_pi, log_prob, ent_coef, use_qc, logs)
+            if actor_turn:
+                self._actor_step(data, actions_pi, log_prob, ent_coef, use_qc, logs)
             if gradient_step % self.target_update_interval == 0:
                 self._polyak(self._critic_params, self._critic_target_params)
                 polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
@@ -275,8 +291,14 @@ class ICLSAC(SAC):
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         for key in ("ent_coef", "actor_loss", "critic_loss", "cost_critic_loss", "ent_coef_loss"):
-            if logs[key] or key in ("ent_coef", "actor_loss", "critic_loss"):
+            if logs[key]:
                 self.logger.record(f"train/{key}", np.mean(logs[key]))
+
+    def _current_ent_coef(self) -> th.Tensor:
+        """alpha as it stands (a step without a temperature update)."""
+        if self.ent_coef_optimizer is None or self.log_ent_coef is None:
+            return self.ent_coef_tensor
+        return th.exp(self.log_ent_coef.detach())
 
     def _policy_samples(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor]:
         """a ~ pi(s) with its log-prob (a' ~ pi(s') is drawn later, in :meth:`_targets`, as SB3 does: one actor

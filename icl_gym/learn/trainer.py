@@ -267,6 +267,8 @@ class ConstraintLearner:
             fast_update=cfg.sac.fast_update,
             cost_critic_arch=None if cfg.sac.cost_critic_net is None else list(cfg.sac.cost_critic_net),
             shared_cost_critic=cfg.sac.separate_critics and cfg.sac.shared_cost_critic,
+            cost_critics=cfg.sac.cost_critics,
+            policy_delay=cfg.sac.policy_delay,
             ent_lr=cfg.sac.ent_lr,
         )
 
