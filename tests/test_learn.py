@@ -585,3 +585,76 @@ def test_config_sections_accept_dotted_nested_and_flat_names():
         make_config("irl-plus", TASK, overrides={"sac.lerning_rate": 1.0})
     with pytest.raises(ConfigError, match="unknown config field 'nope'"):
         make_config("irl-plus", TASK, overrides={"nope": {"lr": 1.0}})
+
+
+def test_delayed_actor_and_one_cost_critic_train_resume_and_export(demos, tmp_path):
+    """sac.policy_delay = 2: the actor and the temperature step on every second update only (counted over the
+    run, so a run resumed at an odd update count keeps the phase: the same rows as one run straight through);
+    the critics step every update. sac.cost_critics = 1: Q_c is one network, and export ships it as cost_q."""
+    from icl_gym.export import export_constraint
+    from icl_runtime import LearnedConstraint
+
+    cfg = make_config(
+        "irl-plus", TASK, overrides={**TINY, "policy_delay": 2, "cost_critics": 1, "learning_starts": 101}
+    )
+    learner = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "a", progress=False)
+    m = learner.model
+    assert len(m.cost_critic.q_networks) == 1 and len(m.critic.q_networks) == 2
+    m.learn(150)
+    m.penalty_weight = 1.0
+    moved = []
+    for _ in range(4):
+        before = [
+            [p.detach().clone() for p in net.parameters()] for net in (m.actor, m.critic, m.cost_critic)
+        ] + [m.log_ent_coef.detach().clone()]
+        turn = m._n_updates % 2 == 0
+        m.train(1, 32)
+        after = [list(net.parameters()) for net in (m.actor, m.critic, m.cost_critic)] + [m.log_ent_coef]
+        changed = [
+            any(not th.equal(b, a) for b, a in zip(bs, as_, strict=True)) for bs, as_ in zip(before[:3], after[:3], strict=True)
+        ] + [not th.equal(before[3], after[3])]
+        moved.append((turn, changed))
+    assert [t for t, _ in moved] == [moved[0][0], not moved[0][0]] * 2
+    for turn, (actor, critic, cost_critic, temperature) in moved:
+        assert (actor, temperature) == (turn, turn) and critic and cost_critic
+
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False).train()
+    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
+    assert part.train(max_epochs=2) is None
+    assert part.model._n_updates % 2 == 1  # the resume starts on the off phase
+    resumed = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
+    resumed.train(resume=True)
+    assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
+
+    c = LearnedConstraint.load(export_constraint(tmp_path / "full", tmp_path / "c.onnx"))
+    trained = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False)
+    trained.load_checkpoint(trained.run.latest_checkpoint())
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(16, 4)).astype(np.float32)
+    act = rng.uniform(-1, 1, size=(16, 2)).astype(np.float32)
+    with th.no_grad():
+        (want,) = trained.model.cost_critic(th.as_tensor(obs), th.as_tensor(act))
+    np.testing.assert_allclose(c.evaluate(obs, act)["cost_q"], want.numpy().ravel(), rtol=1e-5, atol=1e-5)
+
+
+def test_the_delay_and_the_cost_critic_count_are_checked_and_default_to_the_paper():
+    """Both default to the paper (and a record made before the fields existed ran the paper's); bad values are
+    a ConfigError naming the field; the count is not a difference between runs without separate critics."""
+    from icl_gym.learn.config import config_diff, from_record
+
+    plus = make_config("irl-plus", TASK)
+    assert (plus.sac.policy_delay, plus.sac.cost_critics) == (1, 2)
+    d = plus.to_dict()
+    before = {**d, "sac": {k: v for k, v in d["sac"].items() if k not in ("policy_delay", "cost_critics")}}
+    assert (from_record(before).sac.policy_delay, from_record(before).sac.cost_critics) == (1, 2)
+    with pytest.raises(ConfigError, match=r"sac.policy_delay: expected an integer >= 1, got 0"):
+        make_config("irl-plus", TASK, overrides={"policy_delay": 0})
+    with pytest.raises(ConfigError, match=r"sac.cost_critics: expected 1 or 2 .* got 3"):
+        make_config("irl-plus", TASK, overrides={"cost_critics": 3})
+    with pytest.raises(ConfigError, match=r"sac.cost_critics: expected 1 or 2 \(2 with sac.shared_cost_critic.*got 1"):
+        make_config("irl-plus", TASK, overrides={"cost_critics": 1, "shared_cost_critic": True})
+    base = make_config("irl-base", TASK).to_dict()
+    assert config_diff(base, make_config("irl-base", TASK, overrides={"cost_critics": 1}).to_dict()) == []
+    assert config_diff(d, make_config("irl-plus", TASK, overrides={"policy_delay": 2}).to_dict()) == [
+        "sac.policy_delay"
+    ]
