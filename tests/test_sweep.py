@@ -262,3 +262,55 @@ def test_a_variant_added_to_a_finished_sweep_stays_out_of_the_aggregate_until_do
     one = [dict(r, variant="late") for r in results if r["variant"] == "irl-plus" and r["task"] == PN]
     partial = summarize(grown, results + one, reps=200)["budgets"]["400"]
     assert "late" in partial["per_task"][PN] and "late" not in partial["aggregate"]
+
+
+def test_a_killed_sweep_leaves_no_worker_training(tmp_path):
+    """The local engine's pool workers end with their parent: SIGKILL a process holding a pool built like the
+    engine's (spawn, ``exit_with_parent``) while its worker is busy, and the worker is gone within seconds (a
+    zombie awaiting its reaper counts as gone)."""
+    import signal
+    import subprocess
+    import sys
+    import textwrap
+    import time
+    from pathlib import Path
+
+    script = tmp_path / "parent.py"
+    script.write_text(
+        textwrap.dedent(
+            """
+            import os, sys, time
+            from concurrent.futures import ProcessPoolExecutor
+            from multiprocessing import get_context
+            from icl_gym.sweep.runner import exit_with_parent
+
+            if __name__ == "__main__":
+                with ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=exit_with_parent,
+                                         initargs=(os.getpid(), 0.2)) as pool:
+                    print(pool.submit(os.getpid).result(), flush=True)
+                    pool.submit(time.sleep, 120)
+                    time.sleep(120)
+            """
+        )
+    )
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert parent.stdout is not None
+        worker = int(parent.stdout.readline())
+        stat = Path(f"/proc/{worker}/stat")
+
+        def alive() -> bool:
+            try:
+                return stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
+            except FileNotFoundError:
+                return False
+
+        assert alive()
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(10)
+        deadline = time.monotonic() + 15
+        while alive() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not alive(), f"pool worker {worker} outlived its killed parent"
+    finally:
+        parent.kill()

@@ -197,12 +197,29 @@ def pending_runs(spec: SweepSpec, out: Path) -> list[RunKey]:
 Submit = Callable[[list[RunKey]], Iterable[tuple[RunKey, dict[str, Any] | None, str | None]]]
 
 
+def exit_with_parent(parent: int, every_s: float = 1.0) -> None:
+    """Pool-worker initializer: a daemon thread ends this process once ``parent`` is gone (its parent pid
+    changes), so a sweep stopped with a signal it cannot catch (``kill -9``, or ``kill`` before its own clean
+    exit) leaves no run training on. The run folder keeps its last checkpoint; the next sweep resumes it."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(every_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _local_engine(spec: SweepSpec, runs_dir: Path, workers: int) -> Submit:
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from multiprocessing import get_context
 
     def submit(keys: list[RunKey]) -> Iterable[tuple[RunKey, dict[str, Any] | None, str | None]]:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=get_context("spawn"), initializer=exit_with_parent,
+            initargs=(os.getpid(),),
+        ) as pool:
             futures = {pool.submit(run_one, spec.to_dict(), _astuple(k), str(runs_dir)): k for k in keys}
             for fut in as_completed(futures):
                 try:
