@@ -308,10 +308,10 @@ class ICLSAC(SAC):
 
     def _entropy_step(self, log_prob: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
         """The entropy coefficient alpha (one Adam step on it when it is learned)."""
+        ent_coef = self._current_ent_coef()
         if self.ent_coef_optimizer is None or self.log_ent_coef is None:
-            logs["ent_coef"].append(self.ent_coef_tensor.item())
-            return self.ent_coef_tensor
-        ent_coef = th.exp(self.log_ent_coef.detach())
+            logs["ent_coef"].append(ent_coef.item())
+            return ent_coef
         assert isinstance(self.target_entropy, float)
         self.ent_coef_optimizer.zero_grad()
         if self.fast_update:  # the loss is linear in log alpha: its gradient without an autograd pass
