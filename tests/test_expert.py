@@ -152,3 +152,37 @@ def test_end_when_upside_down_ends_training_episodes_on_the_back_only():
     assert not bare.step(zero)[2]
     with pytest.raises(ExpertError, match="needs a free-floating root joint"):
         _make_env("ICL/HalfCheetahConstrained-v0", {"end_when_upside_down": True, "drop_obs": [], "clip_obs": []})
+
+
+def test_radial_speed_training_reward_replaces_the_distance_term_only():
+    """The Ant recipe's training reward: the task's reward with its distance term replaced by the distance's rate
+    of change (the other terms kept, checked against the bare task stepped in lockstep); a violating step keeps
+    its 0; an unknown name and a task without the distance reward are clear errors."""
+    import gymnasium as gym
+
+    from icl_gym.demos.expert import _make_env
+
+    cfg = {"train_reward": "radial_speed", "drop_obs": [], "clip_obs": []}
+    env, bare = _make_env("ICL/AntConstrained-v0", cfg), gym.make("ICL/AntConstrained-v0", terminate_on_violation=True)
+    _, info = env.reset(seed=3)
+    bare.reset(seed=3)
+    d_prev, dt = info["distance_from_origin"], env.unwrapped.dt
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = rng.uniform(-1, 1, env.action_space.shape)
+        _, r, *_, info = env.step(a)
+        _, r_task, *_, info_task = bare.step(a)
+        d = info["distance_from_origin"]
+        assert info_task["reward_forward"] == pytest.approx(d)  # the task pays the distance itself
+        assert r == pytest.approx(r_task - d + (d - d_prev) / dt)
+        d_prev = d
+    u = env.unwrapped
+    q = u.data.qpos.copy()
+    q[0] = -3.5  # past the wall: the violation ends the episode with reward 0
+    u.set_state(q, np.zeros_like(u.data.qvel))
+    _, r, terminated, _, info = env.step(np.zeros(env.action_space.shape))
+    assert terminated and info["cost"] == 1.0 and r == 0.0
+    with pytest.raises(ExpertError, match=r"train_reward: expected one of \['task', 'radial_speed'\], got 'speed'"):
+        _make_env("ICL/AntConstrained-v0", {**cfg, "train_reward": "speed"})
+    with pytest.raises(ExpertError, match="needs a distance-rewarded task .* got 'abs_forward'"):
+        _make_env("ICL/HalfCheetahConstrained-v0", cfg)

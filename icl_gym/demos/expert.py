@@ -54,7 +54,7 @@ def read_json(path: Path) -> Any:
     return atomic.read_json(path, ExpertError, "expert file")
 
 
-_DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": [], "end_when_upside_down": False}
+_DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": [], "end_when_upside_down": False, "train_reward": "task"}
 """Recipe entries at the value they had before each existed (records written earlier resume with them)."""
 OFF_POLICY = ("sac", "tqc")
 """The off-policy algorithms (entropy-regularised actor-critics; their replay buffer is not checkpointed)."""
@@ -105,8 +105,53 @@ class _EndWhenUpsideDown(gym.Wrapper):
         return obs, float(reward), bool(terminated), bool(truncated), info
 
 
+TRAIN_REWARDS = ("task", "radial_speed")
+"""What an expert recipe trains on (``train_reward``): the task's own reward, or for a distance-rewarded task the
+radial speed in its place (``_RadialSpeedReward``). Evaluation and demonstrations always use the task's reward."""
+
+
+class _RadialSpeedReward(gym.Wrapper):
+    """Expert training only (recipe ``train_reward = "radial_speed"``): the distance-from-origin term of the
+    Blocked Ant's reward is replaced by its rate of change, the speed away from the origin; the healthy, control
+    and contact terms are kept, and a violating step keeps its reward of 0.
+
+    Why: the task pays the distance itself on every step, so a state's value grows with the distance
+    (about d / (1 - gamma)) while the policy reads positions clipped at 5 m, and with gamma = 0.99 the 500-step
+    task's reward for early progress (a metre gained at step k is paid 500 - k times) is seen 100 steps deep.
+    SAC on the task reward (experts/ant-sac) and TQC with ``end_when_upside_down`` (experts/ant-tqc) both stalled
+    at 1390-1452 against the paper's 8034, i.e. ~0.15 m/s; the task return of a policy that runs outward at a
+    steady v m/s is about 6262 v + 500 (minus its control cost), so the radial speed is the quantity to learn,
+    and a potential-free, stationary one (Ant-v5's own forward reward, turned outward)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        if getattr(env.unwrapped, "reward_mode", None) != "distance":
+            got = getattr(env.unwrapped, "reward_mode", None)
+            raise ExpertError(f"train_reward 'radial_speed' needs a distance-rewarded task (reward_mode 'distance'), got {got!r}")
+        self._d = 0.0
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._d = float(info["distance_from_origin"])
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        d, d_prev = float(info["distance_from_origin"]), self._d
+        self._d = d
+        if "reward_termination" in info:  # a violation: the task's step reward is 0 and stays 0
+            return obs, float(reward), bool(terminated), bool(truncated), info
+        speed = (d - d_prev) / float(self.env.unwrapped.dt)  # type: ignore[attr-defined]
+        return obs, float(reward) - float(info["reward_forward"]) + speed, bool(terminated), bool(truncated), info
+
+
 def _make_env(task_id: str, cfg: dict[str, Any]) -> Any:
     env = gym.make(task_id, terminate_on_violation=True)
+    train_reward = cfg.get("train_reward", "task")
+    if train_reward not in TRAIN_REWARDS:
+        raise ExpertError(f"expert train_reward: expected one of {list(TRAIN_REWARDS)}, got {train_reward!r}")
+    if train_reward == "radial_speed":
+        env = _RadialSpeedReward(env)
     if cfg.get("end_when_upside_down", False):
         env = _EndWhenUpsideDown(env)
     box = env.observation_space
