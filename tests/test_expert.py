@@ -1,5 +1,7 @@
 """Expert trainer: trains, checkpoints as plain state, loads without pickle, resumes, refuses clobbering."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -24,6 +26,50 @@ def test_train_save_load_resume(tmp_path):
     assert record["num_timesteps"] >= 4096
     ds = collect_demos(TASK, policy, 2, seed=0, keep_violating=True)
     assert ds.n_episodes == 2
+
+
+def test_sac_resume_continues_on_the_saved_replay_buffer_and_refills_without_it(tmp_path):
+    """An off-policy checkpoint saves its replay buffer beside it (``replay.npz``, not committed): a resume loads
+    the whole buffer and continues without a refill; a buffer from another step count, a corrupt one or none at
+    all falls back to the refill (with a message), and the checkpoint itself still loads."""
+    from unittest import mock
+
+    import icl_gym.demos.expert as ex
+
+    task = "ICL/HalfCheetahConstrained-v0"
+    out = tmp_path / "sac"
+    small = {"buffer_size": 2000, "learning_starts": 100, "checkpoint_every": 10_000, "net_arch": [32, 32]}
+    train_expert(task, out, seed=0, total_steps=300, progress=False, overrides=small)
+    with np.load(out / ex.REPLAY) as z:
+        assert int(z["num_timesteps"]) == 300 and len(z["observations"]) == 300 and int(z["pos"]) == 300
+        saved = z["observations"].copy()
+    with mock.patch.object(ex, "_refill_replay", wraps=ex._refill_replay) as refill:
+        seen = {}
+        real_learn = ex.SAC.learn
+
+        def learn(self, *a, **k):  # the buffer as the resumed training starts on it
+            seen.setdefault("pos", self.replay_buffer.pos)
+            seen.setdefault("obs", self.replay_buffer.observations[:300].copy())
+            return real_learn(self, *a, **k)
+
+        with mock.patch.object(ex.SAC, "learn", learn):
+            train_expert(task, out, total_steps=400, resume=True, progress=False)
+        assert not refill.called and seen["pos"] == 300
+        np.testing.assert_array_equal(seen["obs"], saved)
+    with np.load(out / ex.REPLAY) as z:
+        assert int(z["num_timesteps"]) == 400 and len(z["observations"]) == 400
+    for spoil in ("stale", "corrupt", "missing"):
+        if spoil == "stale":  # the buffer of an earlier checkpoint: refill
+            arrays = dict(np.load(out / ex.REPLAY))
+            np.savez(out / ex.REPLAY, **{**arrays, "num_timesteps": np.array(1)})
+        elif spoil == "corrupt":
+            (out / ex.REPLAY).write_bytes(b"not an npz")
+        else:
+            (out / ex.REPLAY).unlink()
+        steps = json.loads((out / "expert.json").read_text())["num_timesteps"]
+        with mock.patch.object(ex, "_refill_replay", wraps=ex._refill_replay) as refill:
+            train_expert(task, out, total_steps=steps + 50, resume=True, progress=False)
+        assert refill.called, spoil
 
 
 def test_corrupt_expert_is_a_clear_error(tmp_path):
@@ -85,7 +131,6 @@ def test_sac_resume_refills_the_buffer_with_its_own_policy_and_no_updates(tmp_pa
 def test_the_best_checkpoint_is_kept(tmp_path, monkeypatch):
     """Each checkpoint is evaluated; out/best holds the best so far (a loadable expert), and a worse later
     checkpoint does not replace it."""
-    import json
 
     import icl_gym.demos.expert as expert_mod
 

@@ -8,8 +8,10 @@ An expert directory holds ``expert.json`` (task, config, steps so far), ``policy
 loaded with ``weights_only=True``) and ``obs_rms.npz`` (the observation normaliser). ``--resume``
 continues from it, with the recipe recorded in ``expert.json`` (not today's default for the task). SAC and TQC
 experts (``algo = "sac"`` / ``"tqc"``, TQC from sb3-contrib) save the policy, the optimisers and the entropy
-coefficient but not the replay buffer (so a checkpoint stays small enough to commit); on resume the buffer
-refills with ``learning_starts`` steps of the loaded policy's own actions before updates continue.
+coefficient in the committed checkpoint, and their replay buffer beside it in ``replay.npz`` (git-ignored: a
+checkpoint stays small enough to commit). A resume on the same machine continues on the saved buffer; without it
+(another machine, a stale or unreadable file) the buffer refills with ``learning_starts`` steps of the loaded
+policy's own actions before updates continue.
 ``drop_obs`` lists observation indices the expert's policy does not read and ``clip_obs`` bounds others (global
 positions grow without bound over an episode, which only hurts a policy network, but near a wall the policy must
 see them); the saved policy applies the same transform.
@@ -57,7 +59,8 @@ def read_json(path: Path) -> Any:
 _DEFAULT_ALGO = {"algo": "ppo", "drop_obs": [], "clip_obs": [], "end_when_upside_down": False, "train_reward": "task"}
 """Recipe entries at the value they had before each existed (records written earlier resume with them)."""
 OFF_POLICY = ("sac", "tqc")
-"""The off-policy algorithms (entropy-regularised actor-critics; their replay buffer is not checkpointed)."""
+"""The off-policy algorithms (entropy-regularised actor-critics; their replay buffer is saved beside the
+checkpoint as ``replay.npz``, which is not committed)."""
 
 
 def expert_config(task_id: str) -> dict[str, Any]:
@@ -202,7 +205,7 @@ def _build(task_id: str, cfg: dict[str, Any], seed: int) -> tuple[Any, VecNormal
 
 
 def _off_policy(model: Any) -> bool:
-    """SAC or TQC: actor, critic and entropy-coefficient optimisers, a replay buffer that is not checkpointed."""
+    """SAC or TQC: actor, critic and entropy-coefficient optimisers, a replay buffer (saved beside, not committed)."""
     return hasattr(model, "log_ent_coef")
 
 
@@ -239,7 +242,48 @@ def save_expert(out: Path, model: Any, venv: VecNormalize, record: dict[str, Any
         ret_var=venv.ret_rms.var,
         ret_count=venv.ret_rms.count,
     )
+    if _off_policy(model):
+        _save_replay(out, model)
     write_json_atomic(out / "expert.json", {**record, "num_timesteps": int(model.num_timesteps)})
+
+
+REPLAY = "replay.npz"
+"""An off-policy expert's replay buffer beside its checkpoint (kept out of git: 100-200 MB at 500k steps), so a
+resume on the same machine continues on the whole buffer instead of a refill (``_refill_replay``)."""
+_REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def _save_replay(out: Path, model: Any) -> None:
+    buf = model.replay_buffer
+    n = buf.buffer_size if buf.full else buf.pos
+    arrays = {k: getattr(buf, k)[:n] for k in _REPLAY_FIELDS}
+    save_npz_atomic(out / REPLAY, pos=buf.pos, full=buf.full, num_timesteps=int(model.num_timesteps), **arrays)
+
+
+def _load_replay(out: Path, model: Any) -> str | None:
+    """Load ``out/replay.npz`` into the model's buffer when it belongs to the checkpoint just loaded (same step
+    count and shapes); returns why not otherwise (the caller refills instead)."""
+    path = out / REPLAY
+    if not path.exists():
+        return "no saved replay buffer"
+    buf = model.replay_buffer
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if int(z["num_timesteps"]) != int(model.num_timesteps):
+                return f"the saved replay buffer is from step {int(z['num_timesteps'])}, the checkpoint from {model.num_timesteps}"
+            arrays = {k: z[k] for k in _REPLAY_FIELDS}
+            pos, full = int(z["pos"]), bool(z["full"])
+    except (OSError, KeyError, ValueError, EOFError) as exc:
+        return f"unreadable replay buffer ({type(exc).__name__}: {exc})"
+    n = len(arrays["observations"])
+    for k, a in arrays.items():
+        want = getattr(buf, k)
+        if len(a) != n or a.shape[1:] != want.shape[1:] or n > buf.buffer_size:
+            return f"replay buffer field {k}: shape {a.shape}, this recipe's buffer holds {want.shape}"
+    for k, a in arrays.items():
+        getattr(buf, k)[:n] = a
+    buf.pos, buf.full = pos % buf.buffer_size, full
+    return None
 
 
 def load_expert(path: str | Path) -> tuple[Any, dict[str, Any]]:
@@ -283,7 +327,7 @@ class _Progress(BaseCallback):
 
 
 def _refill_replay(model: Any, steps: int, callback: BaseCallback) -> int:
-    """After a resume (the replay buffer is not checkpointed): collect ``steps`` transitions with the loaded
+    """After a resume without the run's saved replay buffer (``REPLAY``: not committed): collect ``steps`` transitions with the loaded
     policy's own stochastic actions and no updates, then continue training on them.
 
     SB3's warm-up (``learning_starts``) would take uniform-random actions instead, and training on a buffer of
@@ -392,7 +436,10 @@ def train_expert(
         total=cfg["total_steps"], initial=done, desc=f"expert {task_id}", unit="step", disable=not progress
     ) as bar:
         progress_cb = _Progress(bar, cfg["checkpoint_every"], save, start=done)
-        if done and _off_policy(model) and cfg["total_steps"] > done:
+        why_not = _load_replay(out, model) if done and _off_policy(model) else "fresh"
+        if why_not not in (None, "fresh"):
+            tqdm.write(f"expert {task_id}: {why_not}; refilling {cfg['learning_starts']} steps with the policy")
+        if why_not is not None and done and _off_policy(model) and cfg["total_steps"] > done:
             done += _refill_replay(model, min(int(cfg["learning_starts"]), cfg["total_steps"] - done), progress_cb)
         if cfg["total_steps"] > done:
             model.learn(cfg["total_steps"] - done, callback=progress_cb, reset_num_timesteps=False)
