@@ -354,7 +354,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from icl_gym.sweep import load_spec, run_sweep
-    from icl_gym.sweep.runner import pending_runs
+    from icl_gym.sweep.runner import pending_runs, select_runs
 
     _positive("--workers", args.workers)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s: %(message)s")
@@ -363,7 +363,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/sweeps/{spec.name}")
     if args.list:
         todo = {k.run_id for k in pending_runs(spec, out)}
-        for k in spec.runs():
+        for k in select_runs(spec.runs(), args.only):
             print(f"{'todo' if k.run_id in todo else 'done'}  {k.run_id}")
         return 0
     if args.summary_only:
@@ -371,7 +371,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
         summary = write_summary(spec, out)
     else:
-        summary = run_sweep(spec, out, runs_dir=args.runs_dir, address=args.address, workers=args.workers)
+        summary = run_sweep(
+            spec, out, runs_dir=args.runs_dir, address=args.address, workers=args.workers, only=args.only
+        )
     if not args.no_plots:
         from icl_gym.sweep.plots import plot_sweep
 
@@ -530,6 +532,13 @@ def _add_apply_commands(sub: Any) -> None:
         "default: a local process pool",
     )
     p.add_argument("--workers", type=int, default=None, help="parallel runs (default: CPU count)")
+    p.add_argument(
+        "--only",
+        action="append",
+        metavar="PATTERN",
+        default=None,
+        help="only the runs whose id matches this shell pattern (repeatable), e.g. '*.irl-plus.s0.*'",
+    )
     p.add_argument("--list", action="store_true", help="list the runs and which are done; run nothing")
     p.add_argument("--summary-only", action="store_true", help="re-summarise and plot the result files; run nothing")
     p.add_argument("--no-plots", action="store_true")

@@ -235,6 +235,30 @@ def test_cli_lists_runs_and_refuses_bad_input(pool_sweep, capsys):
     assert "SweepError: sweep spec not found" in capsys.readouterr().err
 
 
+def test_only_runs_the_matching_runs_and_refuses_a_pattern_that_matches_none(tmp_path, capsys):
+    """``--only PATTERN`` (repeatable shell patterns on run ids): just those pending runs run, --list shows just
+    those, and a pattern that matches no run of the spec (a typo) is a typed error, not an empty sweep."""
+    from icl_gym.cli import EXIT_USER_ERROR, main
+    from icl_gym.sweep.runner import select_runs
+
+    spec = load_spec(SMOKE)
+    ids = [k.run_id for k in spec.runs()]
+    one = next(i for i in ids if i.startswith("PointNav"))
+    summary = run_sweep(spec, tmp_path, workers=1, progress=False, only=[one])
+    assert [r["run_id"] for r in read_results(tmp_path)] == [one]
+    assert sorted(summary["missing"]) == sorted(i for i in ids if i != one)
+    assert [k.run_id for k in select_runs(spec.runs(), ["*.s0.*"])] == [
+        i for i in ids if ".s0." in i
+    ]
+    with pytest.raises(SweepError, match=r"--only 'PointNav\*\.s9\.\*': matches none of the spec's 4 run ids"):
+        run_sweep(spec, tmp_path, workers=1, progress=False, only=["*.s0.*", "PointNav*.s9.*"])
+    assert main(["sweep", str(SMOKE), "--out", str(tmp_path), "--list", "--only", "Inverted*"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines and all(line.startswith("todo  InvertedPendulum") for line in lines)
+    assert main(["sweep", str(SMOKE), "--out", str(tmp_path), "--list", "--only", "typo"]) == EXIT_USER_ERROR
+    assert "--only 'typo': matches none" in capsys.readouterr().err
+
+
 def test_the_spec_in_the_docs_is_valid():
     import re
 

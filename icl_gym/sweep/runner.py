@@ -32,6 +32,7 @@ and ``provenance`` is a deterministic function of the spec and the seed.
 from __future__ import annotations
 
 import csv
+import fnmatch
 import json
 import logging
 import math
@@ -39,7 +40,7 @@ import os
 import platform
 import time
 import traceback
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -269,6 +270,18 @@ def _astuple(k: RunKey) -> tuple[str, str, int, int]:
     return (k.task, k.variant, k.seed, k.budget)
 
 
+def select_runs(keys: list[RunKey], only: Sequence[str] | None) -> list[RunKey]:
+    """The runs whose id matches one of the shell patterns in ``only`` (all runs when it is None); a pattern that
+    matches no run of the spec is an error (a typo would otherwise run nothing, silently)."""
+    if only is None:
+        return keys
+    ids = [k.run_id for k in keys]
+    for pattern in only:
+        if not fnmatch.filter(ids, pattern):
+            raise SweepError(f"--only {pattern!r}: matches none of the spec's {len(ids)} run ids (e.g. {ids[0]!r})")
+    return [k for k in keys if any(fnmatch.fnmatchcase(k.run_id, p) for p in only)]
+
+
 def run_sweep(
     spec: SweepSpec,
     out: str | Path,
@@ -277,12 +290,15 @@ def run_sweep(
     address: str | None = None,
     workers: int | None = None,
     progress: bool = True,
+    only: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Run every pending run of ``spec`` into ``out``, write the summary, and return it.
 
     ``runs_dir``: where the learners' run folders (checkpoints, logs) go; default ``out/runs``. Keeping them
     apart lets ``out`` (result files, summary, plots: small) be committed while the run folders are not.
     ``workers``: parallel runs (default: the CPU count, or for ``address="local"`` the Ray instance's CPUs).
+    ``only``: run just the pending runs whose id matches one of these shell patterns (``select_runs``); the
+    summary still covers every result in ``out``.
     Failed runs are reported after the others finish (their tracebacks in ``out/failed/<run_id>.txt``) by a
     :class:`SweepError`; their checkpoints stay, so fixing the cause and re-running resumes them.
     """
@@ -296,7 +312,8 @@ def run_sweep(
     if workers < 1:
         raise SweepError(f"workers: expected >= 1, got {workers}")
     write_json(out / "spec.json", spec.to_dict())
-    todo = pending_runs(spec, out)
+    chosen = {k.run_id for k in select_runs(spec.runs(), only)}  # checks each pattern against the whole spec
+    todo = [k for k in pending_runs(spec, out) if k.run_id in chosen]
     engine = "local-pool" if address is None else f"ray:{address}"
     log.info("sweep %s: %d runs, %d to do, engine %s", spec.name, len(spec.runs()), len(todo), engine)
     submit = _local_engine(spec, runs, workers) if address is None else _ray_engine(spec, runs, address, workers)
