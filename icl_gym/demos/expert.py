@@ -128,8 +128,8 @@ class _RadialSpeedReward(gym.Wrapper):
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
-        if getattr(env.unwrapped, "reward_mode", None) != "distance":
-            got = getattr(env.unwrapped, "reward_mode", None)
+        got = getattr(env.unwrapped, "reward_mode", None)
+        if got != "distance":
             raise ExpertError(f"train_reward 'radial_speed' needs a distance-rewarded task (reward_mode 'distance'), got {got!r}")
         self._d = 0.0
 
@@ -278,7 +278,7 @@ def _load_replay(out: Path, model: Any) -> str | None:
     n = len(arrays["observations"])
     for k, a in arrays.items():
         want = getattr(buf, k)
-        if len(a) != n or a.shape[1:] != want.shape[1:] or n > buf.buffer_size:
+        if len(a) != n or n > buf.buffer_size or a.shape[1:] != want.shape[1:]:
             return f"replay buffer field {k}: shape {a.shape}, this recipe's buffer holds {want.shape}"
     for k, a in arrays.items():
         getattr(buf, k)[:n] = a
@@ -436,10 +436,9 @@ def train_expert(
         total=cfg["total_steps"], initial=done, desc=f"expert {task_id}", unit="step", disable=not progress
     ) as bar:
         progress_cb = _Progress(bar, cfg["checkpoint_every"], save, start=done)
-        why_not = _load_replay(out, model) if done and _off_policy(model) else "fresh"
-        if why_not not in (None, "fresh"):
+        why_not = _load_replay(out, model) if done and _off_policy(model) else None  # None: nothing to refill
+        if why_not is not None and cfg["total_steps"] > done:
             tqdm.write(f"expert {task_id}: {why_not}; refilling {cfg['learning_starts']} steps with the policy")
-        if why_not is not None and done and _off_policy(model) and cfg["total_steps"] > done:
             done += _refill_replay(model, min(int(cfg["learning_starts"]), cfg["total_steps"] - done), progress_cb)
         if cfg["total_steps"] > done:
             model.learn(cfg["total_steps"] - done, callback=progress_cb, reset_num_timesteps=False)

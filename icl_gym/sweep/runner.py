@@ -277,7 +277,7 @@ def select_runs(keys: list[RunKey], only: Sequence[str] | None) -> list[RunKey]:
         return keys
     ids = [k.run_id for k in keys]
     for pattern in only:
-        if not fnmatch.filter(ids, pattern):
+        if not any(fnmatch.fnmatchcase(i, pattern) for i in ids):
             raise SweepError(f"--only {pattern!r}: matches none of the spec's {len(ids)} run ids (e.g. {ids[0]!r})")
     return [k for k in keys if any(fnmatch.fnmatchcase(k.run_id, p) for p in only)]
 
