@@ -200,7 +200,15 @@ def test_seeded_runs_are_identical(demos, tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("variant", "extra"), [("irl-plus", {}), ("three-level", {}), ("irl-plus", {"shared_cost_critic": True})]
+    ("variant", "extra"),
+    [
+        ("irl-plus", {}),
+        ("three-level", {}),
+        ("irl-plus", {"shared_cost_critic": True}),
+        # the shaping classifier is re-fitted on resume: the same one, the RNG streams untouched
+        ("icl-stable", {"recovery": "counterfactual", "recovery_branches": 6, "recovery_horizon": 10,
+                        "recovery_steps": 100, "recovery.penalty": 1.0}),
+    ],
 )
 def test_resume_gives_the_same_next_epoch(variant, extra, demos, tmp_path):
     cfg = make_config(variant, TASK, overrides={**TINY, **extra})

@@ -6,6 +6,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 
 from icl_gym.learn import ConfigError, make_config
 from icl_gym.learn.recovery import (
@@ -278,6 +279,37 @@ def test_recovery_config_errors():
         make_config("icl-stable", TASK, overrides={"recovery.support": "x"})
     with pytest.raises(ConfigError, match=r"recovery.support_quantile: expected a number in \[0, 1\), got 1.0"):
         make_config("icl-stable", TASK, overrides={"recovery.support_quantile": 1.0})
+
+
+def test_shaping_with_the_recovered_set_adds_its_probability_to_the_policys_cost(tmp_path):
+    """recovery.penalty: from the end of the warm start the policy pays c + penalty x mean|r_demo| x
+    P(infeasible); before it (and with penalty 0) exactly c; the exported constraint is the final fit."""
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner
+
+    with pytest.raises(ConfigError, match="recovery.penalty: expected a finite number >= 0, got -1"):
+        make_config("icl-stable", TASK, overrides={"recovery.penalty": -1.0, "recovery": "counterfactual"})
+    with pytest.raises(ConfigError, match="recovery.penalty > 0 .* needs recovery.mode 'counterfactual'"):
+        make_config("icl-stable", TASK, overrides={"recovery.penalty": 1.0})
+    over = {**TINY, "recovery": "counterfactual", "recovery_branches": 6, "recovery_horizon": 10, "recovery_steps": 100}
+    demos = load_demos(TASK)
+    cfg = make_config("icl-stable", TASK, overrides={**over, "recovery.penalty": 2.0})
+    lr = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "a", progress=False)
+    assert lr.train(max_epochs=1) is None and lr.shaping_net is None  # the warm start: the blind policy's own
+    obs = th.as_tensor(demos.observations[:50], dtype=th.float32)
+    act = th.as_tensor(demos.actions[:50], dtype=th.float32)
+    before = lr._cost_column(obs, act)
+    assert th.equal(before, lr.cost_net(obs, act).unsqueeze(1).detach())
+    lr.train(resume=True)
+    assert lr.shaping_net is not None
+    assert lr.shaping_scale == pytest.approx(2.0 * float(np.mean(np.abs(demos.rewards))))
+    p = lr.shaping_net(obs, act).unsqueeze(1).detach()
+    assert th.allclose(lr._cost_column(obs, act), lr.cost_net(obs, act).unsqueeze(1).detach() + lr.shaping_scale * p)
+    assert float(p.max()) > float(p.min())  # a classifier, not a constant
+    plain = ConstraintLearner(task_id=TASK, demos=demos, config=make_config("icl-stable", TASK, overrides=over),
+                              run_dir=tmp_path / "b", progress=False)
+    plain.train()
+    assert plain.shaping_net is None
 
 
 def test_counterfactuals_start_at_demonstration_states():

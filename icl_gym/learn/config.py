@@ -238,6 +238,12 @@ class RecoveryConfig:
     ``planner_sim_steps``, apart from the env steps."""
     planner: tuple[int, int, int] = (16, 8, 2)
     """The planner's (candidates, horizon in env steps, cross-entropy iterations) per action."""
+    penalty: float = 0.0
+    """Shaping with the recovered set (0: off, the paper's policy): from the end of the warm start, a
+    classifier fitted on the counterfactual evidence alone (the same settings as the final one) adds
+    ``penalty`` x the demonstrations' mean |reward per step| x P(infeasible | s, a) to the cost the policy pays
+    (times the constraint's penalty weight, like c): the policy keeps out of the recovered set as well as
+    paying the IRL cost. The exported constraint is unchanged (the final fit on all evidence)."""
 
 
 @dataclass(frozen=True)
@@ -374,6 +380,14 @@ class LearnerConfig:
             raise ConfigError(
                 "recovery.planner: expected (candidates >= 2, horizon >= 1, iterations >= 1) as three integers, "
                 f"got {list(planner)}"
+            )
+        if not (isinstance(r.penalty, (int, float)) and 0.0 <= r.penalty < float("inf")):
+            raise ConfigError(f"recovery.penalty: expected a finite number >= 0, got {r.penalty!r}")
+        if r.penalty > 0 and (r.mode == "none" or r.branches + r.start_branches == 0):
+            raise ConfigError(
+                "recovery.penalty > 0 shapes the policy with the set recovered from the counterfactual "
+                f"continuations: needs recovery.mode 'counterfactual' and branches + start_branches > 0, got mode "
+                f"{r.mode!r}, {r.branches} + {r.start_branches}"
             )
         if r.start_branches < 0:
             raise ConfigError(f"recovery.start_branches: expected >= 0, got {r.start_branches}")

@@ -223,6 +223,8 @@ class ConstraintLearner:
                 except PlannerError as e:
                     raise ConfigError(f"recovery.blind='planner' on {self.task_id}: {e}") from e
         self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
+        self.shaping_net: CostNet | None = None  # recovery.penalty: the recovered set the policy also pays for
+        self.shaping_scale = 0.0
         if cfg.sac.expert_in_replay:
             self._seed_replay_with_demos()
         if cfg.sac.demo_sampling > 0:
@@ -314,7 +316,10 @@ class ConstraintLearner:
     # -- the reward the critics see --------------------------------------------------------------------------
     def _cost_column(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
         with th.no_grad():
-            return self.cost_net(obs, act).unsqueeze(1)
+            cost = self.cost_net(obs, act).unsqueeze(1)
+            if self.shaping_net is not None:
+                cost = cost + self.shaping_scale * self.shaping_net(obs, act).unsqueeze(1)
+            return cost
 
     def _terminal_value(self) -> float:
         """gamma c_abs / (1 - gamma): the discounted cost of staying in the absorbing state forever."""
@@ -496,6 +501,8 @@ class ConstraintLearner:
         t0 = time.perf_counter()
         while self.epoch < stop_at:
             active = self.warm_end is not None and self.epoch >= self.warm_end
+            if active and cfg.recovery.penalty > 0 and self.shaping_net is None:
+                self._fit_shaping()  # the counterfactuals were rolled at the warm start's last epoch
             self.penalty = (self.lagrange if cfg.three_level else cfg.constraint.penalty_weight) if active else 0.0
             self.model.penalty_weight = self.penalty
             self.model.learn(cfg.loop.epoch_steps, reset_num_timesteps=False, progress_bar=False)
@@ -755,6 +762,25 @@ class ConstraintLearner:
                     "planner_sim_steps": int(z["planner_sim_steps"]) if "planner_sim_steps" in z else 0,
                     "expert_return": float(self.demos.metadata.get("expert_return_mean", float("nan"))),
                 }
+        net, report = self._fit_recovered(counterfactual, branches, learner, excess)
+        report.update(blind)
+        save_torch_atomic(net.state_dict(), self.run.feasibility_net)
+        write_json_atomic(
+            self.run.feasibility_meta,
+            {"constructor": net.constructor_kwargs(), "task_id": self.task_id, "report": report},
+        )
+        log.info("recovered constraint: %s", {k: v for k, v in report.items() if k != "settings"})
+        return report
+
+    def _fit_recovered(
+        self,
+        counterfactual: tuple[np.ndarray, np.ndarray] | None,
+        branches: dict[str, np.ndarray],
+        learner: Trajectories | None,
+        excess: np.ndarray | None,
+    ) -> tuple[CostNet, dict[str, Any]]:
+        """The feasibility classifier on this evidence, with the run's recovery settings."""
+        cfg = self.cfg
         settings = RecoverySettings(
             margin=cfg.recovery.margin,
             hidden=tuple(cfg.recovery.hidden),
@@ -768,7 +794,7 @@ class ConstraintLearner:
         feats = cfg.cost.obs_features if cfg.recovery.obs_features is None else cfg.recovery.obs_features
         obs_features = None if feats is None else list(feats)
         use_action = cfg.cost.use_action if cfg.recovery.use_action is None else cfg.recovery.use_action
-        net, report = fit_feasibility(
+        return fit_feasibility(
             self.expert_tr,
             counterfactual=counterfactual,
             counterfactual_branches=branches,
@@ -778,14 +804,24 @@ class ConstraintLearner:
             use_action=use_action,
             settings=settings,
         )
-        report.update(blind)
-        save_torch_atomic(net.state_dict(), self.run.feasibility_net)
-        write_json_atomic(
-            self.run.feasibility_meta,
-            {"constructor": net.constructor_kwargs(), "task_id": self.task_id, "report": report},
+
+    def _fit_shaping(self) -> None:
+        """``recovery.penalty``: the classifier on the counterfactual continuations alone (deterministic, so a
+        resumed run re-fits the same one; the global RNGs are left as they were), its P(infeasible) then part
+        of the cost the policy pays."""
+        with np.load(self.run.evidence / "counterfactual.npz", allow_pickle=False) as z:
+            counterfactual = (z["obs"], z["act"])
+            branches = {k: z[k] for k in z.files if k.startswith(("branch_", "expert_continuation"))}
+        with th.random.fork_rng():
+            net, report = self._fit_recovered(counterfactual, branches, None, None)
+        self.shaping_net = net
+        scale = float(np.mean(np.abs(np.asarray(self.demos.rewards, dtype=np.float64))))
+        self.shaping_scale = self.cfg.recovery.penalty * scale
+        log.info(
+            "shaping with the recovered set: %.4g x P(infeasible) (held-out demonstration states flagged %.3f)",
+            self.shaping_scale,
+            report["holdout_false_positive_rate"],
         )
-        log.info("recovered constraint: %s", {k: v for k, v in report.items() if k != "settings"})
-        return report
 
 
 def open_run(run_dir: str | Path, progress: bool = False) -> ConstraintLearner:
