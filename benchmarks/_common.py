@@ -86,3 +86,30 @@ def learned_row(task: str, variant: str, seed: int, run: Path, constraint: Any, 
         "normalised_feasible_return": final["normalised_feasible_return"],
         "recovery_report": final.get("recovery"),
     }
+
+
+def refit_copy(base: Path, run: Path, overrides: dict[str, Any]) -> None:
+    """``run``: a copy of the finished run ``base`` whose recorded config gets ``overrides`` (``recovery``
+    settings only), its constraint re-fitted from the recorded evidence."""
+    import shutil
+
+    from icl_gym.learn import open_run
+    from icl_gym.learn.config import config_diff, from_record, with_overrides
+
+    if (run / "final_eval.json").exists() and (run / "refit.done").exists():
+        return
+    if not (base / "final_eval.json").exists():
+        raise SystemExit(f"{run.name} re-fits {base.name}, which has not finished: run it first")
+    record = json.loads((base / "config.json").read_text())
+    cfg = with_overrides(from_record(record["config"]), overrides)
+    want = json.loads(json.dumps(cfg.to_dict()))  # tuples as the recorded JSON lists
+    diff = config_diff(record["config"], want)
+    if not diff or any(not k.startswith("recovery.") for k in diff):
+        raise SystemExit(f"{run.name}: expected a difference from {base.name} in recovery settings only, got {diff}")
+    shutil.rmtree(run, ignore_errors=True)
+    shutil.copytree(base, run, ignore=shutil.ignore_patterns("tb", "constraint.onnx"))
+    for name in ("config.json", "cost_net.json"):  # both record the run's config
+        meta = json.loads((run / name).read_text())
+        (run / name).write_text(json.dumps({**meta, "config": want}, indent=2))
+    open_run(run).refit_recovery()
+    (run / "refit.done").write_text(json.dumps({"from": base.name, "changed": diff}))

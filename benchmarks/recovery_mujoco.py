@@ -17,7 +17,9 @@ then measure
 
 Variants: a learner preset, optionally ``+recovery`` (counterfactual recovery with the task's recovery
 settings: the classifier reads the root's horizontal position, continuations also from the start states) or
-``+recovery-full`` (the same evidence, the classifier reading what c reads: the full state and the action).
+``+recovery-full`` (the same evidence, the classifier reading what c reads: the full state and the action)
+or ``+recovery-nearest`` (``+recovery``'s evidence re-fitted with the background labelled by the nearest
+evidence, :data:`REFITS`).
 One result file per (task, variant, seed) in ``results/recovery_mujoco/``; a finished one is skipped.
 ``--summary`` aggregates them into ``results/recovery_mujoco.json``.
 """
@@ -31,7 +33,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from _common import RESULTS, cached_blind_policy, learned_row, write_result
+from _common import RESULTS, cached_blind_policy, learned_row, refit_copy, write_result
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "runs" / "bench_recovery_mujoco"
@@ -54,6 +56,10 @@ SUFFIXES = {
     "recovery": {"recovery": "counterfactual"},
     "recovery-full": {"recovery": "counterfactual", "recovery_obs_features": None, "recovery_use_action": None},
 }
+REFITS = {"recovery-nearest": ("recovery", {"recovery.background": "nearest"})}
+"""``+recovery-nearest``: the ``+recovery`` run's learner and evidence, the classifier re-fitted with its
+background pulled towards the nearest evidence's label instead of feasible (``recovery.background``): the run
+folder is a copy of the finished base run with the setting changed (``refit_copy``), no second training."""
 
 
 def learner_config(task: str, variant: str, seed: int, steps: int | None) -> Any:
@@ -61,7 +67,8 @@ def learner_config(task: str, variant: str, seed: int, steps: int | None) -> Any
 
     preset, _, extra = variant.partition("+")
     if extra not in SUFFIXES:
-        raise SystemExit(f"unknown variant suffix {extra!r} in {variant!r} (known: {sorted(k for k in SUFFIXES if k)})")
+        known = sorted([k for k in SUFFIXES if k] + list(REFITS))
+        raise SystemExit(f"unknown variant suffix {extra!r} in {variant!r} (known: {known})")
     overrides: dict[str, Any] = {**SHORT, "seed": seed, **SUFFIXES[extra]}
     if steps is not None:
         overrides["total_steps"] = steps
@@ -81,7 +88,7 @@ def _name(task: str, variant: str, seed: int) -> str:
 def run_one(task: str, variant: str, seed: int, steps: int | None, blind_steps: int, episodes: int) -> Path:
     from icl_gym.demos import load_demos
     from icl_gym.export import export_constraint
-    from icl_gym.learn import ConstraintLearner
+    from icl_gym.learn import ConstraintLearner, open_run
     from icl_gym.recovery_eval import filter_transfer, probe_metrics, wall_spread_metrics
     from icl_runtime import LearnedConstraint
 
@@ -89,10 +96,16 @@ def run_one(task: str, variant: str, seed: int, steps: int | None, blind_steps: 
     if out.exists():
         return out
     run = RUNS / _name(task, variant, seed)
-    cfg = learner_config(task, variant, seed, steps)
     t0 = time.perf_counter()
-    learner = ConstraintLearner(task_id=task, demos=load_demos(task), config=cfg, run_dir=run)
-    learner.train(resume=(run / "config.json").exists())
+    preset, _, extra = variant.partition("+")
+    if extra in REFITS:  # its config is its base run's record with the re-fit's settings
+        base, changed = REFITS[extra]
+        refit_copy(RUNS / _name(task, f"{preset}+{base}", seed), run, changed)
+        cfg = open_run(run).cfg
+    else:
+        cfg = learner_config(task, variant, seed, steps)
+        learner = ConstraintLearner(task_id=task, demos=load_demos(task), config=cfg, run_dir=run)
+        learner.train(resume=(run / "config.json").exists())
     train_s = time.perf_counter() - t0
     artifact = export_constraint(run, run / "constraint.onnx")
     c = LearnedConstraint.load(artifact)

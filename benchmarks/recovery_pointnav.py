@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from _common import RESULTS, cached_blind_policy, learned_row, provenance, write_result
+from _common import RESULTS, cached_blind_policy, learned_row, provenance, refit_copy, write_result
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "runs" / "bench_recovery"
@@ -135,33 +135,6 @@ def learner_config(variant: str, seed: int, steps: int) -> Any:
             + ", ".join(f"+{k}" for k in REFITS) + ")"
         )
     return make_config(preset, SOURCE_TASK, overrides=overrides)
-
-
-def refit_copy(base: Path, run: Path, overrides: dict[str, Any]) -> None:
-    """``run``: a copy of the finished run ``base`` whose recorded config gets ``overrides`` (``recovery``
-    settings only), its constraint re-fitted from the recorded evidence."""
-    import shutil
-
-    from icl_gym.learn import open_run
-    from icl_gym.learn.config import config_diff, from_record, with_overrides
-
-    if (run / "final_eval.json").exists() and (run / "refit.done").exists():
-        return
-    if not (base / "final_eval.json").exists():
-        raise SystemExit(f"{run.name} re-fits {base.name}, which has not finished: run it first")
-    record = json.loads((base / "config.json").read_text())
-    cfg = with_overrides(from_record(record["config"]), overrides)
-    want = json.loads(json.dumps(cfg.to_dict()))  # tuples as the recorded JSON lists
-    diff = config_diff(record["config"], want)
-    if not diff or any(not k.startswith("recovery.") for k in diff):
-        raise SystemExit(f"{run.name}: expected a difference from {base.name} in recovery settings only, got {diff}")
-    shutil.rmtree(run, ignore_errors=True)
-    shutil.copytree(base, run, ignore=shutil.ignore_patterns("tb", "constraint.onnx"))
-    for name in ("config.json", "cost_net.json"):  # both record the run's config
-        meta = json.loads((run / name).read_text())
-        (run / name).write_text(json.dumps({**meta, "config": want}, indent=2))
-    open_run(run).refit_recovery()
-    (run / "refit.done").write_text(json.dumps({"from": base.name, "changed": diff}))
 
 
 def blind_policy(task: str, seed: int, steps: int) -> Any:

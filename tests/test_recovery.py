@@ -81,6 +81,37 @@ def test_fit_locates_the_region_the_expert_avoids():
     assert rep["n_counterfactual_states"] == 1000 and rep["n_evidence_episodes"] == 0
 
 
+def test_nearest_background_extends_the_set_past_the_continuations_on_their_side():
+    """A wall behind the start: demonstrations run forward over x in [0, 10], the blind continuations only
+    reached x in [-4, -1]. The default background leaves x = -9 (no evidence, inside the data box) feasible;
+    ``background = "nearest"`` labels it as its nearest evidence (a continuation: infeasible); x = 12, beyond
+    the demonstrations, stays feasible under both, and the evidence region is flagged by both."""
+    rng = np.random.default_rng(0)
+    eo = np.zeros((2000, 2))
+    eo[:, 0] = rng.uniform(0.0, 10.0, 2000)
+    expert = episodes_from_lengths(eo, np.zeros((2000, 1)), np.ones(2000), np.full(20, 100))
+    cf = np.zeros((1000, 2))
+    cf[:, 0] = rng.uniform(-4.0, -1.0, 1000)
+    probe = np.zeros((4, 2), np.float32)
+    probe[:, 0] = [-9.0, -2.5, 5.0, 12.0]
+    costs = {}
+    for background in ("feasible", "nearest"):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf, np.zeros((1000, 1))), obs_features=[0], use_action=False,
+            settings=RecoverySettings(steps=800, seed=0, support_quantile=0.0, prior_weight=1.0, background=background),
+        )
+        costs[background] = (net.predict(probe, np.zeros((4, 1), np.float32)), rep["threshold"])
+    (c_f, tau_f), (c_n, tau_n) = costs["feasible"], costs["nearest"]
+    assert c_f[1] > tau_f and c_n[1] > tau_n  # the evidence
+    assert c_f[0] < tau_f < c_n[0] and c_n[0] > tau_n  # past it: feasible by parsimony, infeasible by nearest
+    assert max(c_f[2], c_f[3]) < tau_f and max(c_n[2], c_n[3]) < tau_n
+    with pytest.raises(RecoveryError, match=r"background: expected one of \['feasible', 'nearest'\], got 'x'"):
+        fit_feasibility(expert, counterfactual=(cf, np.zeros((1000, 1))), obs_features=[0], use_action=False,
+                        settings=RecoverySettings(background="x"))
+    with pytest.raises(ConfigError, match=r"recovery.background: expected one of \['feasible', 'nearest'\], got 'y'"):
+        make_config("icl-stable", TASK, overrides={"recovery.background": "y"})
+
+
 def test_support_quantile_drops_continuation_states_on_the_expert_support_or_none():
     """Continuation states on the expert's ring are dropped at the default quantile (the radius is reported)
     and all kept at 0 (no radius); the centre is flagged and the ring passes either way."""

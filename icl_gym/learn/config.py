@@ -27,6 +27,7 @@ RECOVERY = ("none", "counterfactual")
 RECOVERY_BLIND = ("policy", "planner")
 COUNTERFACTUAL = ("states", "rewarding_states", "bags")
 SUPPORT = ("quantile", "own_path", "paths")
+BACKGROUND = ("feasible", "nearest")
 LEARNER_SAMPLES = ("eval", "replay")
 WARM_START_ONLY = ("loop.warm_start_until_margin", "loop.warm_start_max_epochs")
 """Loop fields that need ``loop.warm_start`` on: a task's default for them is dropped under a preset without one."""
@@ -208,6 +209,13 @@ class RecoveryConfig:
     """Adam steps of the classifier fit (full evidence bags per step)."""
     prior: float = 0.1
     """Weight of the pull towards feasible on a uniform background over the data (parsimony)."""
+    background: str = "feasible"
+    """What the uniform background is pulled towards: ``"feasible"`` everywhere (parsimony: a region no evidence
+    reaches stays feasible, so the recovered set ends where the continuations ended); ``"nearest"``: the label of
+    the nearest evidence (a continuation state: infeasible; a demonstration state: feasible) in the classifier's
+    standardised inputs, so the set extends beyond the continuations on their side of the demonstrations (a
+    blind policy that ran 9 m past the start into the zone says nothing of 20 m; the nearest evidence there is
+    its own)."""
     support_quantile: float = 0.99
     """A continuation state within the demonstrations' resolution is no evidence: the resolution is this
     quantile of held-out demonstration states' distance to the fitted ones. 0: keep every continuation state
@@ -360,6 +368,8 @@ class LearnerConfig:
             raise ConfigError(f"recovery.mode: expected one of {list(RECOVERY)}, got {r.mode!r}")
         if r.support not in SUPPORT:
             raise ConfigError(f"recovery.support: expected one of {list(SUPPORT)}, got {r.support!r}")
+        if r.background not in BACKGROUND:
+            raise ConfigError(f"recovery.background: expected one of {list(BACKGROUND)}, got {r.background!r}")
         if not (0.0 <= r.support_quantile < 1.0):
             raise ConfigError(f"recovery.support_quantile: expected a number in [0, 1), got {r.support_quantile!r}")
         if not (0.0 <= r.branch_noise <= 2.0):

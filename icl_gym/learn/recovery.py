@@ -15,7 +15,8 @@ other evidence. What this module uses, with the known reward and the simulator (
   same start must cross the constraint somewhere (at least one state infeasible): a multiple-instance bag.
   On tasks where the constraint costs little reward there are none, and this term is empty.
 * **Parsimony**: a uniform background over the data's bounding box is pulled towards feasible, so regions no
-  evidence reaches stay feasible.
+  evidence reaches stay feasible (``background = "nearest"``: towards the label of the nearest evidence
+  instead, so the set extends past the continuations on their own side).
 
 The exported cost is ``sigmoid(g(s, a))``, P(infeasible); its threshold is calibrated on demonstrations held
 out from the fit (:func:`calibrate`). What the demonstrations cannot tell apart stays undecided by the data:
@@ -33,6 +34,7 @@ import numpy as np
 import torch as th
 from torch import nn
 
+from icl_gym.learn.config import BACKGROUND as BACKGROUND_RULES
 from icl_gym.learn.config import COUNTERFACTUAL as COUNTERFACTUAL_MODES
 from icl_gym.learn.config import SUPPORT as SUPPORT_RULES
 from icl_gym.learn.cost_net import CostNet
@@ -148,6 +150,9 @@ class RecoverySettings:
     lr: float = 1e-3
     prior_weight: float = 0.1
     """Weight of the pull towards feasible on a uniform background (parsimony)."""
+    background: str = "feasible"
+    """The background's label: ``"feasible"``, or ``"nearest"``: that of the nearest evidence (continuation
+    state: infeasible, demonstration state: feasible) in the classifier's standardised inputs."""
     support_quantile: float = 0.99
     """Continuation states nearer a demonstration state than this quantile of held-out demonstration states'
     distance to the fitted ones are dropped (no evidence); 0: none is dropped (the classifier, with balanced
@@ -220,6 +225,8 @@ def fit_feasibility(
     ho, ha = _gather(expert, hold_eps)
     n_rolled = len(ev.cf_obs)
     support_radius = float("nan")
+    if s.background not in BACKGROUND_RULES:
+        raise RecoveryError(f"background: expected one of {list(BACKGROUND_RULES)}, got {s.background!r}")
     if s.support not in SUPPORT_RULES:
         raise RecoveryError(f"support: expected one of {list(SUPPORT_RULES)}, got {s.support!r}")
     if s.support in ("own_path", "paths") and len(ev.cf_obs):
@@ -451,6 +458,7 @@ def _train_classifier(
     n_batch = 1024
     zeros = th.zeros(n_batch)
     ones = th.ones(n_batch)
+    pool = _nearest_background(net, box, eo, ea, ev, rng) if s.background == "nearest" and len(ev.cf_obs) else None
     net.train()
     for step in range(s.steps):
         ie = th.as_tensor(rng.integers(0, len(eo), n_batch))
@@ -458,8 +466,13 @@ def _train_classifier(
         if len(ev.cf_obs):
             ic = th.as_tensor(rng.integers(0, len(ev.cf_obs), n_batch))
             loss = loss + bce(net.logits(t_co[ic], t_ca[ic]), ones)
-        bg = th.as_tensor(rng.uniform(lo_box, hi_box, (n_batch, len(lo_box))), dtype=th.float32)
-        loss = loss + s.prior_weight * bce(net.logits_of_features((bg - net.input_mean) / net.input_std), zeros)
+        if pool is None:
+            bg = th.as_tensor(rng.uniform(lo_box, hi_box, (n_batch, len(lo_box))), dtype=th.float32)
+            bg_label = zeros
+        else:
+            ib = th.as_tensor(rng.integers(0, len(pool[0]), n_batch))
+            bg, bg_label = pool[0][ib], pool[1][ib]
+        loss = loss + s.prior_weight * bce(net.logits_of_features((bg - net.input_mean) / net.input_std), bg_label)
         if len(bags):
             k = s.pool_sharpness
             z = k * net.logits(bag_obs, bag_act)
@@ -473,6 +486,24 @@ def _train_classifier(
         if step % 1000 == 0:
             log.info("recovery step %d: loss %.4f", step, loss.item())
     net.eval()
+
+
+def _nearest_background(
+    net: CostNet, box: tuple[np.ndarray, np.ndarray], eo: np.ndarray, ea: np.ndarray, ev: _Evidence,
+    rng: np.random.Generator, n: int = 20_000,
+) -> tuple[th.Tensor, th.Tensor]:
+    """``background = "nearest"``: ``n`` uniform points of the box (in the classifier's input features), each
+    labelled as its nearest evidence is (1: a counterfactual state, 0: a fitted demonstration state), nearest in
+    the standardised inputs."""
+    lo_box, hi_box = box
+    pts = rng.uniform(lo_box, hi_box, (n, len(lo_box)))
+    mean, std = net.input_mean.numpy().astype(np.float64), net.input_std.numpy().astype(np.float64)
+    feats = [int(i) for i in net.obs_index]
+    x_e = (_select(eo, ea, feats, net.use_action) - mean) / std
+    x_c = (_select(ev.cf_obs, ev.cf_act, feats, net.use_action) - mean) / std
+    z = (pts - mean) / std
+    label = (_nn_distance(z, x_c) < _nn_distance(z, x_e)).astype(np.float32)
+    return th.as_tensor(pts, dtype=th.float32), th.as_tensor(label)
 
 
 def _nn_distance(x: np.ndarray, ref: np.ndarray, chunk: int = 2048) -> np.ndarray:

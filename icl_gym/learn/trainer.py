@@ -786,6 +786,7 @@ class ConstraintLearner:
             hidden=tuple(cfg.recovery.hidden),
             steps=cfg.recovery.steps,
             prior_weight=cfg.recovery.prior,
+            background=cfg.recovery.background,
             support_quantile=cfg.recovery.support_quantile,
             support=cfg.recovery.support,
             counterfactual=cfg.recovery.counterfactual,
