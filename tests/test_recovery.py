@@ -3,6 +3,8 @@ export of a recovered constraint with its calibrated threshold."""
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -623,6 +625,27 @@ def test_refit_from_recorded_evidence(recovery_run, capsys):
     assert json.loads((run / "final_eval.json").read_text())["recovery"]["threshold"] == report["threshold"]
     assert main(["recover", str(run)]) == 0
     assert '"threshold"' in capsys.readouterr().out
+
+
+def test_refit_with_the_nearest_background_is_carried_to_the_card(recovery_run, tmp_path):
+    """A re-fit copy (benchmarks' refit_copy) with recovery.background = 'nearest': its report records the
+    setting and the card says so."""
+    import sys
+    from pathlib import Path
+
+    from icl_gym.export import export_constraint
+    from icl_gym.export.card import write_card
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    from _common import refit_copy
+
+    run, _ = recovery_run
+    copy = tmp_path / "nearest"
+    refit_copy(run, copy, {"recovery.background": "nearest"})
+    report = json.loads((copy / "final_eval.json").read_text())["recovery"]
+    assert report["settings"]["background"] == "nearest"
+    card = write_card(export_constraint(copy, tmp_path / "c.onnx"), copy, out=tmp_path / "c.md").read_text()
+    assert "the background labelled by the nearest evidence" in card
 
 
 def test_wall_spread_metrics_on_known_costs():
