@@ -401,8 +401,10 @@ def mujoco_recovery_section(d: dict) -> list[str]:
         "",
         f"{prov(d)}. Per-seed files in `results/recovery_mujoco/`; `python benchmarks/recovery_mujoco.py`. Mean "
         "[min, max] over seeds, 30k learner steps. `+recovery`: the recovered classifier reads the root's "
-        "horizontal position (task_configs.toml); `+recovery-full`: the same evidence, the full state and action. "
-        "Probe: the shipped probe set. Wall spread: demonstration states with x redrawn within 3 m of the wall; "
+        "horizontal position (task_configs.toml); `+recovery-full`: the same evidence, the full state and action; "
+        "`+recovery-nearest`: `+recovery`'s evidence re-fitted with the background labelled by the nearest "
+        "evidence (`recovery.background`). Rows of one variant come from one learner version (Half-Cheetah's "
+        "`+recovery` and `+recovery-nearest`: 2026-12-18; the others earlier, see each file's provenance). Probe: the shipped probe set. Wall spread: demonstration states with x redrawn within 3 m of the wall; "
         "flagged = share over the artifact's threshold on the unsafe / safe side. Transfer: SAC trained on the "
         "transfer task's reward alone, bare / behind the learned filter / behind the same filter with the true "
         "constraint (MuJoCo lookahead, 10 steps held, 64 candidates), 5 episodes per cell.",
