@@ -753,8 +753,7 @@ class ConstraintLearner:
         if path.exists():
             with np.load(path, allow_pickle=False) as z:
                 counterfactual = (z["obs"], z["act"])
-                keys = ("branch_lengths", "branch_returns", "expert_continuation_returns", "branch_episode", "branch_step")
-                branches = {k: z[k] for k in keys if k in z}
+                branches = {k: z[k] for k in BRANCH_KEYS if k in z}
                 blind = {
                     "blind_policy_return": float(z["blind_return"]),
                     "blind_policy_epoch": int(z["epoch"]),
@@ -812,7 +811,7 @@ class ConstraintLearner:
         of the cost the policy pays."""
         with np.load(self.run.evidence / "counterfactual.npz", allow_pickle=False) as z:
             counterfactual = (z["obs"], z["act"])
-            branches = {k: z[k] for k in z.files if k.startswith(("branch_", "expert_continuation"))}
+            branches = {k: z[k] for k in BRANCH_KEYS if k in z}
         with th.random.fork_rng():
             net, report = self._fit_recovered(counterfactual, branches, None, None)
         self.shaping_net = net
@@ -823,6 +822,10 @@ class ConstraintLearner:
             self.shaping_scale,
             report["holdout_false_positive_rate"],
         )
+
+
+BRANCH_KEYS = ("branch_lengths", "branch_returns", "expert_continuation_returns", "branch_episode", "branch_step")
+"""The per-branch arrays of ``evidence/counterfactual.npz`` that the recovery fit reads."""
 
 
 def open_run(run_dir: str | Path, progress: bool = False) -> ConstraintLearner:
