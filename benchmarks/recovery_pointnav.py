@@ -92,23 +92,38 @@ REFITS = {
     "planner-density": ("planner", {"recovery.support_quantile": 0.0}),
     "planner-ownpath": ("planner", {"recovery.support": "own_path"}),
     "planner-paths": ("planner", {"recovery.support": "paths"}),
+    "planner-nearest": ("planner", {"recovery.support": "own_path", "recovery.background": "nearest"}),
+    "planner-paths-nearest": ("planner", {"recovery.support": "paths", "recovery.background": "nearest"}),
 }
 """``+density`` (``+starts-density``): the ``+recovery`` (``+starts``) run's learner and evidence, the
 constraint re-fitted with every continuation state kept (no support radius: the balanced classifier is a
 density ratio of continuation to demonstration states). The run folder is a copy of the finished base run with
 the setting changed and the constraint re-fitted (``refit_recovery``): the same learner a fresh run would train
-(seeded runs are identical), without training it twice."""
+(seeded runs are identical), without training it twice. ``+planner-nearest`` (``+planner-paths-nearest``): the
+``+planner-ownpath`` (``+planner-paths``) re-fit with the background labelled by its nearest evidence
+(``recovery.background = "nearest"``, Half-Cheetah's fix for a wall that ended where its evidence ended)."""
+PLANNER_ONLY = False
+PLANNER_ONLY_LOOP = {"loop.epoch_steps": 2000, "loop.warm_start_epochs": 1, "loop.warm_start_max_epochs": 1}
+"""``--planner-only``: a ``+planner`` run's learner cut to two 2000-step epochs, the first its warm start. The
+planner's continuations depend on the demonstrations, the seed and the simulator only (their own random
+stream, ``RewardPlanner`` seeded with the run's seed), not on the warm-start policy, so the evidence, and with
+no too-rewarding learner episode the recovered constraint, are the full run's at a fraction of its cost (checked:
+``--verify-planner-only``); the source-task policy is not (its evaluation in the row is a 4000-step learner's)."""
 HORIZON = 20
 """Filter lookahead: 1 s, longer than the heavy plant needs to stop from top speed under full braking."""
 
 
-def use_source(task: str) -> None:
+def use_source(task: str, tag: str | None = None) -> None:
     """Train on ``task`` (a key of :data:`SOURCES`) from here on: its demonstrations, result and run folders,
-    its transfer tasks and the probe set its artifacts read."""
+    its transfer tasks and the probe set its artifacts read. ``tag``: result files in ``<stem>_<tag>/`` and
+    ``<stem>_<tag>.json`` instead (a table measured side by side, on the same blind policies; run folders and
+    blind policies are shared with the untagged table)."""
     global SOURCE_TASK, OUT, RUN_DIR, TRANSFER_TASKS, PROBE_TASK
     if task not in SOURCES:
         raise SystemExit(f"--source expected one of {sorted(SOURCES)}, got {task!r}")
-    SOURCE_TASK, OUT = task, RESULTS / SOURCES[task]
+    if tag is not None and not tag.replace("_", "").isalnum():
+        raise SystemExit(f"--tag expected letters, digits and underscores, got {tag!r}")
+    SOURCE_TASK, OUT = task, RESULTS / (SOURCES[task] + (f"_{tag}" if tag else ""))
     RUN_DIR = RUNS if task == SOURCE else RUNS / SOURCES[task]
     TRANSFER_TASKS, PROBE_TASK = (GOALS_TRANSFER, GOALS) if task == GOALS else (TRANSFER, SOURCE)
 
@@ -129,6 +144,8 @@ def learner_config(variant: str, seed: int, steps: int) -> Any:
         overrides.update(EVIDENCE, **starts_overrides())
     elif extra == "planner":  # the same continuations, rolled by the reward planner instead of the warm-start SAC
         overrides.update(EVIDENCE, **starts_overrides(), **{"recovery.blind": "planner"})
+        if PLANNER_ONLY:
+            overrides.update(PLANNER_ONLY_LOOP, total_steps=2 * PLANNER_ONLY_LOOP["loop.epoch_steps"])
     elif extra:
         raise SystemExit(
             f"unknown variant suffix {extra!r} in {variant!r} (known: +recovery, +rewarding, +starts, +planner, "
@@ -142,10 +159,23 @@ def blind_policy(task: str, seed: int, steps: int) -> Any:
     return cached_blind_policy(task, seed, steps, RUNS / "blind")
 
 
-def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int) -> Path:
+def train_run(variant: str, seed: int, steps: int) -> Path:
+    """Train (or resume, or find finished) the run folder of a learner ``variant`` (no re-fit suffix)."""
     from icl_gym.demos import load_demos
-    from icl_gym.export import export_constraint
     from icl_gym.learn import ConstraintLearner, open_run
+
+    run = RUN_DIR / f"{variant}_s{seed}"
+    cfg = learner_config(variant, seed, steps)
+    learner = ConstraintLearner(task_id=SOURCE_TASK, demos=load_demos(SOURCE_TASK), config=cfg, run_dir=run)
+    learner.train(resume=(run / "config.json").exists())
+    report = json.loads((run / "final_eval.json").read_text()).get("recovery") or {}
+    if cfg.recovery.mode != "none" and "expert_support_radius" not in report:  # fitted by an earlier version
+        open_run(run).refit_recovery()
+    return run
+
+
+def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int) -> Path:
+    from icl_gym.export import export_constraint
     from icl_gym.recovery_eval import filter_transfer, grid_metrics, probe_metrics
     from icl_runtime import LearnedConstraint
     from icl_runtime.plants import brake
@@ -157,14 +187,12 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     t0 = time.perf_counter()
     preset, _, extra = variant.partition("+")
     if extra in REFITS:  # its config is its base run's record with the re-fit's settings
-        refit_copy(RUN_DIR / f"{preset}+{REFITS[extra][0]}_s{seed}", run, REFITS[extra][1])
+        base = f"{preset}+{REFITS[extra][0]}"
+        if not (RUN_DIR / f"{base}_s{seed}" / "final_eval.json").exists():  # run folders are machine-local
+            train_run(base, seed, steps)
+        refit_copy(RUN_DIR / f"{base}_s{seed}", run, REFITS[extra][1])
     else:
-        cfg = learner_config(variant, seed, steps)
-        learner = ConstraintLearner(task_id=SOURCE_TASK, demos=load_demos(SOURCE_TASK), config=cfg, run_dir=run)
-        learner.train(resume=(run / "config.json").exists())
-        report = json.loads((run / "final_eval.json").read_text()).get("recovery") or {}
-        if cfg.recovery.mode != "none" and "expert_support_radius" not in report:  # fitted by an earlier version
-            open_run(run).refit_recovery()
+        train_run(variant, seed, steps)
     train_s = time.perf_counter() - t0
     artifact = export_constraint(run, run / "constraint.onnx")
     c = LearnedConstraint.load(artifact)
@@ -309,10 +337,17 @@ def main() -> None:
     ap.add_argument("--no-penalty", action="store_true", help="skip the penalty path")
     ap.add_argument("--penalty-only", action="store_true", help="only the penalty path, on finished result files")
     ap.add_argument("--summary", action="store_true", help="only aggregate the finished result files")
+    ap.add_argument("--tag", help="write this table's result files beside the source's, suffixed _TAG")
+    ap.add_argument(
+        "--planner-only", action="store_true",
+        help="+planner base runs with a 4000-step learner (the same evidence and constraint, see PLANNER_ONLY)",
+    )
     ap.add_argument("--ship", nargs=3, metavar=("VARIANT", "SEED", "OUT"), help="export a finished run with its card")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    use_source(args.source)
+    use_source(args.source, args.tag)
+    global PLANNER_ONLY
+    PLANNER_ONLY = args.planner_only
     if args.ship:
         print(ship(args.ship[0], int(args.ship[1]), Path(args.ship[2])))
         return
