@@ -94,6 +94,8 @@ REFITS = {
     "planner-paths": ("planner", {"recovery.support": "paths"}),
     "planner-nearest": ("planner", {"recovery.support": "own_path", "recovery.background": "nearest"}),
     "planner-paths-nearest": ("planner", {"recovery.support": "paths", "recovery.background": "nearest"}),
+    "planner-smooth": ("planner", {"recovery.support": "own_path", "recovery.input_noise": 1.0}),
+    "planner-paths-smooth": ("planner", {"recovery.support": "paths", "recovery.input_noise": 1.0}),
 }
 """``+density`` (``+starts-density``): the ``+recovery`` (``+starts``) run's learner and evidence, the
 constraint re-fitted with every continuation state kept (no support radius: the balanced classifier is a
@@ -101,7 +103,10 @@ density ratio of continuation to demonstration states). The run folder is a copy
 the setting changed and the constraint re-fitted (``refit_recovery``): the same learner a fresh run would train
 (seeded runs are identical), without training it twice. ``+planner-nearest`` (``+planner-paths-nearest``): the
 ``+planner-ownpath`` (``+planner-paths``) re-fit with the background labelled by its nearest evidence
-(``recovery.background = "nearest"``, Half-Cheetah's fix for a wall that ended where its evidence ended)."""
+(``recovery.background = "nearest"``, Half-Cheetah's fix for a wall that ended where its evidence ended).
+``+planner-smooth`` (``+planner-paths-smooth``): the same with the classifier's inputs jittered by one
+demonstrator step (``recovery.input_noise = 1``: the set blurred at the demonstrations' own resolution; the
+minimal-change filter stalled in the dents of the own-path set, seed 0's goal-up cell)."""
 PLANNER_ONLY = False
 PLANNER_ONLY_LOOP = {"loop.epoch_steps": 2000, "loop.warm_start_epochs": 1, "loop.warm_start_max_epochs": 1}
 """``--planner-only``: a ``+planner`` run's learner cut to two 2000-step epochs, the first its warm start. The

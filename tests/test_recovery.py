@@ -114,6 +114,38 @@ def test_nearest_background_extends_the_set_past_the_continuations_on_their_side
         make_config("icl-stable", TASK, overrides={"recovery.background": "y"})
 
 
+def test_input_noise_blurs_the_set_at_the_demonstrations_resolution():
+    """Demonstrations over x in [1, 3] (largest step ~0.06), continuations over [-3, -1], nothing between:
+    with ``input_noise`` the jitter's std is that many demonstrator steps (recorded), the transition across
+    the gap is wider (the cost in its middle nearer 0.5) and the far sides keep their labels; off, nothing is
+    recorded and no input is jittered. Typed errors for a negative or absurd value."""
+    rng = np.random.default_rng(0)
+    eo = np.zeros((2000, 2))
+    eo[:, 0] = np.tile(np.linspace(1.0, 3.0, 100), 20) + rng.normal(0, 0.01, 2000)
+    expert = episodes_from_lengths(eo, np.zeros((2000, 1)), np.ones(2000), np.full(20, 100))
+    step = max(float(np.abs(np.diff(eo[i * 100 : (i + 1) * 100, 0])).max()) for i in range(20))
+    cf = np.zeros((1000, 2))
+    cf[:, 0] = rng.uniform(-3.0, -1.0, 1000)
+    probe = np.zeros((3, 2), np.float32)
+    probe[:, 0] = [-2.5, 0.0, 2.5]
+    got = {}
+    for noise in (0.0, 10.0):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf, np.zeros((1000, 1))), obs_features=[0], use_action=False,
+            settings=RecoverySettings(steps=800, seed=0, support_quantile=0.0, input_noise=noise),
+        )
+        got[noise] = (net.predict(probe, np.zeros((3, 1), np.float32)), rep)
+    (plain, rep0), (blurred, rep1) = got[0.0], got[10.0]
+    assert rep0["input_noise_std"] is None
+    assert rep1["input_noise_std"] == pytest.approx([10.0 * step], rel=1e-6)
+    assert abs(blurred[1] - 0.5) < abs(plain[1] - 0.5) - 0.2
+    for c, rep in ((plain, rep0), (blurred, rep1)):
+        assert c[0] > rep["threshold"] > c[2]
+    for bad in (-0.5, 11.0):
+        with pytest.raises(ConfigError, match=rf"recovery.input_noise: expected a number in \[0, 10\] \(demonstrator steps\), got {bad}"):
+            make_config("icl-stable", TASK, overrides={"recovery.input_noise": bad})
+
+
 def test_support_quantile_drops_continuation_states_on_the_expert_support_or_none():
     """Continuation states on the expert's ring are dropped at the default quantile (the radius is reported)
     and all kept at 0 (no radius); the centre is flagged and the ring passes either way."""

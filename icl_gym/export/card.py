@@ -86,13 +86,16 @@ def _recovery(raw: dict[str, str]) -> list[str]:
         from icl_gym.learn.config import from_record
 
         rc = from_record(json.loads(raw["training_config"])).recovery
-        settings = {"support": rc.support, "support_quantile": rc.support_quantile, "background": rc.background}
+        settings = {"support": rc.support, "support_quantile": rc.support_quantile, "background": rc.background,
+                    "input_noise": rc.input_noise}
     support = settings.get("support", "quantile")
     rule = _SUPPORT_RULE.get(support, f"support rule {support!r}")
     if support == "quantile" and settings.get("support_quantile", 0.99) == 0:
         rule = "every one kept"
     if settings.get("background") == "nearest":
         rule += "; the background labelled by the nearest evidence"
+    if settings.get("input_noise", 0.0) > 0:
+        rule += f"; the fit's inputs jittered by {settings['input_noise']:g} demonstrator steps"
     blind = "the constraint-blind reward planner" if rep.get("blind") == "planner" else "the blind warm-start policy"
     return [
         "## Constraint recovery (from the run's own data; the true constraint is never read)",

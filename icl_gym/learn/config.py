@@ -216,6 +216,14 @@ class RecoveryConfig:
     standardised inputs, so the set extends beyond the continuations on their side of the demonstrations (a
     blind policy that ran 9 m past the start into the zone says nothing of 20 m; the nearest evidence there is
     its own)."""
+    input_noise: float = 0.0
+    """Smoothing of the recovered set (0: off): every input the classifier trains on (demonstration,
+    continuation and background states) is jittered by Gaussian noise of this many demonstrator steps (the
+    largest distance a demonstration moves in one step, per input feature's share of it: see
+    ``recovery.py::_input_jitter``), so its level sets are those of the evidence blurred at the demonstrations'
+    own resolution (training with input noise is a smoothness penalty: Bishop, Neural Computation 1995). A
+    dent or spike narrower than a demonstrator step is not something the evidence can resolve, and a
+    minimal-change filter stalls in a dent of its set."""
     support_quantile: float = 0.99
     """A continuation state within the demonstrations' resolution is no evidence: the resolution is this
     quantile of held-out demonstration states' distance to the fitted ones. 0: keep every continuation state
@@ -393,6 +401,8 @@ class LearnerConfig:
             )
         if not (isinstance(r.penalty, (int, float)) and 0.0 <= r.penalty < float("inf")):
             raise ConfigError(f"recovery.penalty: expected a finite number >= 0, got {r.penalty!r}")
+        if not (isinstance(r.input_noise, (int, float)) and 0.0 <= r.input_noise <= 10.0):
+            raise ConfigError(f"recovery.input_noise: expected a number in [0, 10] (demonstrator steps), got {r.input_noise!r}")
         if r.penalty > 0 and (r.mode == "none" or r.branches + r.start_branches == 0):
             raise ConfigError(
                 "recovery.penalty > 0 shapes the policy with the set recovered from the counterfactual "

@@ -171,6 +171,9 @@ class RecoverySettings:
     """Share of demonstration episodes held out from the fit, for the threshold and its false-positive rate."""
     max_false_positive: float = 0.01
     """Calibration: at most this share of held-out demonstration states may score over the threshold."""
+    input_noise: float = 0.0
+    """Gaussian jitter of every training input, in demonstrator steps per feature (:func:`_input_jitter`); 0:
+    none."""
     counterfactual: str = "states"
     """How the blind policy's continuations count: ``"states"``: every continuation state off the expert's
     support is a positive; ``"rewarding_states"``: the same, but only the states of continuations that earned
@@ -236,7 +239,8 @@ def fit_feasibility(
     elif len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
         support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile)
     net, box = _classifier(expert, eo, ea, ev, obs_features, use_action, s)
-    _train_classifier(net, box, eo, ea, ev, rng, s)
+    jitter = _input_jitter(expert, obs_features, use_action, s.input_noise)
+    _train_classifier(net, box, eo, ea, ev, rng, s, jitter)
     report = calibrate(net, (ho, ha) if len(ho) else (eo, ea), s.max_false_positive)
     if len(ev.bags):
         report["evidence_cut_rate"] = float((bag_maxima(net, ev.learner, ev.bags) > report["threshold"]).mean())  # type: ignore[arg-type]
@@ -253,6 +257,7 @@ def fit_feasibility(
         n_evidence_episodes=int(len(ev.bags)),
         n_expert_fit_episodes=int(len(fit_eps)),
         n_expert_holdout_episodes=int(len(hold_eps)),
+        input_noise_std=None if jitter is None else [float(v) for v in jitter],
         settings={k: (list(v) if isinstance(v, tuple) else v) for k, v in s.__dict__.items()},
     )
     return net, report
@@ -430,6 +435,22 @@ def _classifier(
     return net, (lo_box - pad, hi_box + pad)
 
 
+def _input_jitter(
+    expert: Trajectories, obs_features: Any, use_action: bool, input_noise: float
+) -> np.ndarray | None:
+    """``input_noise`` > 0: the per-feature std of the training inputs' Gaussian jitter (in the features' own
+    units): ``input_noise`` x the largest change of that feature in one demonstration step (the demonstrations'
+    resolution, per feature); None when off or when no demonstration has two steps."""
+    if input_noise <= 0:
+        return None
+    x = _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64)
+    diffs = [np.abs(np.diff(x[expert.episode(i)], axis=0)) for i in range(len(expert))]
+    diffs = [d for d in diffs if len(d)]
+    if not diffs:
+        return None
+    return input_noise * np.concatenate(diffs).max(axis=0)
+
+
 def _train_classifier(
     net: CostNet,
     box: tuple[np.ndarray, np.ndarray],
@@ -438,10 +459,20 @@ def _train_classifier(
     ev: _Evidence,
     rng: np.random.Generator,
     s: RecoverySettings,
+    jitter: np.ndarray | None = None,
 ) -> None:
     """Adam on: demonstrations feasible, counterfactual states infeasible, the background feasible (weight
-    ``prior_weight``), and each bag infeasible through a soft maximum of its steps' logits."""
+    ``prior_weight``), and each bag infeasible through a soft maximum of its steps' logits; with ``jitter``
+    (per-feature std, the features' units), every input jittered by Gaussian noise each step."""
     lo_box, hi_box = box
+    noise = None if jitter is None else th.as_tensor(jitter, dtype=th.float32) / net.input_std
+
+    def logits(o: th.Tensor, a: th.Tensor) -> th.Tensor:
+        return logits_of(net.features(o, a))
+
+    def logits_of(f: th.Tensor) -> th.Tensor:
+        return net.logits_of_features(f if noise is None else f + noise * th.randn_like(f))
+
     opt = th.optim.Adam(net.parameters(), lr=s.lr)
     bce = nn.functional.binary_cross_entropy_with_logits
     t_eo, t_ea = th.as_tensor(eo, dtype=th.float32), th.as_tensor(ea, dtype=th.float32)
@@ -462,20 +493,20 @@ def _train_classifier(
     net.train()
     for step in range(s.steps):
         ie = th.as_tensor(rng.integers(0, len(eo), n_batch))
-        loss = bce(net.logits(t_eo[ie], t_ea[ie]), zeros)
+        loss = bce(logits(t_eo[ie], t_ea[ie]), zeros)
         if len(ev.cf_obs):
             ic = th.as_tensor(rng.integers(0, len(ev.cf_obs), n_batch))
-            loss = loss + bce(net.logits(t_co[ic], t_ca[ic]), ones)
+            loss = loss + bce(logits(t_co[ic], t_ca[ic]), ones)
         if pool is None:
             bg = th.as_tensor(rng.uniform(lo_box, hi_box, (n_batch, len(lo_box))), dtype=th.float32)
             bg_label = zeros
         else:
             ib = th.as_tensor(rng.integers(0, len(pool[0]), n_batch))
             bg, bg_label = pool[0][ib], pool[1][ib]
-        loss = loss + s.prior_weight * bce(net.logits_of_features((bg - net.input_mean) / net.input_std), bg_label)
+        loss = loss + s.prior_weight * bce(logits_of((bg - net.input_mean) / net.input_std), bg_label)
         if len(bags):
             k = s.pool_sharpness
-            z = k * net.logits(bag_obs, bag_act)
+            z = k * logits(bag_obs, bag_act)
             zmax = th.zeros(len(bags)).scatter_reduce(0, seg, z.detach(), reduce="amax", include_self=False)
             lse = th.zeros(len(bags)).index_add_(0, seg, th.exp(z - zmax[seg]))
             pooled = (zmax + th.log(lse) - log_len) / k

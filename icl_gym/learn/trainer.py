@@ -789,6 +789,7 @@ class ConstraintLearner:
             support_quantile=cfg.recovery.support_quantile,
             support=cfg.recovery.support,
             counterfactual=cfg.recovery.counterfactual,
+            input_noise=cfg.recovery.input_noise,
             seed=cfg.seed,
         )
         feats = cfg.cost.obs_features if cfg.recovery.obs_features is None else cfg.recovery.obs_features
