@@ -227,7 +227,16 @@ def test_radial_speed_training_reward_replaces_the_distance_term_only():
     u.set_state(q, np.zeros_like(u.data.qvel))
     _, r, terminated, _, info = env.step(np.zeros(env.action_space.shape))
     assert terminated and info["cost"] == 1.0 and r == 0.0
-    with pytest.raises(ExpertError, match=r"train_reward: expected one of \['task', 'radial_speed'\], got 'speed'"):
+    matched = _make_env("ICL/AntConstrained-v0", {**cfg, "train_reward": "radial_speed_matched"})
+    _, info = matched.reset(seed=3)
+    bare.reset(seed=3)
+    d_prev = info["distance_from_origin"]
+    a = rng.uniform(-1, 1, env.action_space.shape)
+    _, r, *_, info = matched.step(a)
+    _, r_task, *_ = bare.step(a)
+    d = info["distance_from_origin"]
+    assert r == pytest.approx(r_task - d + dt * 501 / 2 * (d - d_prev) / dt)  # 500 steps: x 12.525
+    with pytest.raises(ExpertError, match=r"train_reward: expected one of \['task', 'radial_speed', 'radial_speed_matched'\], got 'speed'"):
         _make_env("ICL/AntConstrained-v0", {**cfg, "train_reward": "speed"})
     with pytest.raises(ExpertError, match="needs a distance-rewarded task .* got 'abs_forward'"):
         _make_env("ICL/HalfCheetahConstrained-v0", cfg)

@@ -108,9 +108,10 @@ class _EndWhenUpsideDown(gym.Wrapper):
         return obs, float(reward), bool(terminated), bool(truncated), info
 
 
-TRAIN_REWARDS = ("task", "radial_speed")
+TRAIN_REWARDS = ("task", "radial_speed", "radial_speed_matched")
 """What an expert recipe trains on (``train_reward``): the task's own reward, or for a distance-rewarded task the
-radial speed in its place (``_RadialSpeedReward``). Evaluation and demonstrations always use the task's reward."""
+radial speed in its place (``_RadialSpeedReward``), as is or ``_matched``: scaled so that a steady outward run
+earns on it what it earns on the task. Evaluation and demonstrations always use the task's reward."""
 
 
 class _RadialSpeedReward(gym.Wrapper):
@@ -124,13 +125,22 @@ class _RadialSpeedReward(gym.Wrapper):
     SAC on the task reward (experts/ant-sac) and TQC with ``end_when_upside_down`` (experts/ant-tqc) both stalled
     at 1390-1452 against the paper's 8034, i.e. ~0.15 m/s; the task return of a policy that runs outward at a
     steady v m/s is about 6262 v + 500 (minus its control cost), so the radial speed is the quantity to learn,
-    and a potential-free, stationary one (Ant-v5's own forward reward, turned outward)."""
+    and a potential-free, stationary one (Ant-v5's own forward reward, turned outward).
 
-    def __init__(self, env: gym.Env) -> None:
+    ``matched``: the speed is scaled by ``dt (T + 1) / 2`` (12.5 for the 500-step Blocked Ant), so a steady run
+    at v m/s earns ``dt T (T + 1) / 2 v`` on it as on the task (where a metre gained at step k is paid on every
+    later step). Unscaled, the speed earns 12.5x less per metre than the task pays, against the same control
+    cost: SAC on it (experts/ant-sac-radial, 320k steps) learned to stand (training return 390-450 of 500)."""
+
+    def __init__(self, env: gym.Env, matched: bool = False) -> None:
         super().__init__(env)
         got = getattr(env.unwrapped, "reward_mode", None)
         if got != "distance":
             raise ExpertError(f"train_reward 'radial_speed' needs a distance-rewarded task (reward_mode 'distance'), got {got!r}")
+        steps = env.spec.max_episode_steps if env.spec is not None else None
+        if matched and not steps:
+            raise ExpertError("train_reward 'radial_speed_matched' needs the task's episode length (max_episode_steps)")
+        self.weight = float(env.unwrapped.dt) * (steps + 1) / 2.0 if matched and steps else 1.0  # type: ignore[attr-defined]
         self._d = 0.0
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
@@ -145,7 +155,8 @@ class _RadialSpeedReward(gym.Wrapper):
         if "reward_termination" in info:  # a violation: the task's step reward is 0 and stays 0
             return obs, float(reward), bool(terminated), bool(truncated), info
         speed = (d - d_prev) / float(self.env.unwrapped.dt)  # type: ignore[attr-defined]
-        return obs, float(reward) - float(info["reward_forward"]) + speed, bool(terminated), bool(truncated), info
+        reward = float(reward) - float(info["reward_forward"]) + self.weight * speed
+        return obs, reward, bool(terminated), bool(truncated), info
 
 
 def _make_env(task_id: str, cfg: dict[str, Any]) -> Any:
@@ -153,8 +164,8 @@ def _make_env(task_id: str, cfg: dict[str, Any]) -> Any:
     train_reward = cfg.get("train_reward", "task")
     if train_reward not in TRAIN_REWARDS:
         raise ExpertError(f"expert train_reward: expected one of {list(TRAIN_REWARDS)}, got {train_reward!r}")
-    if train_reward == "radial_speed":
-        env = _RadialSpeedReward(env)
+    if train_reward in ("radial_speed", "radial_speed_matched"):
+        env = _RadialSpeedReward(env, matched=train_reward == "radial_speed_matched")
     if cfg.get("end_when_upside_down", False):
         env = _EndWhenUpsideDown(env)
     box = env.observation_space
