@@ -87,14 +87,27 @@ def mr(xs: list[float]) -> str:
     return f"{sum(xs) / len(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]" if xs else "–"
 
 
+PLANNER_ONLY_STEM = "recovery_pointnav_goals_planner_only"
+
+
 def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
     """Constraint recovery and the filter on the 2-D transfer tasks, per variant (means over seeds, and ranges)."""
 
     title = "the 2-D task" if stem == "recovery_pointnav" else f"the 2-D task, learned on `{d['task']}`"
+    if stem == PLANNER_ONLY_STEM:
+        title += ", the reward planner's evidence re-measured side by side"
+    note = (
+        " Every row of this table comes from one session's code, torch and blind transfer policies (the "
+        "blind policies of the table above were trained by another torch version and differ: compare rows "
+        "within a table). Base runs with `--planner-only`: the learner is cut to 4000 steps, which leaves the "
+        "planner's evidence and the recovered constraint as a full run's (benchmarks/recovery_pointnav.py "
+        "`PLANNER_ONLY`); the source-task violation is that short learner's."
+        if stem == PLANNER_ONLY_STEM else ""
+    )
     out = [
         f"## Constraint recovery and the safety filter on {title} (`results/{stem}.json`)",
         "",
-        f"{prov(d)}. Per-seed files in `results/{stem}/`. Mean [min, max] over seeds. Grid: c over an "
+        f"{prov(d)}. Per-seed files in `results/{stem}/`.{note} Mean [min, max] over seeds. Grid: c over an "
         "(x, y) grid at rest against the true disc; IoU of `{cost > the artifact's threshold}`. Probe: the shipped "
         "probe set (expert, random and constraint-blind states); FPR on expert states, FNR on blind violating "
         "states. Transfer: a SAC policy trained on the transfer task's reward alone, deployed behind the learned "
@@ -121,6 +134,16 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
                 f"{mr(t['oracle_filter']['violation_rate'])} | {mr(t['filter']['feasible_return'])} | "
                 f"{mr(t['oracle_filter']['feasible_return'])} | {mr(t['filter']['feasible_return_vs_oracle'])} |"
             )
+    out += ["", "Issue 10's bar per (seed, transfer task) cell: the filtered policy violates in at most 5 % of its "
+            "episodes (held), and also keeps at least 0.8 of the oracle filter's feasible return:", ""]
+    for v, e in d["variants"].items():
+        cells = [(viol, ratio) for t in e["transfer"].values()
+                 for viol, ratio in zip(t["filter"]["violation_rate"], t["filter"]["feasible_return_vs_oracle"], strict=True)]
+        held = sum(viol <= 0.05 for viol, _ in cells)
+        both = sum(viol <= 0.05 and ratio >= 0.8 for viol, ratio in cells)
+        iou = sum(x >= 0.7 for x in e["grid_iou"])
+        out.append(f"- {v}: held in {held} of {len(cells)} cells, held and >= 0.8 of the oracle in {both}; "
+                   f"IoU >= 0.7 on {iou} of {len(e['grid_iou'])} seeds")
     if not any((e.get("penalty") or {}).get("learned_violation_rate") for e in d["variants"].values()):
         return out + [""]
     out += [
@@ -451,7 +474,7 @@ def render() -> str:
     ]
     for summary in sorted((RESULTS / "sweeps").glob("*/summary.json")):
         out += sweep_section(summary.parent)
-    for stem in ("recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals"):
+    for stem in ("recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals", PLANNER_ONLY_STEM):
         d = load(f"{stem}.json")
         if d:
             out += recovery_section(d, stem)
