@@ -218,10 +218,9 @@ class RecoveryConfig:
     its own)."""
     input_noise: float = 0.0
     """Smoothing of the recovered set (0: off): every input the classifier trains on (demonstration,
-    continuation and background states) is jittered by Gaussian noise of this many demonstrator steps (the
-    largest distance a demonstration moves in one step, per input feature's share of it: see
-    ``recovery.py::_input_jitter``), so its level sets are those of the evidence blurred at the demonstrations'
-    own resolution (training with input noise is a smoothness penalty: Bishop, Neural Computation 1995). A
+    continuation and background states) is jittered by Gaussian noise of this many demonstrator steps per input
+    feature (a feature's step: its largest change in one demonstration step, ``recovery.py::_input_jitter``), so
+    its level sets are those of the evidence blurred at the demonstrations' own resolution (training with input noise is a smoothness penalty: Bishop, Neural Computation 1995). A
     dent or spike narrower than a demonstrator step is not something the evidence can resolve, and a
     minimal-change filter stalls in a dent of its set."""
     support_quantile: float = 0.99
