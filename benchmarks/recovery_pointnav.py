@@ -112,8 +112,8 @@ PLANNER_ONLY_LOOP = {"loop.epoch_steps": 2000, "loop.warm_start_epochs": 1, "loo
 """``--planner-only``: a ``+planner`` run's learner cut to two 2000-step epochs, the first its warm start. The
 planner's continuations depend on the demonstrations, the seed and the simulator only (their own random
 stream, ``RewardPlanner`` seeded with the run's seed), not on the warm-start policy, so the evidence, and with
-no too-rewarding learner episode the recovered constraint, are the full run's at a fraction of its cost (checked:
-``--verify-planner-only``); the source-task policy is not (its evaluation in the row is a 4000-step learner's)."""
+no too-rewarding learner episode the recovered constraint, are the full run's at a fraction of its cost (checked
+on seeds 0 and 2 against the 60k-step runs, docs/findings.md); the source-task policy is not (its evaluation in the row is a 4000-step learner's)."""
 HORIZON = 20
 """Filter lookahead: 1 s, longer than the heavy plant needs to stop from top speed under full braking."""
 
@@ -165,14 +165,15 @@ def blind_policy(task: str, seed: int, steps: int) -> Any:
 
 
 def train_run(variant: str, seed: int, steps: int) -> Path:
-    """Train (or resume, or find finished) the run folder of a learner ``variant`` (no re-fit suffix)."""
+    """Train (or resume) the run folder of a learner ``variant`` (no re-fit suffix); a finished one is kept."""
     from icl_gym.demos import load_demos
     from icl_gym.learn import ConstraintLearner, open_run
 
     run = RUN_DIR / f"{variant}_s{seed}"
     cfg = learner_config(variant, seed, steps)
-    learner = ConstraintLearner(task_id=SOURCE_TASK, demos=load_demos(SOURCE_TASK), config=cfg, run_dir=run)
-    learner.train(resume=(run / "config.json").exists())
+    if not (run / "final_eval.json").exists():
+        learner = ConstraintLearner(task_id=SOURCE_TASK, demos=load_demos(SOURCE_TASK), config=cfg, run_dir=run)
+        learner.train(resume=(run / "config.json").exists())
     report = json.loads((run / "final_eval.json").read_text()).get("recovery") or {}
     if cfg.recovery.mode != "none" and "expert_support_radius" not in report:  # fitted by an earlier version
         open_run(run).refit_recovery()
@@ -192,10 +193,8 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     t0 = time.perf_counter()
     preset, _, extra = variant.partition("+")
     if extra in REFITS:  # its config is its base run's record with the re-fit's settings
-        base = f"{preset}+{REFITS[extra][0]}"
-        if not (RUN_DIR / f"{base}_s{seed}" / "final_eval.json").exists():  # run folders are machine-local
-            train_run(base, seed, steps)
-        refit_copy(RUN_DIR / f"{base}_s{seed}", run, REFITS[extra][1])
+        base = train_run(f"{preset}+{REFITS[extra][0]}", seed, steps)  # run folders are machine-local
+        refit_copy(base, run, REFITS[extra][1])
     else:
         train_run(variant, seed, steps)
     train_s = time.perf_counter() - t0

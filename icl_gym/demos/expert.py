@@ -140,7 +140,7 @@ class _RadialSpeedReward(gym.Wrapper):
         steps = env.spec.max_episode_steps if env.spec is not None else None
         if matched and not steps:
             raise ExpertError("train_reward 'radial_speed_matched' needs the task's episode length (max_episode_steps)")
-        self.weight = float(env.unwrapped.dt) * (steps + 1) / 2.0 if matched and steps else 1.0  # type: ignore[attr-defined]
+        self.weight = float(env.unwrapped.dt) * (steps + 1) / 2.0 if matched else 1.0  # type: ignore[attr-defined, operator]
         self._d = 0.0
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -86,8 +87,7 @@ def _recovery(raw: dict[str, str]) -> list[str]:
         from icl_gym.learn.config import from_record
 
         rc = from_record(json.loads(raw["training_config"])).recovery
-        settings = {"support": rc.support, "support_quantile": rc.support_quantile, "background": rc.background,
-                    "input_noise": rc.input_noise}
+        settings = dataclasses.asdict(rc)
     support = settings.get("support", "quantile")
     rule = _SUPPORT_RULE.get(support, f"support rule {support!r}")
     if support == "quantile" and settings.get("support_quantile", 0.99) == 0:

@@ -367,9 +367,7 @@ def _drop_own_path(
             f"({int(lengths.sum())} states), got {len(ev.cf_obs)} (use it with counterfactual='states')"
         )
     x_e = _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64)
-    steps = np.concatenate(
-        [np.linalg.norm(np.diff(x_e[expert.episode(i)], axis=0), axis=1) for i in range(len(expert))]
-    )
+    steps = np.linalg.norm(_demo_steps(expert, x_e), axis=1)
     step = float(steps.max()) if len(steps) else 0.0
     origins = _branch_origins(expert, ev.cf_obs, lengths, branches)
     x_c = _select(ev.cf_obs, ev.cf_act, obs_features, use_action).astype(np.float64)
@@ -443,12 +441,14 @@ def _input_jitter(
     resolution, per feature); None when off or when no demonstration has two steps."""
     if input_noise <= 0:
         return None
-    x = _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64)
-    diffs = [np.abs(np.diff(x[expert.episode(i)], axis=0)) for i in range(len(expert))]
-    diffs = [d for d in diffs if len(d)]
-    if not diffs:
-        return None
-    return input_noise * np.concatenate(diffs).max(axis=0)
+    diffs = _demo_steps(expert, _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64))
+    return input_noise * np.abs(diffs).max(axis=0) if len(diffs) else None
+
+
+def _demo_steps(expert: Trajectories, x: np.ndarray) -> np.ndarray:
+    """(steps, features): each demonstration step's change of ``x`` (the demonstrations' rows, in the
+    classifier's inputs), episode by episode; the demonstrations' resolution is read off it."""
+    return np.concatenate([np.diff(x[expert.episode(i)], axis=0) for i in range(len(expert))])
 
 
 def _train_classifier(
