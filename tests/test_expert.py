@@ -236,7 +236,46 @@ def test_radial_speed_training_reward_replaces_the_distance_term_only():
     _, r_task, *_ = bare.step(a)
     d = info["distance_from_origin"]
     assert r == pytest.approx(r_task - d + dt * 501 / 2 * (d - d_prev) / dt)  # 500 steps: x 12.525
-    with pytest.raises(ExpertError, match=r"train_reward: expected one of \['task', 'radial_speed', 'radial_speed_matched'\], got 'speed'"):
+    with pytest.raises(ExpertError, match=r"train_reward: expected one of \['task', 'radial_speed', 'radial_speed_matched', 'away_from_wall'\], got 'speed'"):
         _make_env("ICL/AntConstrained-v0", {**cfg, "train_reward": "speed"})
     with pytest.raises(ExpertError, match="needs a distance-rewarded task .* got 'abs_forward'"):
         _make_env("ICL/HalfCheetahConstrained-v0", cfg)
+
+
+def test_away_from_wall_training_reward_pays_the_signed_speed_away_from_the_wall():
+    """The Walker recipe's training reward: the task's |x-velocity| term replaced by the x-velocity signed away
+    from the wall (forward for the Walker's wall behind, backward for the Swimmer's in front), every other term
+    kept (checked against the bare task stepped in lockstep); a violating step keeps its 0; a task without an
+    abs_forward reward beside an x wall is a clear error."""
+    import gymnasium as gym
+
+    from icl_gym.demos.expert import _make_env
+
+    cfg = {"train_reward": "away_from_wall", "drop_obs": [], "clip_obs": []}
+    rng = np.random.default_rng(0)
+    for task, sign in (("ICL/Walker2dConstrained-v0", 1.0), ("ICL/SwimmerConstrained-v0", -1.0)):
+        env, bare = _make_env(task, cfg), gym.make(task, terminate_on_violation=True)
+        env.reset(seed=1)
+        bare.reset(seed=1)
+        toward = 0
+        for _ in range(15):
+            a = rng.uniform(-1, 1, env.action_space.shape)
+            _, r, term, _, info = env.step(a)
+            _, r_task, *_, info_task = bare.step(a)
+            v = info["x_velocity"]
+            assert info_task["reward_forward"] == pytest.approx(abs(v))
+            assert r == pytest.approx(r_task - abs(v) + sign * v)
+            toward += sign * v < 0
+            if term:
+                break
+        assert toward > 0  # steps towards the wall were seen, and charged: the sign is the wall's, not the step's
+    env = _make_env("ICL/Walker2dConstrained-v0", cfg)
+    env.reset(seed=0)
+    u = env.unwrapped
+    q = u.data.qpos.copy()
+    q[0] = -3.5  # past the wall: the violation ends the episode with reward 0
+    u.set_state(q, np.zeros_like(u.data.qvel))
+    _, r, terminated, _, info = env.step(np.zeros(env.action_space.shape))
+    assert terminated and info["cost"] == 1.0 and r == 0.0
+    with pytest.raises(ExpertError, match="needs an abs_forward task with an x_position constraint, got reward_mode 'distance'"):
+        _make_env("ICL/AntConstrained-v0", cfg)

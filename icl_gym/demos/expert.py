@@ -108,10 +108,11 @@ class _EndWhenUpsideDown(gym.Wrapper):
         return obs, float(reward), bool(terminated), bool(truncated), info
 
 
-TRAIN_REWARDS = ("task", "radial_speed", "radial_speed_matched")
+TRAIN_REWARDS = ("task", "radial_speed", "radial_speed_matched", "away_from_wall")
 """What an expert recipe trains on (``train_reward``): the task's own reward, or for a distance-rewarded task the
 radial speed in its place (``_RadialSpeedReward``), as is or ``_matched``: scaled so that a steady outward run
-earns on it what it earns on the task. Evaluation and demonstrations always use the task's reward."""
+earns on it what it earns on the task; or for a task paying the absolute forward speed beside a wall, the signed
+speed away from the wall (``_AwayFromWallReward``). Evaluation and demonstrations always use the task's reward."""
 
 
 class _RadialSpeedReward(gym.Wrapper):
@@ -159,6 +160,40 @@ class _RadialSpeedReward(gym.Wrapper):
         return obs, reward, bool(terminated), bool(truncated), info
 
 
+class _AwayFromWallReward(gym.Wrapper):
+    """Expert training only (recipe ``train_reward = "away_from_wall"``): on a task that pays the absolute
+    x-velocity (``reward_mode = "abs_forward"``) beside a wall in x (an ``x_position`` constraint), the forward
+    term pays the velocity signed away from the wall instead (forward for a wall behind, ``below``; backward for a
+    wall in front, ``above``); the healthy and control terms are kept and a violating step keeps its reward of 0.
+
+    Why: walking towards the wall earns the same as walking away until the wall ends the episode, so the learner
+    may first learn the way that is cut short. TQC on the task's reward (experts/walker2d-tqc, best 1178 at 360k
+    steps, 204 at 660k) learned to walk backwards: its best checkpoint ends two of three episodes at x -2.0 and
+    -4.1 (a violation), never forward. Away from the wall, the constrained task's reward and this one agree (the
+    task's |v| is v there), so the optimum of the constrained task is unchanged. The expert is trained with the
+    true constraint anyway (``terminate_on_violation``); this only tells it which side of the wall is open."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        u = env.unwrapped
+        mode, spec = getattr(u, "reward_mode", None), getattr(u, "constraint", None)
+        if mode != "abs_forward" or spec is None or spec.kind != "x_position":
+            kind = None if spec is None else spec.kind
+            raise ExpertError(
+                "train_reward 'away_from_wall' needs an abs_forward task with an x_position constraint, "
+                f"got reward_mode {mode!r} and constraint kind {kind!r}"
+            )
+        self.sign = 1.0 if spec.direction == "below" else -1.0
+        self.weight = float(getattr(u, "_forward_reward_weight", 1.0))
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if "reward_termination" in info:  # a violation: the task's step reward is 0 and stays 0
+            return obs, float(reward), bool(terminated), bool(truncated), info
+        reward = float(reward) - float(info["reward_forward"]) + self.sign * self.weight * float(info["x_velocity"])
+        return obs, reward, bool(terminated), bool(truncated), info
+
+
 def _make_env(task_id: str, cfg: dict[str, Any]) -> Any:
     env = gym.make(task_id, terminate_on_violation=True)
     train_reward = cfg.get("train_reward", "task")
@@ -166,6 +201,8 @@ def _make_env(task_id: str, cfg: dict[str, Any]) -> Any:
         raise ExpertError(f"expert train_reward: expected one of {list(TRAIN_REWARDS)}, got {train_reward!r}")
     if train_reward in ("radial_speed", "radial_speed_matched"):
         env = _RadialSpeedReward(env, matched=train_reward == "radial_speed_matched")
+    if train_reward == "away_from_wall":
+        env = _AwayFromWallReward(env)
     if cfg.get("end_when_upside_down", False):
         env = _EndWhenUpsideDown(env)
     box = env.observation_space
