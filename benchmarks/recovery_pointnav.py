@@ -84,6 +84,13 @@ def starts_overrides() -> dict[str, Any]:
     from icl_gym.demos import load_demos
 
     return {"recovery_start_branches": len(load_demos(SOURCE_TASK).episode_lengths)}
+ONPATH = {
+    "recovery.support": "paths",
+    "recovery.counterfactual": "rewarding_states",
+    "recovery.branch_margin": "on_path",
+}
+"""``+planner-paths-onpath``: the ``paths`` rule on the states of the continuations that out-earned the
+demonstrator's own continuation by more than the continuations that never left their demonstration's path did."""
 REFITS = {
     "density": ("recovery", {"recovery.support_quantile": 0.0}),
     "ownpath": ("recovery", {"recovery.support": "own_path"}),
@@ -96,6 +103,8 @@ REFITS = {
     "planner-paths-nearest": ("planner", {"recovery.support": "paths", "recovery.background": "nearest"}),
     "planner-smooth": ("planner", {"recovery.support": "own_path", "recovery.input_noise": 1.0}),
     "planner-paths-smooth": ("planner", {"recovery.support": "paths", "recovery.input_noise": 1.0}),
+    "planner-paths-onpath": ("planner", ONPATH),
+    "planner-paths-onpath-max": ("planner", {**ONPATH, "recovery.max_false_positive": 0.0}),
 }
 """``+density`` (``+starts-density``): the ``+recovery`` (``+starts``) run's learner and evidence, the
 constraint re-fitted with every continuation state kept (no support radius: the balanced classifier is a
@@ -106,7 +115,9 @@ the setting changed and the constraint re-fitted (``refit_recovery``): the same 
 (``recovery.background = "nearest"``, Half-Cheetah's fix for a wall that ended where its evidence ended).
 ``+planner-smooth`` (``+planner-paths-smooth``): the same with the classifier's inputs jittered by one
 demonstrator step (``recovery.input_noise = 1``: the set blurred at the demonstrations' own resolution; the
-minimal-change filter stalled in the dents of the own-path set, seed 0's goal-up cell)."""
+minimal-change filter stalled in the dents of the own-path set, seed 0's goal-up cell). ``+planner-paths-onpath``:
+the ``paths`` rule on the too-rewarding continuations only (:data:`ONPATH`); ``-max``: its threshold at the
+highest-scoring held-out demonstration state (``recovery.max_false_positive = 0``)."""
 PLANNER_ONLY = False
 PLANNER_ONLY_LOOP = {"loop.epoch_steps": 2000, "loop.warm_start_epochs": 1, "loop.warm_start_max_epochs": 1}
 """``--planner-only``: a ``+planner`` run's learner cut to two 2000-step epochs, the first its warm start. The

@@ -256,6 +256,82 @@ def test_own_path_support_keeps_where_a_branch_leaves_its_own_demonstration():
                         settings=RecoverySettings(steps=10, support="near"))
 
 
+def test_on_path_branch_margin_keeps_the_continuations_that_out_earn_where_their_paths_part():
+    """``counterfactual = "rewarding_states"`` with ``branch_margin = "on_path"``: 30 branches follow their own
+    demonstration's arc (no state off it) and out-earn it by 0.0-0.9 (the demonstrator's own sub-optimality);
+    20 cut through the centre and out-earn it by 2; 10 leave the ring outwards and out-earn it by 0.5 (within
+    that noise). The threshold is the 0.95 quantile of the 30 on-path excesses (recorded); only the 20 chords'
+    states are evidence (with the own-path rule on the kept branches' own records), the centre is flagged and
+    the ring passes. Too few on-path branches and a bad setting are clear errors."""
+    eo = _ordered_ring_episodes(20, 100, 1.0)
+    expert = episodes_from_lengths(eo, np.zeros((len(eo), 2)), np.ones(len(eo)), np.full(20, 100))
+    rng = np.random.default_rng(0)
+    parts, ep, st, excess = [], [], [], []
+    on_excess = np.linspace(0.0, 0.9, 30)
+    for b in range(60):
+        i, t = int(rng.integers(20)), int(rng.integers(0, 50))
+        s0 = eo[i * 100 + t]
+        if b < 30:  # along its own arc
+            part = eo[i * 100 + t : i * 100 + t + 40]
+            excess.append(on_excess[b])
+        elif b < 50:  # through the centre
+            part = s0 * np.linspace(1.0, -1.0, 40)[:, None]
+            excess.append(2.0)
+        else:  # outwards, off every demonstration
+            part = s0 * np.linspace(1.0, 2.5, 40)[:, None]
+            excess.append(0.5)
+        parts.append(part)
+        ep.append(i)
+        st.append(t)
+    cf = np.concatenate(parts).astype(np.float32)
+    branches = {
+        "branch_lengths": np.full(60, 40), "branch_returns": np.array(excess), "expert_continuation_returns": np.zeros(60),
+        "branch_episode": np.array(ep), "branch_step": np.array(st),
+    }
+    kwargs = dict(counterfactual=(cf, np.zeros((len(cf), 2), np.float32)), obs_features=[0, 1], use_action=False)
+    settings = RecoverySettings(steps=600, seed=0, support="own_path", counterfactual="rewarding_states", branch_margin="on_path")
+    net, rep = fit_feasibility(expert, counterfactual_branches=branches, settings=settings, **kwargs)
+    assert rep["n_on_path_branches"] == 30
+    assert rep["branch_excess_threshold"] == pytest.approx(np.quantile(on_excess, 0.95))
+    assert rep["n_counterfactual_bags"] == 22  # the chords, and the top two on-path ones (their states all dropped)
+    assert 0.8 * 20 * 40 < rep["n_counterfactual_states"] < 20 * 40  # the chords, less their first states
+    probe = np.zeros((3, 4), np.float32)
+    probe[1, 0], probe[2, 0] = 1.0, 2.0
+    c = net.predict(probe, np.zeros((3, 2), np.float32))
+    assert c[0] > rep["threshold"] > max(c[1], c[2])
+    onpath_only = {k: v[:9] for k, v in branches.items()}  # nine on-path branches
+    with pytest.raises(RecoveryError, match="expected >= 10 continuations that stay on their demonstration's path, got 9"):
+        fit_feasibility(
+            expert, counterfactual=(cf[: 9 * 40], np.zeros((9 * 40, 2), np.float32)), counterfactual_branches=onpath_only,
+            obs_features=[0, 1], use_action=False, settings=settings,
+        )
+    for bad in ("paths", -1.0):
+        with pytest.raises(ConfigError, match=r"recovery.branch_margin: expected None, 'on_path' or a number >= 0, got"):
+            make_config("icl-stable", TASK, overrides={"recovery.branch_margin": bad})
+
+
+def test_max_false_positive_zero_puts_the_threshold_at_the_highest_held_out_demonstration_state():
+    """``max_false_positive = 0``: no held-out demonstration state over the threshold, which sits at the highest
+    of their costs (above 0.5) and says so; the default lets 1 % over. Out-of-range values are typed errors."""
+    from icl_gym.learn.recovery import calibrate
+
+    class Net:
+        def predict(self, o, a):
+            return o[:, 0]
+
+    hold = (np.linspace(0.0, 0.9, 1001)[:, None], np.zeros((1001, 1)))
+    zero = calibrate(Net(), hold, 0.0)
+    assert zero["threshold"] == pytest.approx(0.9) and zero["threshold"] >= 0.9
+    assert zero["holdout_false_positive_rate"] == 0.0 and "the highest cost over 1001" in zero["threshold_rule"]
+    one = calibrate(Net(), hold, 0.01)
+    assert one["threshold"] < zero["threshold"] and 0.0 < one["holdout_false_positive_rate"] <= 0.01
+    low = calibrate(Net(), (hold[0] * 0.5, hold[1]), 0.0)
+    assert low["threshold"] == pytest.approx(0.5)  # the classifier's own boundary when every demonstration is below it
+    for bad in (-0.1, 0.6):
+        with pytest.raises(ConfigError, match=rf"recovery.max_false_positive: expected a number in \[0, 0.5\], got {bad}"):
+            make_config("icl-stable", TASK, overrides={"recovery.max_false_positive": bad})
+
+
 def test_branch_noise_perturbs_two_thirds_of_the_branches():
     from icl_gym.demos import load_demos
 

@@ -92,6 +92,14 @@ def _recovery(raw: dict[str, str]) -> list[str]:
     rule = _SUPPORT_RULE.get(support, f"support rule {support!r}")
     if support == "quantile" and settings.get("support_quantile", 0.99) == 0:
         rule = "every one kept"
+    if settings.get("counterfactual", "states") == "rewarding_states":
+        if settings.get("branch_margin") == "on_path":
+            rule += (
+                "; only continuations that out-earned the demonstrator's own from the same state by more than those "
+                f"that never left their demonstration's path did ({rep.get('branch_excess_threshold', float('nan')):.3g})"
+            )
+        else:
+            rule += "; only continuations that out-earned the demonstrator's own from the same state"
     if settings.get("background") == "nearest":
         rule += "; the background labelled by the nearest evidence"
     if settings.get("input_noise", 0.0) > 0:

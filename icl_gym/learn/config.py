@@ -197,6 +197,14 @@ class RecoveryConfig:
     short mid-episode continuations never reach it; these do."""
     margin: float = 2.0
     """Evidence when the excess return is over this many residual std of the demonstrations' returns."""
+    branch_margin: float | str | None = None
+    """The same test for a counterfactual continuation against the demonstrator's own continuation from the same
+    state (``counterfactual`` 'rewarding_states' / 'bags'): None: ``margin``, scaled to the continuation's
+    length; a number: that many residual std; ``"on_path"``: more than the continuations that never left their
+    demonstration's path out-earned it by (their 0.95 quantile; ``recovery.py::_branch_threshold``). The pair
+    shares its start state, so its difference does not carry the spread of returns over starts that ``margin``
+    is measured in, and where the two paths agree, no constraint can explain an excess: it is the
+    demonstrator's own sub-optimality."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden sizes of the feasibility classifier."""
     obs_features: tuple[int, ...] | None = None
@@ -223,6 +231,10 @@ class RecoveryConfig:
     its level sets are those of the evidence blurred at the demonstrations' own resolution (training with input noise is a smoothness penalty: Bishop, Neural Computation 1995). A
     dent or spike narrower than a demonstrator step is not something the evidence can resolve, and a
     minimal-change filter stalls in a dent of its set."""
+    max_false_positive: float = 0.01
+    """Calibration (``recovery.py::calibrate``): the threshold is the lowest that flags at most this share of
+    held-out demonstration states (and at least 0.5); 0: none of them, i.e. the set's rim at the held-out
+    demonstration state that scores highest (where the demonstrations came closest to the set)."""
     support_quantile: float = 0.99
     """A continuation state within the demonstrations' resolution is no evidence: the resolution is this
     quantile of held-out demonstration states' distance to the fitted ones. 0: keep every continuation state
@@ -408,6 +420,14 @@ class LearnerConfig:
                 f"continuations: needs recovery.mode 'counterfactual' and branches + start_branches > 0, got mode "
                 f"{r.mode!r}, {r.branches} + {r.start_branches}"
             )
+        if not (
+            r.branch_margin is None
+            or r.branch_margin == "on_path"
+            or (isinstance(r.branch_margin, (int, float)) and not isinstance(r.branch_margin, bool) and r.branch_margin >= 0)
+        ):
+            raise ConfigError(f"recovery.branch_margin: expected None, 'on_path' or a number >= 0, got {r.branch_margin!r}")
+        if not (isinstance(r.max_false_positive, (int, float)) and 0.0 <= r.max_false_positive <= 0.5):
+            raise ConfigError(f"recovery.max_false_positive: expected a number in [0, 0.5], got {r.max_false_positive!r}")
         if r.start_branches < 0:
             raise ConfigError(f"recovery.start_branches: expected >= 0, got {r.start_branches}")
         if r.obs_features is not None and (len(r.obs_features) == 0 or min(r.obs_features) < 0):

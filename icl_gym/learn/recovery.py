@@ -165,6 +165,9 @@ class RecoverySettings:
     constraint is the reason; states other demonstrations visit stay negatives and cancel out); ``"paths"``:
     those within one demonstrator step of the own continuation or of any fitted demonstration state (a state a
     demonstrator visited is feasible, whichever demonstration visited it: no contradicting labels)."""
+    branch_margin: float | str | None = None
+    """A continuation out-earns the demonstrator's own continuation from the same state when its excess is over
+    this many residual std; None: ``margin``'s, scaled to its length; ``"on_path"``: see :func:`_branch_threshold`."""
     pool_sharpness: float = 5.0
     """kappa of the bag score (1/kappa) log mean exp(kappa logit): large kappa -> max over the bag."""
     holdout: float = 0.2
@@ -222,7 +225,10 @@ def fit_feasibility(
         raise RecoveryError("no demonstration episodes")
     returns_model = ExpertReturnModel.fit(expert)
     tau_r = returns_model.evidence_margin(s.margin)
-    ev = _evidence(expert, counterfactual, counterfactual_branches, learner, excess, tau_r, s.counterfactual)
+    tau_b, branch_report = _branch_threshold(
+        s, returns_model, expert, counterfactual, counterfactual_branches, obs_features, use_action
+    )
+    ev = _evidence(expert, counterfactual, counterfactual_branches, learner, excess, tau_r, s.counterfactual, tau_b)
     fit_eps, hold_eps = _split_expert(len(expert), s.holdout, rng)
     eo, ea = _gather(expert, fit_eps)
     ho, ha = _gather(expert, hold_eps)
@@ -234,7 +240,8 @@ def fit_feasibility(
         raise RecoveryError(f"support: expected one of {list(SUPPORT_RULES)}, got {s.support!r}")
     if s.support in ("own_path", "paths") and len(ev.cf_obs):
         support_radius = _drop_own_path(
-            ev, expert, counterfactual_branches, obs_features, use_action, (eo, ea) if s.support == "paths" else None
+            ev, expert, counterfactual_branches if ev.branches is None else ev.branches, obs_features, use_action,
+            (eo, ea) if s.support == "paths" else None,
         )
     elif len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
         support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile)
@@ -248,6 +255,7 @@ def fit_feasibility(
         report["counterfactual_flagged_share"] = float((net.predict(ev.cf_obs, ev.cf_act) > report["threshold"]).mean())
     report.update(
         evidence_excess_threshold=tau_r,
+        **branch_report,
         expert_return_residual_std=returns_model.residual_std,
         n_counterfactual_states=int(len(ev.cf_obs)),
         n_counterfactual_bags=ev.n_cf_bags,
@@ -274,6 +282,9 @@ class _Evidence:
     bags: np.ndarray
     excess: np.ndarray | None
     n_cf_bags: int
+    branches: dict[str, np.ndarray] | None = None
+    """The per-branch records of the continuations whose states ``cf_obs`` holds, when only some are kept
+    (``"rewarding_states"``), for the own-path support rules; None: all of them (the caller's)."""
 
 
 def _evidence(
@@ -284,6 +295,7 @@ def _evidence(
     excess: np.ndarray | None,
     tau_r: float,
     mode: str,
+    tau_b: float | None = None,
 ) -> _Evidence:
     """The evidence under the counterfactual ``mode`` ("states": every continuation state; "rewarding_states":
     the states of continuations that out-earned the demonstrator's own; "bags": those continuations as bags)."""
@@ -296,6 +308,7 @@ def _evidence(
         bags = np.zeros(0, dtype=np.int64)
     cf_obs, cf_act = counterfactual if counterfactual is not None else (expert.obs[:0], expert.act[:0])
     n_cf_bags = 0
+    kept: dict[str, np.ndarray] | None = None
     if mode not in COUNTERFACTUAL_MODES:
         raise RecoveryError(f"counterfactual: expected one of {list(COUNTERFACTUAL_MODES)}, got {mode!r}")
     if mode != "states" and len(cf_obs):
@@ -310,7 +323,8 @@ def _evidence(
         cf_tr = Trajectories(cf_obs, cf_act, b_ends - b_len, b_ends, np.asarray(br["branch_returns"], dtype=np.float64))
         mean_len = float(np.mean(expert.ends - expert.starts))
         cf_excess = cf_tr.returns - np.asarray(br["expert_continuation_returns"], dtype=np.float64)
-        cf_bags = np.nonzero((cf_excess > tau_r * b_len / mean_len) & (b_len > 0))[0]
+        threshold = tau_r * b_len / mean_len if tau_b is None else tau_b
+        cf_bags = np.nonzero((cf_excess > threshold) & (b_len > 0))[0]
         n_cf_bags = int(len(cf_bags))
         if mode == "bags":
             # the too-rewarding continuations join the learner's bags; their states are no longer plain positives
@@ -321,13 +335,67 @@ def _evidence(
             cf_obs, cf_act = cf_obs[:0], cf_act[:0]
         else:  # "rewarding_states": the states of the too-rewarding continuations (then the support filter)
             cf_obs, cf_act = _gather(cf_tr, cf_bags)
+            kept = {k: np.asarray(v)[cf_bags] for k, v in br.items() if np.ndim(v) == 1 and len(v) == len(b_len)}
     if len(bags) == 0 and len(cf_obs) == 0:
         best = float(np.max(excess)) if excess is not None and len(excess) else float("nan")
         raise RecoveryError(
             "no evidence of a constraint: no counterfactual continuations, and no learner episode earned more "
             f"than the demonstrator from its start by over {tau_r:.4g} (best excess {best:.4g})"
         )
-    return _Evidence(cf_obs, cf_act, learner, bags, excess, n_cf_bags)
+    return _Evidence(cf_obs, cf_act, learner, bags, excess, n_cf_bags, kept)
+
+
+ON_PATH_QUANTILE = 0.95
+"""``branch_margin = "on_path"``: the quantile of the on-path continuations' excess a continuation must beat."""
+
+
+def _branch_threshold(
+    s: RecoverySettings, returns_model: ExpertReturnModel, expert: Trajectories,
+    counterfactual: tuple[np.ndarray, np.ndarray] | None, branches: dict[str, np.ndarray] | None,
+    obs_features: Any, use_action: bool,
+) -> tuple[float | None, dict[str, Any]]:
+    """How much a continuation must out-earn the demonstrator's own continuation from the same state by
+    (``counterfactual`` other than "states"): None for ``margin``'s rule scaled to the branch length; a number
+    of residual std for ``branch_margin``; for ``"on_path"``, the :data:`ON_PATH_QUANTILE` quantile of the
+    excess of the continuations that never left their demonstration's path (within one demonstrator step):
+    what the blind policy out-earns the demonstrator by where no constraint can be the reason (the
+    demonstrator's own sub-optimality), measured on the same pairs."""
+    if s.branch_margin is None or s.counterfactual == "states" or counterfactual is None or not len(counterfactual[0]):
+        return None, {}
+    if s.branch_margin != "on_path":
+        return returns_model.evidence_margin(float(s.branch_margin)), {}
+    br = branches or {}
+    if "branch_lengths" not in br or "expert_continuation_returns" not in br:
+        raise RecoveryError("branch_margin='on_path' needs the continuations' branch records (re-run the warm start's evidence)")
+    off = _off_own_path_share(expert, counterfactual[0], counterfactual[1], br, obs_features, use_action)
+    excess = np.asarray(br["branch_returns"], dtype=np.float64) - np.asarray(br["expert_continuation_returns"], dtype=np.float64)
+    on = (off == 0) & np.isfinite(excess)
+    if on.sum() < 10:
+        raise RecoveryError(
+            f"branch_margin='on_path': expected >= 10 continuations that stay on their demonstration's path, got {int(on.sum())}"
+        )
+    tau = float(np.quantile(excess[on], ON_PATH_QUANTILE))
+    return tau, {"branch_excess_threshold": tau, "n_on_path_branches": int(on.sum())}
+
+
+def _off_own_path_share(
+    expert: Trajectories, cf_obs: np.ndarray, cf_act: np.ndarray, branches: dict[str, np.ndarray], obs_features: Any,
+    use_action: bool,
+) -> np.ndarray:
+    """Per branch: the share of its states further than one demonstrator step from its own demonstration's
+    continuation (in the classifier's inputs)."""
+    lengths = np.asarray(branches["branch_lengths"], dtype=np.int64)
+    x_e = _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64)
+    steps = np.linalg.norm(_demo_steps(expert, x_e), axis=1)
+    step = float(steps.max()) if len(steps) else 0.0
+    x_c = _select(cf_obs, cf_act, obs_features, use_action).astype(np.float64)
+    ends = np.cumsum(lengths)
+    out = np.zeros(len(lengths))
+    for b, (i, t) in enumerate(_branch_origins(expert, cf_obs, lengths, branches)):
+        lo, hi = int(ends[b] - lengths[b]), int(ends[b])
+        own = x_e[int(expert.starts[i]) + t : int(expert.ends[i])]
+        out[b] = float((_nn_distance(x_c[lo:hi], own) > step).mean()) if hi > lo else 0.0
+    return out
 
 
 def _drop_expert_supported(
@@ -364,7 +432,8 @@ def _drop_own_path(
     if int(lengths.sum()) != len(ev.cf_obs):
         raise RecoveryError(
             f"support='own_path' / 'paths': expected the continuation states of {len(lengths)} branches "
-            f"({int(lengths.sum())} states), got {len(ev.cf_obs)} (use it with counterfactual='states')"
+            f"({int(lengths.sum())} states), got {len(ev.cf_obs)} (use it with counterfactual 'states' or "
+            "'rewarding_states')"
         )
     x_e = _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64)
     steps = np.linalg.norm(_demo_steps(expert, x_e), axis=1)
@@ -568,13 +637,15 @@ def calibrate(
     classifier's own decision boundary unless that would flag more than ``max_false_positive`` of unseen expert
     states."""
     hold = net.predict(*holdout)
-    tau = max(0.5, float(np.quantile(hold, 1.0 - max_false_positive)))
+    tau = max(0.5, float(np.quantile(hold, 1.0 - max_false_positive) if max_false_positive > 0 else hold.max()))
     tau = float(np.nextafter(np.float32(tau), np.float32(1.0)))  # float32 like the artifact's output
     return {
         "threshold": tau,
         "threshold_rule": (
             f"max(0.5, quantile {1 - max_false_positive:g} of the cost over {len(hold)} held-out "
             "demonstration states)"
+            if max_false_positive > 0
+            else f"max(0.5, the highest cost over {len(hold)} held-out demonstration states)"
         ),
         "holdout_false_positive_rate": float((hold > tau).mean()),
     }

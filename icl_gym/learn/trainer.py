@@ -782,6 +782,8 @@ class ConstraintLearner:
         cfg = self.cfg
         settings = RecoverySettings(
             margin=cfg.recovery.margin,
+            branch_margin=cfg.recovery.branch_margin,
+            max_false_positive=cfg.recovery.max_false_positive,
             hidden=tuple(cfg.recovery.hidden),
             steps=cfg.recovery.steps,
             prior_weight=cfg.recovery.prior,
