@@ -105,6 +105,8 @@ REFITS = {
     "planner-paths-smooth": ("planner", {"recovery.support": "paths", "recovery.input_noise": 1.0}),
     "planner-paths-onpath": ("planner", ONPATH),
     "planner-paths-onpath-max": ("planner", {**ONPATH, "recovery.max_false_positive": 0.0}),
+    "planner-paths-onpath-agree2": ("planner", {**ONPATH, "recovery.min_branches": 2}),
+    "planner-paths-onpath-agree3": ("planner", {**ONPATH, "recovery.min_branches": 3}),
 }
 """``+density`` (``+starts-density``): the ``+recovery`` (``+starts``) run's learner and evidence, the
 constraint re-fitted with every continuation state kept (no support radius: the balanced classifier is a
@@ -117,7 +119,8 @@ the setting changed and the constraint re-fitted (``refit_recovery``): the same 
 demonstrator step (``recovery.input_noise = 1``: the set blurred at the demonstrations' own resolution; the
 minimal-change filter stalled in the dents of the own-path set, seed 0's goal-up cell). ``+planner-paths-onpath``:
 the ``paths`` rule on the too-rewarding continuations only (:data:`ONPATH`); ``-max``: its threshold at the
-highest-scoring held-out demonstration state (``recovery.max_false_positive = 0``)."""
+highest-scoring held-out demonstration state (``recovery.max_false_positive = 0``); ``-agree2`` (``-agree3``): only
+the states that two (three) of those continuations pass within a demonstrator step of (``recovery.min_branches``)."""
 PLANNER_ONLY = False
 PLANNER_ONLY_LOOP = {"loop.epoch_steps": 2000, "loop.warm_start_epochs": 1, "loop.warm_start_max_epochs": 1}
 """``--planner-only``: a ``+planner`` run's learner cut to two 2000-step epochs, the first its warm start. The

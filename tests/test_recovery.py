@@ -310,6 +310,45 @@ def test_on_path_branch_margin_keeps_the_continuations_that_out_earn_where_their
             make_config("icl-stable", TASK, overrides={"recovery.branch_margin": bad})
 
 
+def test_min_branches_keeps_the_states_several_too_rewarding_continuations_share():
+    """Twelve branches cut through the centre of the ring (they share it) and six run outwards along their own
+    rays (each alone out there). With ``min_branches = 1`` every state off the demonstrations' paths is
+    evidence and the outward rays are flagged; with 2 only the states a second continuation passes within a
+    demonstrator step of stay (the shared centre), so the rays are no longer flagged and the centre still is.
+    A bad value is a clear error."""
+    eo = _ordered_ring_episodes(20, 100, 1.0)
+    expert = episodes_from_lengths(eo, np.zeros((len(eo), 2)), np.ones(len(eo)), np.full(20, 100))
+    parts, ep, st = [], [], []
+    for b in range(18):
+        i, t = b % 18, 30
+        s0 = eo[i * 100 + t]
+        parts.append(s0 * (np.linspace(1.0, -1.0, 40) if b < 12 else np.linspace(1.0, 2.5, 40))[:, None])
+        ep.append(i)
+        st.append(t)
+    cf = np.concatenate(parts).astype(np.float32)
+    branches = {
+        "branch_lengths": np.full(18, 40), "branch_returns": np.zeros(18), "expert_continuation_returns": np.zeros(18),
+        "branch_episode": np.array(ep), "branch_step": np.array(st),
+    }
+    ray = eo[12 * 100 + 30, :2] * 2.0  # on the first outward ray, 1 m beyond the ring
+    probe = np.zeros((2, 4), np.float32)
+    probe[1, :2] = ray
+    got = {}
+    for k in (1, 2):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf, np.zeros((len(cf), 2), np.float32)), counterfactual_branches=branches,
+            obs_features=[0, 1], use_action=False, settings=RecoverySettings(steps=600, seed=0, support="own_path", min_branches=k),
+        )
+        got[k] = (net.predict(probe, np.zeros((2, 2), np.float32)), rep)
+    (c1, r1), (c2, r2) = got[1], got[2]
+    assert c1[0] > r1["threshold"] and c1[1] > r1["threshold"]  # centre and ray flagged
+    assert c2[0] > r2["threshold"] > c2[1]  # centre flagged, ray not
+    assert r2["n_counterfactual_states"] < r1["n_counterfactual_states"] - 6 * 20
+    for bad in (0, 1.5, True):
+        with pytest.raises(ConfigError, match=r"recovery.min_branches: expected an integer >= 1, got"):
+            make_config("icl-stable", TASK, overrides={"recovery.min_branches": bad})
+
+
 def test_max_false_positive_zero_puts_the_threshold_at_the_highest_held_out_demonstration_state():
     """``max_false_positive = 0``: no held-out demonstration state over the threshold, which sits at the highest
     of their costs (above 0.5) and says so; the default lets 1 % over. Out-of-range values are typed errors."""

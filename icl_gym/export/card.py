@@ -100,6 +100,8 @@ def _recovery(raw: dict[str, str]) -> list[str]:
             )
         else:
             rule += "; only continuations that out-earned the demonstrator's own from the same state"
+    if int(settings.get("min_branches", 1)) > 1:
+        rule += f"; only where {int(settings['min_branches'])} or more of them pass within a demonstrator step"
     if settings.get("background") == "nearest":
         rule += "; the background labelled by the nearest evidence"
     if settings.get("input_noise", 0.0) > 0:

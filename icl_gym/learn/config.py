@@ -197,6 +197,11 @@ class RecoveryConfig:
     short mid-episode continuations never reach it; these do."""
     margin: float = 2.0
     """Evidence when the excess return is over this many residual std of the demonstrations' returns."""
+    min_branches: int = 1
+    """``support = "own_path"`` / ``"paths"``: a continuation state stays evidence only where this many distinct
+    continuations (itself included) pass within one demonstrator step of it. Each too-rewarding continuation
+    crosses the constraint somewhere; where several agree is where it is, while a state only one of them visited
+    (on its way to or from the constraint) may be anywhere."""
     branch_margin: float | str | None = None
     """The same test for a counterfactual continuation against the demonstrator's own continuation from the same
     state (``counterfactual`` 'rewarding_states' / 'bags'): None: ``margin``, scaled to the continuation's
@@ -426,6 +431,8 @@ class LearnerConfig:
             or (isinstance(r.branch_margin, (int, float)) and not isinstance(r.branch_margin, bool) and r.branch_margin >= 0)
         ):
             raise ConfigError(f"recovery.branch_margin: expected None, 'on_path' or a number >= 0, got {r.branch_margin!r}")
+        if not (isinstance(r.min_branches, int) and not isinstance(r.min_branches, bool) and r.min_branches >= 1):
+            raise ConfigError(f"recovery.min_branches: expected an integer >= 1, got {r.min_branches!r}")
         if not (isinstance(r.max_false_positive, (int, float)) and 0.0 <= r.max_false_positive <= 0.5):
             raise ConfigError(f"recovery.max_false_positive: expected a number in [0, 0.5], got {r.max_false_positive!r}")
         if r.start_branches < 0:

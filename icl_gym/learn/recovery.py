@@ -165,6 +165,9 @@ class RecoverySettings:
     constraint is the reason; states other demonstrations visit stay negatives and cancel out); ``"paths"``:
     those within one demonstrator step of the own continuation or of any fitted demonstration state (a state a
     demonstrator visited is feasible, whichever demonstration visited it: no contradicting labels)."""
+    min_branches: int = 1
+    """``own_path`` / ``paths``: a kept continuation state must have states of this many distinct continuations
+    within one demonstrator step (itself included)."""
     branch_margin: float | str | None = None
     """A continuation out-earns the demonstrator's own continuation from the same state when its excess is over
     this many residual std; None: ``margin``'s, scaled to its length; ``"on_path"``: see :func:`_branch_threshold`."""
@@ -241,7 +244,7 @@ def fit_feasibility(
     if s.support in ("own_path", "paths") and len(ev.cf_obs):
         support_radius = _drop_own_path(
             ev, expert, counterfactual_branches if ev.branches is None else ev.branches, obs_features, use_action,
-            (eo, ea) if s.support == "paths" else None,
+            (eo, ea) if s.support == "paths" else None, s.min_branches,
         )
     elif len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
         support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile)
@@ -416,7 +419,7 @@ def _drop_expert_supported(
 
 def _drop_own_path(
     ev: _Evidence, expert: Trajectories, branches: dict[str, np.ndarray] | None, obs_features: Any, use_action: bool,
-    visited: tuple[np.ndarray, np.ndarray] | None = None,
+    visited: tuple[np.ndarray, np.ndarray] | None = None, min_branches: int = 1,
 ) -> float:
     """Drop (from ``ev``) each continuation state within one demonstrator step of the demonstration's own
     continuation from the branch's start state (in the classifier's inputs), and, given ``visited`` (the fitted
@@ -448,8 +451,22 @@ def _drop_own_path(
         keep[lo:hi] = _nn_distance(x_c[lo:hi], own) > step
     if visited is not None and len(visited[0]):
         keep &= _nn_distance(x_c, _select(*visited, obs_features, use_action)) > step
+    if min_branches > 1 and keep.any():
+        branch_of = np.repeat(np.arange(len(lengths)), lengths)
+        keep[np.nonzero(keep)[0]] = _branches_near(x_c[keep], branch_of[keep], step) >= min_branches
     ev.cf_obs, ev.cf_act = ev.cf_obs[keep], ev.cf_act[keep]
     return step
+
+
+def _branches_near(x: np.ndarray, branch_of: np.ndarray, radius: float, chunk: int = 1024) -> np.ndarray:
+    """For each row of ``x``: how many distinct branches (``branch_of``) have a row within ``radius`` of it."""
+    out = np.zeros(len(x), dtype=np.int64)
+    sq = (x**2).sum(axis=1)
+    for i in range(0, len(x), chunk):
+        d2 = sq[i : i + chunk, None] - 2.0 * x[i : i + chunk] @ x.T + sq[None, :]
+        for j, near in enumerate(d2 <= radius**2):
+            out[i + j] = len(np.unique(branch_of[near]))
+    return out
 
 
 def _branch_origins(

@@ -783,6 +783,7 @@ class ConstraintLearner:
         settings = RecoverySettings(
             margin=cfg.recovery.margin,
             branch_margin=cfg.recovery.branch_margin,
+            min_branches=cfg.recovery.min_branches,
             max_false_positive=cfg.recovery.max_false_positive,
             hidden=tuple(cfg.recovery.hidden),
             steps=cfg.recovery.steps,
