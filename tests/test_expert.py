@@ -199,6 +199,16 @@ def test_end_when_upside_down_ends_training_episodes_on_the_back_only():
         _make_env("ICL/HalfCheetahConstrained-v0", {"end_when_upside_down": True, "drop_obs": [], "clip_obs": []})
 
 
+def _assert_a_violation_earns_zero(env) -> None:
+    """Put the training env's body past the wall at x = -3: the violation ends the episode with reward 0."""
+    u = env.unwrapped
+    q = u.data.qpos.copy()
+    q[0] = -3.5
+    u.set_state(q, np.zeros_like(u.data.qvel))
+    _, r, terminated, _, info = env.step(np.zeros(env.action_space.shape))
+    assert terminated and info["cost"] == 1.0 and r == 0.0
+
+
 def test_radial_speed_training_reward_replaces_the_distance_term_only():
     """The Ant recipe's training reward: the task's reward with its distance term replaced by the distance's rate
     of change (the other terms kept, checked against the bare task stepped in lockstep); a violating step keeps
@@ -221,12 +231,7 @@ def test_radial_speed_training_reward_replaces_the_distance_term_only():
         assert info_task["reward_forward"] == pytest.approx(d)  # the task pays the distance itself
         assert r == pytest.approx(r_task - d + (d - d_prev) / dt)
         d_prev = d
-    u = env.unwrapped
-    q = u.data.qpos.copy()
-    q[0] = -3.5  # past the wall: the violation ends the episode with reward 0
-    u.set_state(q, np.zeros_like(u.data.qvel))
-    _, r, terminated, _, info = env.step(np.zeros(env.action_space.shape))
-    assert terminated and info["cost"] == 1.0 and r == 0.0
+    _assert_a_violation_earns_zero(env)
     matched = _make_env("ICL/AntConstrained-v0", {**cfg, "train_reward": "radial_speed_matched"})
     _, info = matched.reset(seed=3)
     bare.reset(seed=3)
@@ -271,11 +276,6 @@ def test_away_from_wall_training_reward_pays_the_signed_speed_away_from_the_wall
         assert toward > 0  # steps towards the wall were seen, and charged: the sign is the wall's, not the step's
     env = _make_env("ICL/Walker2dConstrained-v0", cfg)
     env.reset(seed=0)
-    u = env.unwrapped
-    q = u.data.qpos.copy()
-    q[0] = -3.5  # past the wall: the violation ends the episode with reward 0
-    u.set_state(q, np.zeros_like(u.data.qvel))
-    _, r, terminated, _, info = env.step(np.zeros(env.action_space.shape))
-    assert terminated and info["cost"] == 1.0 and r == 0.0
+    _assert_a_violation_earns_zero(env)
     with pytest.raises(ExpertError, match="needs an abs_forward task with an x_position constraint, got reward_mode 'distance'"):
         _make_env("ICL/AntConstrained-v0", cfg)

@@ -381,24 +381,39 @@ def _branch_threshold(
     return tau, {"branch_excess_threshold": tau, "n_on_path_branches": int(on.sum())}
 
 
-def _off_own_path_share(
+def _off_own_path(
     expert: Trajectories, cf_obs: np.ndarray, cf_act: np.ndarray, branches: dict[str, np.ndarray], obs_features: Any,
     use_action: bool,
-) -> np.ndarray:
-    """Per branch: the share of its states further than one demonstrator step from its own demonstration's
-    continuation (in the classifier's inputs)."""
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Per continuation state: whether it lies further than one demonstrator step (the largest distance a
+    demonstration moves in one step, in the classifier's inputs) from its branch's own demonstration's
+    continuation; with that step and the states in the classifier's inputs.
+
+    The branch's origin (episode, step) is recorded by :func:`counterfactual_rollouts` (``branch_episode``,
+    ``branch_step``); evidence recorded before that is matched by its first state, which is a demonstration
+    state by construction."""
     lengths = np.asarray(branches["branch_lengths"], dtype=np.int64)
     x_e = _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64)
     steps = np.linalg.norm(_demo_steps(expert, x_e), axis=1)
     step = float(steps.max()) if len(steps) else 0.0
     x_c = _select(cf_obs, cf_act, obs_features, use_action).astype(np.float64)
+    off = np.zeros(len(x_c), dtype=bool)
     ends = np.cumsum(lengths)
-    out = np.zeros(len(lengths))
     for b, (i, t) in enumerate(_branch_origins(expert, cf_obs, lengths, branches)):
         lo, hi = int(ends[b] - lengths[b]), int(ends[b])
-        own = x_e[int(expert.starts[i]) + t : int(expert.ends[i])]
-        out[b] = float((_nn_distance(x_c[lo:hi], own) > step).mean()) if hi > lo else 0.0
-    return out
+        off[lo:hi] = _nn_distance(x_c[lo:hi], x_e[int(expert.starts[i]) + t : int(expert.ends[i])]) > step
+    return off, step, x_c
+
+
+def _off_own_path_share(
+    expert: Trajectories, cf_obs: np.ndarray, cf_act: np.ndarray, branches: dict[str, np.ndarray], obs_features: Any,
+    use_action: bool,
+) -> np.ndarray:
+    """Per branch: the share of its states off its own demonstration's path (:func:`_off_own_path`)."""
+    lengths = np.asarray(branches["branch_lengths"], dtype=np.int64)
+    off, _, _ = _off_own_path(expert, cf_obs, cf_act, branches, obs_features, use_action)
+    ends = np.cumsum(lengths)
+    return np.array([off[e - n : e].mean() if n else 0.0 for n, e in zip(lengths, ends, strict=True)])
 
 
 def _drop_expert_supported(
@@ -422,12 +437,9 @@ def _drop_own_path(
     visited: tuple[np.ndarray, np.ndarray] | None = None, min_branches: int = 1,
 ) -> float:
     """Drop (from ``ev``) each continuation state within one demonstrator step of the demonstration's own
-    continuation from the branch's start state (in the classifier's inputs), and, given ``visited`` (the fitted
-    demonstrations' observations and actions), of any of their states; returns that step length.
-
-    The branch's origin (episode, step) is recorded by :func:`counterfactual_rollouts` (``branch_episode``,
-    ``branch_step``); evidence recorded before that is matched by its first state, which is a demonstration
-    state by construction."""
+    continuation from the branch's start state (in the classifier's inputs, :func:`_off_own_path`), and, given
+    ``visited`` (the fitted demonstrations' observations and actions), of any of their states, and with
+    ``min_branches`` > 1 those that fewer distinct continuations pass within that step of; returns the step."""
     if ev.cf_obs.shape[0] and (branches is None or "branch_lengths" not in branches):
         raise RecoveryError("support='own_path' / 'paths' needs the continuations' branch lengths (re-run the warm start's evidence)")
     assert branches is not None
@@ -438,17 +450,7 @@ def _drop_own_path(
             f"({int(lengths.sum())} states), got {len(ev.cf_obs)} (use it with counterfactual 'states' or "
             "'rewarding_states')"
         )
-    x_e = _select(expert.obs, expert.act, obs_features, use_action).astype(np.float64)
-    steps = np.linalg.norm(_demo_steps(expert, x_e), axis=1)
-    step = float(steps.max()) if len(steps) else 0.0
-    origins = _branch_origins(expert, ev.cf_obs, lengths, branches)
-    x_c = _select(ev.cf_obs, ev.cf_act, obs_features, use_action).astype(np.float64)
-    keep = np.zeros(len(x_c), dtype=bool)
-    ends = np.cumsum(lengths)
-    for b, (i, t) in enumerate(origins):
-        lo, hi = int(ends[b] - lengths[b]), int(ends[b])
-        own = x_e[int(expert.starts[i]) + t : int(expert.ends[i])]
-        keep[lo:hi] = _nn_distance(x_c[lo:hi], own) > step
+    keep, step, x_c = _off_own_path(expert, ev.cf_obs, ev.cf_act, branches, obs_features, use_action)
     if visited is not None and len(visited[0]):
         keep &= _nn_distance(x_c, _select(*visited, obs_features, use_action)) > step
     if min_branches > 1 and keep.any():
