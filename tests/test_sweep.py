@@ -92,6 +92,12 @@ def test_spec_round_trips_through_its_dict():
         ({"overrides": {"lerning_rate": 1}}, "overrides: unknown config field 'lerning_rate'"),
         ({"budgets": [3000]}, "whole number of epochs of 2000 steps, got 3000"),
         ({"overrides": []}, "'overrides' expected a table"),
+        ({"variants": {"v": {"preset": "irl-plus", "demos": 3}}}, "variant 'v': demos expected a dataset path, got 3"),
+        (
+            {"variants": {"v": {"preset": "irl-plus", "demos": "icl_gym/demos/data/HalfCheetahConstrained-v0.npz"}}},
+            f"variant 'v': demos 'icl_gym/demos/data/HalfCheetahConstrained-v0.npz' for {PN}: .*made for task",
+        ),
+        ({"variants": {"v": {"preset": "irl-plus", "demos": "nowhere.npz"}}}, "variant 'v': demos 'nowhere.npz' for"),
     ],
 )
 def test_spec_errors_name_expected_and_actual(edits, match):
@@ -185,7 +191,7 @@ def test_a_result_from_other_demonstrations_is_refused(pool_sweep, tmp_path):
     assert r["demos"] == {"source": PN, "checksum": load_demos(PN).metadata["checksum"]}
     r["demos"]["checksum"] = "0" * 64
     p.write_text(json.dumps(r))
-    with pytest.raises(SweepError, match="learned from demonstrations 0{64} but .*shipped set is now"):
+    with pytest.raises(SweepError, match=f"learned from demonstrations 0{{64}} but {PN} is now"):
         pending_runs(spec, tmp_path)
 
 
@@ -257,6 +263,31 @@ def test_only_runs_the_matching_runs_and_refuses_a_pattern_that_matches_none(tmp
     assert lines and all(line.startswith("todo  InvertedPendulum") for line in lines)
     assert main(["sweep", str(SMOKE), "--out", str(tmp_path), "--list", "--only", "typo"]) == EXIT_USER_ERROR
     assert "--only 'typo': matches none" in capsys.readouterr().err
+
+
+def test_a_variant_learns_from_its_own_demonstrations_and_a_changed_set_is_refused(tmp_path):
+    """``demos = PATH`` in a variant: its runs learn from that dataset (recorded as the result's source and
+    checksum), the task's own variant from the shipped set, and the spec round-trips with it; a result whose
+    set has changed since is refused on re-run, naming the path."""
+    from icl_gym.demos import load_demos
+    from icl_gym.demos.dataset import mix_suboptimal
+
+    shipped = load_demos(PN)
+    path = tmp_path / "pn-mix.npz"
+    mix_suboptimal(shipped, shipped, 0.5, seed=1).save(path)
+    base = load_spec(SMOKE).to_dict()
+    spec = SweepSpec.from_dict(
+        {**base, "tasks": [PN], "seeds": [0], "variants": {"irl-plus": {}, "mix": {"preset": "irl-plus", "demos": str(path)}}}
+    )
+    assert SweepSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
+    assert spec.demos_source(RunKey(PN, "mix", 0, 400)) == str(path) and spec.demos_source(RunKey(PN, "irl-plus", 0, 400)) == PN
+    run_sweep(spec, tmp_path / "out", workers=1, progress=False)
+    by = {r["variant"]: r for r in read_results(tmp_path / "out")}
+    assert by["mix"]["demos"] == {"source": str(path), "checksum": load_demos(path).metadata["checksum"]}
+    assert by["irl-plus"]["demos"]["checksum"] == shipped.metadata["checksum"]
+    mix_suboptimal(shipped, shipped, 0.5, seed=2).save(path)  # the set changes under the finished run
+    with pytest.raises(SweepError, match=f"learned from demonstrations .* but {path} is now"):
+        pending_runs(spec, tmp_path / "out")
 
 
 def test_the_spec_in_the_docs_is_valid():

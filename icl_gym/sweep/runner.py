@@ -112,7 +112,7 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
     k = RunKey(*key)
     cfg = spec.config(k)
     run_dir = Path(runs_dir) / k.run_id
-    demos = load_demos(k.task)
+    demos = load_demos(spec.demos_source(k), task_id=k.task)
     t0 = time.perf_counter()
     learner = ConstraintLearner(task_id=k.task, demos=demos, config=cfg, run_dir=run_dir, progress=False)
     final_path = run_dir / "final_eval.json"
@@ -177,13 +177,14 @@ def pending_runs(spec: SweepSpec, out: Path) -> list[RunKey]:
             todo.append(key)
             continue
         result = read_json(p, SweepError, "result file")
-        if key.task not in checksums:
-            checksums[key.task] = load_demos(key.task, check_spaces=False).metadata.get("checksum")  # only its checksum
+        source = spec.demos_source(key)
+        if source not in checksums:
+            checksums[source] = load_demos(source, check_spaces=False).metadata.get("checksum")  # only its checksum
         used = (result.get("demos") or {}).get("checksum")
-        if used != checksums[key.task]:
+        if used != checksums[source]:
             raise SweepError(
-                f"{p}: learned from demonstrations {used} but {key.task}'s shipped set is now "
-                f"{checksums[key.task]}; move the result (and its run folder) aside to redo it"
+                f"{p}: learned from demonstrations {used} but {source} is now {checksums[source]}; move the "
+                "result (and its run folder) aside to redo it"
             )
         want = json.loads(json.dumps(spec.config(key).to_dict()))
         diff = config_diff(result.get("config") or {}, want)

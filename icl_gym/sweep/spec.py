@@ -16,6 +16,9 @@
     [variants.icl-stable-abs]   # a named variant: a preset plus overrides
     preset = "icl-stable"
     absorbing_cost = true
+    [variants.irl-plus-mix50]   # ... and, optionally, its own demonstrations (a dataset path; default: the task's)
+    preset = "irl-plus"
+    demos = "icl_gym/demos/data/suboptimal/HalfCheetahConstrained-v0-mix50.npz"
 
     [task_overrides."ICL/AntConstrained-v0"]
     eval_episodes = 3
@@ -65,6 +68,8 @@ class VariantSpec:
     name: str
     preset: str
     overrides: dict[str, Any] = field(default_factory=dict)
+    demos: str | None = None
+    """A dataset path the variant learns from instead of each task's shipped demonstrations."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +101,10 @@ class SweepSpec:
                 return v
         raise SweepError(f"unknown variant {name!r}; the sweep has {[v.name for v in self.variants]}")
 
+    def demos_source(self, key: RunKey) -> str:
+        """What the run learns from: its variant's dataset, or the task's shipped demonstrations (the task id)."""
+        return self.variant(key.variant).demos or key.task
+
     def config(self, key: RunKey) -> LearnerConfig:
         """The learner config of one run (see the module docstring for the precedence)."""
         v = self.variant(key.variant)
@@ -115,7 +124,10 @@ class SweepSpec:
         return {
             "name": self.name,
             "tasks": list(self.tasks),
-            "variants": {v.name: {"preset": v.preset, **v.overrides} for v in self.variants},
+            "variants": {
+                v.name: {"preset": v.preset, **({"demos": v.demos} if v.demos else {}), **v.overrides}
+                for v in self.variants
+            },
             "seeds": list(self.seeds),
             "budgets": list(self.budgets),
             "reference": self.reference,
@@ -215,7 +227,10 @@ def _variants(value: Any, where: str) -> list[VariantSpec]:
         preset = body.pop("preset", name)
         if preset not in known:
             raise SweepError(f"{where}: variant {name!r}: preset {preset!r} unknown; expected one of {known}")
-        out.append(VariantSpec(name, preset, body))
+        demos = body.pop("demos", None)
+        if demos is not None and not (isinstance(demos, str) and demos):
+            raise SweepError(f"{where}: variant {name!r}: demos expected a dataset path, got {demos!r}")
+        out.append(VariantSpec(name, preset, body, demos))
     return out
 
 
@@ -225,6 +240,16 @@ def _check_configs(spec: SweepSpec, where: str) -> None:
 
     for t in spec.tasks:
         task_definition(t)  # UnknownTaskError names the registered ids
+    for v in spec.variants:
+        if v.demos is None:
+            continue
+        from icl_gym.demos import DemoError, load_demos
+
+        for t in spec.tasks:
+            try:
+                load_demos(v.demos, task_id=t)
+            except (DemoError, OSError) as exc:
+                raise SweepError(f"{where}: variant {v.name!r}: demos {v.demos!r} for {t}: {exc}") from exc
     for key in {RunKey(t, v.name, spec.seeds[0], b) for t in spec.tasks for v in spec.variants for b in spec.budgets}:
         try:
             spec.config(key)
