@@ -23,8 +23,6 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from icl_gym.stats import DEFAULT_REPS, interval_estimates, iqm_ci, probability_of_improvement, score_matrix
 from icl_gym.sweep.runner import read_results, write_json
 from icl_gym.sweep.spec import SweepSpec
@@ -127,8 +125,10 @@ def _budget_entry(spec: SweepSpec, rows: list[dict[str, Any]], reps: int) -> dic
 
 
 def _expert(have: dict[str, dict[str, Any]], task: str) -> float | None:
+    """The task's demonstrations' mean return; None when its variants learned from different sets (a variant's
+    own ``demos``: each run's normalised return uses its own set's)."""
     vals = {r["expert_return_mean"] for r in have.values() if r["task"] == task}
-    return float(np.mean(sorted(vals))) if vals else None
+    return float(next(iter(vals))) if len(vals) == 1 else None
 
 
 def _version(pkg: str) -> str:
