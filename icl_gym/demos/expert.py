@@ -19,6 +19,7 @@ see them); the saved policy applies the same transform.
 
 from __future__ import annotations
 
+import math
 import pickle  # only for its exception type: weights load with weights_only=True
 import shutil
 import sys
@@ -184,13 +185,13 @@ class _AwayFromWallReward(gym.Wrapper):
                 f"got reward_mode {mode!r} and constraint kind {kind!r}"
             )
         self.sign = 1.0 if spec.direction == "below" else -1.0
-        self.weight = float(getattr(u, "_forward_reward_weight", 1.0))
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         if "reward_termination" in info:  # a violation: the task's step reward is 0 and stays 0
             return obs, float(reward), bool(terminated), bool(truncated), info
-        reward = float(reward) - float(info["reward_forward"]) + self.sign * self.weight * float(info["x_velocity"])
+        paid = float(info["reward_forward"])  # the task's |w v|; w v has the sign of the x-velocity
+        reward = float(reward) - paid + self.sign * math.copysign(paid, float(info["x_velocity"]))
         return obs, reward, bool(terminated), bool(truncated), info
 
 

@@ -370,9 +370,8 @@ def _branch_threshold(
     br = branches or {}
     if "branch_lengths" not in br or "expert_continuation_returns" not in br:
         raise RecoveryError("branch_margin='on_path' needs the continuations' branch records (re-run the warm start's evidence)")
-    off = _off_own_path_share(expert, counterfactual[0], counterfactual[1], br, obs_features, use_action)
     excess = np.asarray(br["branch_returns"], dtype=np.float64) - np.asarray(br["expert_continuation_returns"], dtype=np.float64)
-    on = (off == 0) & np.isfinite(excess)
+    on = _on_own_path(expert, counterfactual[0], counterfactual[1], br, obs_features, use_action) & np.isfinite(excess)
     if on.sum() < 10:
         raise RecoveryError(
             f"branch_margin='on_path': expected >= 10 continuations that stay on their demonstration's path, got {int(on.sum())}"
@@ -405,15 +404,14 @@ def _off_own_path(
     return off, step, x_c
 
 
-def _off_own_path_share(
+def _on_own_path(
     expert: Trajectories, cf_obs: np.ndarray, cf_act: np.ndarray, branches: dict[str, np.ndarray], obs_features: Any,
     use_action: bool,
 ) -> np.ndarray:
-    """Per branch: the share of its states off its own demonstration's path (:func:`_off_own_path`)."""
+    """Per branch: whether none of its states is off its own demonstration's path (:func:`_off_own_path`)."""
     lengths = np.asarray(branches["branch_lengths"], dtype=np.int64)
     off, _, _ = _off_own_path(expert, cf_obs, cf_act, branches, obs_features, use_action)
-    ends = np.cumsum(lengths)
-    return np.array([off[e - n : e].mean() if n else 0.0 for n, e in zip(lengths, ends, strict=True)])
+    return np.array([not off[e - n : e].any() for n, e in zip(lengths, np.cumsum(lengths), strict=True)], dtype=bool)
 
 
 def _drop_expert_supported(
@@ -656,7 +654,7 @@ def calibrate(
     classifier's own decision boundary unless that would flag more than ``max_false_positive`` of unseen expert
     states."""
     hold = net.predict(*holdout)
-    tau = max(0.5, float(np.quantile(hold, 1.0 - max_false_positive) if max_false_positive > 0 else hold.max()))
+    tau = max(0.5, float(np.quantile(hold, 1.0 - max_false_positive)))  # 0: the highest, np.quantile(hold, 1)
     tau = float(np.nextafter(np.float32(tau), np.float32(1.0)))  # float32 like the artifact's output
     return {
         "threshold": tau,

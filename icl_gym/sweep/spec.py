@@ -236,6 +236,7 @@ def _variants(value: Any, where: str) -> list[VariantSpec]:
 
 def _check_configs(spec: SweepSpec, where: str) -> None:
     """Make every (task, variant, budget) config now, so a bad field or budget stops the sweep before it runs."""
+    from icl_gym.demos import DemoError, load_demos
     from icl_gym.tasks import task_definition
 
     for t in spec.tasks:
@@ -243,8 +244,6 @@ def _check_configs(spec: SweepSpec, where: str) -> None:
     for v in spec.variants:
         if v.demos is None:
             continue
-        from icl_gym.demos import DemoError, load_demos
-
         for t in spec.tasks:
             try:
                 load_demos(v.demos, task_id=t)
