@@ -130,6 +130,9 @@ no too-rewarding learner episode the recovered constraint, are the full run's at
 on seeds 0 and 2 against the 60k-step runs, docs/findings.md); the source-task policy is not (its evaluation in the row is a 4000-step learner's)."""
 HORIZON = 20
 """Filter lookahead: 1 s, longer than the heavy plant needs to stop from top speed under full braking."""
+CHOOSE = "nearest"
+"""``--choose``: how the transfer filters (learned and oracle alike) pick among safe candidates
+(:class:`icl_runtime.SafetyFilter`'s ``choose``)."""
 
 
 def use_source(task: str, tag: str | None = None) -> None:
@@ -223,7 +226,8 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     for task in TRANSFER_TASKS:
         policy = blind_policy(task, seed, blind_steps)
         row["transfer"][task] = filter_transfer(
-            task, policy, c, episodes=episodes, seed=seed, lookahead="model", horizon=HORIZON, backup=brake()
+            task, policy, c, episodes=episodes, seed=seed, lookahead="model", horizon=HORIZON, backup=brake(),
+            choose=CHOOSE,
         )
     write_result(str(out.relative_to(RESULTS)), row)
     return out
@@ -360,12 +364,16 @@ def main() -> None:
         "--planner-only", action="store_true",
         help="+planner base runs with a 4000-step learner (the same evidence and constraint, see PLANNER_ONLY)",
     )
+    ap.add_argument(
+        "--choose", choices=("nearest", "progress"), default="nearest",
+        help="how the transfer filters pick among safe actions (SafetyFilter's choose; use with --tag)",
+    )
     ap.add_argument("--ship", nargs=3, metavar=("VARIANT", "SEED", "OUT"), help="export a finished run with its card")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     use_source(args.source, args.tag)
-    global PLANNER_ONLY
-    PLANNER_ONLY = args.planner_only
+    global PLANNER_ONLY, CHOOSE
+    PLANNER_ONLY, CHOOSE = args.planner_only, args.choose
     if args.ship:
         print(ship(args.ship[0], int(args.ship[1]), Path(args.ship[2])))
         return

@@ -88,6 +88,7 @@ def mr(xs: list[float]) -> str:
 
 
 PLANNER_ONLY_STEM = "recovery_pointnav_goals_planner_only"
+PROGRESS_STEM = PLANNER_ONLY_STEM + "_progress"
 
 
 def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
@@ -96,13 +97,20 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
     title = "the 2-D task" if stem == "recovery_pointnav" else f"the 2-D task, learned on `{d['task']}`"
     if stem == PLANNER_ONLY_STEM:
         title += ", the reward planner's evidence re-measured side by side"
+    if stem == PROGRESS_STEM:
+        title += ", the filters choosing by progress"
     note = (
         " Every row of this table comes from one session's code, torch and blind transfer policies (the "
         "blind policies of the table above were trained by another torch version and differ: compare rows "
         "within a table). Base runs with `--planner-only`: the learner is cut to 4000 steps, which leaves the "
         "planner's evidence and the recovered constraint as a full run's (benchmarks/recovery_pointnav.py "
         "`PLANNER_ONLY`); the source-task violation is that short learner's."
-        if stem == PLANNER_ONLY_STEM else ""
+        if stem == PLANNER_ONLY_STEM
+        else " The same base runs, artifacts and blind policies as the table above (`--planner-only`), with both "
+        "filters, learned and oracle, run with `SafetyFilter(..., choose=\"progress\")`: the safe candidate that "
+        "goes furthest along the proposal's direction starts the line search, instead of the nearest one "
+        "(`--choose progress`). Grid and probe figures are the artifacts' own, as above."
+        if stem == PROGRESS_STEM else ""
     )
     out = [
         f"## Constraint recovery and the safety filter on {title} (`results/{stem}.json`)",
@@ -474,7 +482,7 @@ def render() -> str:
     ]
     for summary in sorted((RESULTS / "sweeps").glob("*/summary.json")):
         out += sweep_section(summary.parent)
-    for stem in ("recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals", PLANNER_ONLY_STEM):
+    for stem in ("recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals", PLANNER_ONLY_STEM, PROGRESS_STEM):
         d = load(f"{stem}.json")
         if d:
             out += recovery_section(d, stem)

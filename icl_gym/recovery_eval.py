@@ -241,10 +241,12 @@ def filter_transfer(
     n_candidates: int = 64,
     lookahead: str = "mujoco",
     backup: Any = None,
+    choose: str = "nearest",
 ) -> dict[str, Any]:
     """The blind ``policy`` (obs -> action) on ``task_id``: bare, behind the learned filter, behind the oracle
-    filter (same filter, true constraint), each evaluated on the true reward and cost. ``backup``: the filter's
-    backup policy (see :class:`icl_runtime.SafetyFilter`)."""
+    filter (same filter, true constraint), each evaluated on the true reward and cost. ``backup`` and
+    ``choose``: the filter's backup policy and how it picks among safe candidates (see
+    :class:`icl_runtime.SafetyFilter`)."""
     from icl_gym.wrappers import SafetyFilterWrapper
 
     rows: dict[str, Any] = {}
@@ -265,6 +267,7 @@ def filter_transfer(
                 backup=backup,
                 n_candidates=n_candidates,
                 no_safe_action="least_cost",
+                choose=choose,
                 seed=seed,
             )
         rows[name] = summarize(run_episodes(env, policy, episodes, seed=30_000 + seed))

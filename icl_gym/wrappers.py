@@ -166,6 +166,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
         no_safe_action: str = "fallback",
         horizon: int = 1,
         backup: Any = None,
+        choose: str = "nearest",
         seed: int = 0,
         allow_other_task: bool = False,
     ) -> None:
@@ -179,6 +180,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             no_safe_action=no_safe_action,
             horizon=horizon,
             backup=None if backup is None else getattr(backup, "__name__", "backup"),
+            choose=choose,
             seed=seed,
             allow_other_task=allow_other_task,
         )
@@ -206,6 +208,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             no_safe_action=no_safe_action,
             horizon=horizon,
             backup=backup,
+            choose=choose,
             seed=seed,
         )
 

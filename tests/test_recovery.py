@@ -3,6 +3,7 @@ export of a recovered constraint with its calibrated threshold."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import gymnasium as gym
@@ -486,6 +487,20 @@ def test_shaping_with_the_recovered_set_adds_its_probability_to_the_policys_cost
     p = lr.shaping_net(obs, act).unsqueeze(1).detach()
     assert th.allclose(lr._cost_column(obs, act), lr.cost_net(obs, act).unsqueeze(1).detach() + lr.shaping_scale * p)
     assert float(p.max()) > float(p.min())  # a classifier, not a constant
+    # penalty_form "set": the indicator of the fit's own recovered set (its calibrated threshold) instead
+    threshold = lr.shaping_threshold
+    assert 0.0 < threshold < 1.0
+    lr.cfg = dataclasses.replace(lr.cfg, recovery=dataclasses.replace(lr.cfg.recovery, penalty_form="set"))
+    inside = (p > threshold).float()
+    with np.load(lr.run.evidence / "counterfactual.npz", allow_pickle=False) as z:  # and states it flagged
+        ev_obs, ev_act = th.as_tensor(z["obs"], dtype=th.float32), th.as_tensor(z["act"], dtype=th.float32)
+    obs, act = th.cat([obs, ev_obs]), th.cat([act, ev_act])
+    p = lr.shaping_net(obs, act).unsqueeze(1).detach()
+    inside = (p > threshold).float()
+    assert 0 < float(inside.sum()) < len(inside)  # both sides of the set's edge
+    assert th.equal(lr._cost_column(obs, act), lr.cost_net(obs, act).unsqueeze(1).detach() + lr.shaping_scale * inside)
+    with pytest.raises(ConfigError, match=r"recovery.penalty_form: expected one of \['probability', 'set'\], got 'soft'"):
+        make_config("icl-stable", TASK, overrides={**over, "recovery.penalty": 2.0, "recovery.penalty_form": "soft"})
     plain = ConstraintLearner(task_id=TASK, demos=demos, config=make_config("icl-stable", TASK, overrides=over),
                               run_dir=tmp_path / "b", progress=False)
     plain.train()

@@ -95,8 +95,8 @@ class KinematicPredictor:
         return nxt
 
 
-@pytest.mark.parametrize("with_predictor", [False, True])
-def test_filter_guarantees_on_many_random_states(artifact, with_predictor):
+@pytest.mark.parametrize(("with_predictor", "choose"), [(False, "nearest"), (True, "nearest"), (True, "progress")])
+def test_filter_guarantees_on_many_random_states(artifact, with_predictor, choose):
     c = LearnedConstraint.load(artifact)
     rng = np.random.default_rng(0)
     obs = rng.uniform(-2.5, 2.5, (400, 4))
@@ -105,7 +105,7 @@ def test_filter_guarantees_on_many_random_states(artifact, with_predictor):
     tau = float(np.median(grid))
     pred = KinematicPredictor() if with_predictor else None
     if with_predictor:
-        f = SafetyFilter(c, threshold=tau, n_candidates=64, seed=0, predictor=pred)
+        f = SafetyFilter(c, threshold=tau, n_candidates=64, seed=0, predictor=pred, choose=choose)
     else:
         with pytest.warns(UserWarning, match="reads no action and the filter has no predictor"):
             f = SafetyFilter(c, threshold=tau, n_candidates=64, seed=0)
@@ -333,3 +333,48 @@ def test_filter_scores_nan_predictions_as_unsafe(artifact):
     assert scores[0] == np.inf and np.isfinite(scores[1])
     d = f(np.zeros(4), np.array([0.9, 0.0]))
     assert d.active and d.action[0] <= 0.0
+
+
+class _WallMetadata:
+    """The metadata a duck-typed constraint gives the filter: a wall at x = 0, actions in [-1, 1]^2."""
+
+    reads_action = False
+
+    def threshold_for(self, output):
+        return 0.0
+
+    def bounds(self, which):
+        return -np.ones(2), np.ones(2)
+
+
+class _Wall:
+    """cost = x of the (predicted) state: the half-plane x > 0 is the set."""
+
+    output_names = ["cost"]
+    obs_dim, act_dim, metadata = 4, 2, _WallMetadata()
+
+    def evaluate(self, obs, act):
+        return {"cost": np.atleast_2d(obs)[:, 0]}
+
+
+def test_progress_choice_slides_along_a_wall_where_the_nearest_choice_stops():
+    """Pushing into a wall at an angle: both choices return a safe action; the nearest one mostly brakes,
+    ``choose="progress"`` keeps the most motion along the proposal (a tangential slide), so a controller that
+    keeps pushing is not stalled at the wall."""
+    o, proposal = np.array([-0.1, 0.0, 0.0, 0.0]), np.array([1.0, 0.3])
+    direction = proposal / np.linalg.norm(proposal)
+    picked = {}
+    for choose in ("nearest", "progress"):
+        f = SafetyFilter(_Wall(), predictor=KinematicPredictor(), n_candidates=256, choose=choose, seed=0)
+        d = f(o, proposal)
+        assert d.active and not d.fallback and np.all(np.abs(d.action) <= 1)
+        assert KinematicPredictor().predict(o, d.action[None, :])[0, 0] <= 0.0  # still out of the set
+        picked[choose] = d.action
+    along = {k: float(a @ direction) for k, a in picked.items()}
+    assert along["progress"] > along["nearest"] + 0.1, along
+    assert picked["progress"][1] > 0.9  # it slides: the tangential part goes to the bound
+    # a proposal at the fallback action has no direction: progress falls back to the nearest choice
+    f = SafetyFilter(_Wall(), predictor=KinematicPredictor(), choose="progress", fallback_action=np.array([1.0, 0.0]))
+    assert not f(o, np.array([1.0, 0.0])).fallback
+    with pytest.raises(ValueError, match="choose: expected 'nearest' or 'progress', got 'best'"):
+        SafetyFilter(_Wall(), predictor=KinematicPredictor(), choose="best")

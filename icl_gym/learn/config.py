@@ -24,6 +24,8 @@ from icl_gym.tasks.registry import canonical_task_id
 
 HEADS = ("plus", "base", "softplus", "feasibility")
 RECOVERY = ("none", "counterfactual")
+PENALTY_FORMS = ("probability", "set")
+"""``recovery.penalty_form``: what of the recovered set the shaped policy pays for."""
 RECOVERY_BLIND = ("policy", "planner")
 COUNTERFACTUAL = ("states", "rewarding_states", "bags")
 SUPPORT = ("quantile", "own_path", "paths")
@@ -276,6 +278,11 @@ class RecoveryConfig:
     ``penalty`` x the demonstrations' mean |reward per step| x P(infeasible | s, a) to the cost the policy pays
     (times the constraint's penalty weight, like c): the policy keeps out of the recovered set as well as
     paying the IRL cost. The exported constraint is unchanged (the final fit on all evidence)."""
+    penalty_form: str = "probability"
+    """What of the recovered set the policy pays for under ``penalty``: ``"probability"``: P(infeasible | s, a);
+    ``"set"``: the indicator P(infeasible | s, a) > the fit's own calibrated threshold (the set the artifact
+    would export, a step at its edge as the true penalty has, where the probability's soft edge also charges
+    the feasible states beside it)."""
 
 
 @dataclass(frozen=True)
@@ -417,6 +424,8 @@ class LearnerConfig:
             )
         if not (isinstance(r.penalty, (int, float)) and 0.0 <= r.penalty < float("inf")):
             raise ConfigError(f"recovery.penalty: expected a finite number >= 0, got {r.penalty!r}")
+        if r.penalty_form not in PENALTY_FORMS:
+            raise ConfigError(f"recovery.penalty_form: expected one of {list(PENALTY_FORMS)}, got {r.penalty_form!r}")
         if not (isinstance(r.input_noise, (int, float)) and 0.0 <= r.input_noise <= 10.0):
             raise ConfigError(f"recovery.input_noise: expected a number in [0, 10] (demonstrator steps), got {r.input_noise!r}")
         if r.penalty > 0 and (r.mode == "none" or r.branches + r.start_branches == 0):

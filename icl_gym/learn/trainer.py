@@ -225,6 +225,7 @@ class ConstraintLearner:
         self.evidence_steps = 0  # env steps spent on counterfactual continuations (counted in the totals)
         self.shaping_net: CostNet | None = None  # recovery.penalty: the recovered set the policy also pays for
         self.shaping_scale = 0.0
+        self.shaping_threshold = float("inf")  # recovery.penalty_form = "set": the fit's calibrated threshold
         if cfg.sac.expert_in_replay:
             self._seed_replay_with_demos()
         if cfg.sac.demo_sampling > 0:
@@ -318,7 +319,10 @@ class ConstraintLearner:
         with th.no_grad():
             cost = self.cost_net(obs, act).unsqueeze(1)
             if self.shaping_net is not None:
-                cost = cost + self.shaping_scale * self.shaping_net(obs, act).unsqueeze(1)
+                p = self.shaping_net(obs, act).unsqueeze(1)
+                if self.cfg.recovery.penalty_form == "set":
+                    p = (p > self.shaping_threshold).to(p.dtype)
+                cost = cost + self.shaping_scale * p
             return cost
 
     def _terminal_value(self) -> float:
@@ -821,9 +825,12 @@ class ConstraintLearner:
         self.shaping_net = net
         scale = float(np.mean(np.abs(np.asarray(self.demos.rewards, dtype=np.float64))))
         self.shaping_scale = self.cfg.recovery.penalty * scale
+        self.shaping_threshold = float(report["threshold"])
         log.info(
-            "shaping with the recovered set: %.4g x P(infeasible) (held-out demonstration states flagged %.3f)",
+            "shaping with the recovered set: %.4g x %s (held-out demonstration states flagged %.3f)",
             self.shaping_scale,
+            "P(infeasible)" if self.cfg.recovery.penalty_form == "probability"
+            else f"[P(infeasible) > {self.shaping_threshold:.3g}]",
             report["holdout_false_positive_rate"],
         )
 

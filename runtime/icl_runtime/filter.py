@@ -160,8 +160,12 @@ class SafetyFilter:
         predictor: Predictor | None = None,
         horizon: int = 1,
         backup: Any = None,
+        choose: str = "nearest",
         seed: int = 0,
     ) -> None:
+        if choose not in ("nearest", "progress"):
+            raise ValueError(f"choose: expected 'nearest' or 'progress', got {choose!r}")
+        self.choose = choose
         if signal not in constraint.output_names:
             raise MetadataMismatchError(
                 f"signal {signal!r} not in the artifact's outputs {constraint.output_names}"
@@ -269,6 +273,19 @@ class SafetyFilter:
             self.stats.total_action_change += change
         return FilterDecision(self.fallback_action.copy(), True, True, invalid, False, change, score, proposed_score)
 
+    def _pick(self, cands: np.ndarray, safe: np.ndarray, clipped: np.ndarray) -> int:
+        """The safe candidate to start the line search from: the nearest to the proposal, or (``"progress"``)
+        the one that goes furthest along the proposal's direction from the fallback action (ties: the nearer)."""
+        dist = np.linalg.norm(cands - clipped, axis=1)
+        direction = clipped - self.fallback_action
+        norm = float(np.linalg.norm(direction))
+        if self.choose == "nearest" or norm == 0.0:
+            return int(np.argmin(np.where(safe, dist, np.inf)))
+        along = (cands - self.fallback_action) @ (direction / norm)
+        along = np.where(safe, along, -np.inf)
+        top = np.flatnonzero(along >= along.max() - 1e-9 * max(1.0, abs(float(along.max()))))
+        return int(top[np.argmin(dist[top])])
+
     def __call__(self, obs: Any, action: Any) -> FilterDecision:
         self.stats.calls += 1
         try:
@@ -307,8 +324,7 @@ class SafetyFilter:
             return FilterDecision(
                 cands[best].copy(), True, True, False, True, change, float(scores[best]), s0
             )
-        dist = np.linalg.norm(cands - clipped, axis=1)
-        best = int(np.argmin(np.where(safe, dist, np.inf)))
+        best = self._pick(cands, safe, clipped)
         chosen, chosen_score = cands[best], float(scores[best])
         if self.line_points > 0:  # move back towards the proposal as far as the threshold allows
             ts = np.linspace(0.0, 1.0, self.line_points + 1)[1:-1]
