@@ -1,7 +1,9 @@
 """Would fusing the critics into one batched network speed the learner up on CPU? Forward + backward time of
-SB3's twin Q_r (2 separate MLPs), of Q_r + Q_c (4 separate MLPs) and of the same 4 MLPs as one ``baddbmm``
-ensemble, at the learner's sizes ([256, 256], batch 128, Half-Cheetah's 17 + 6 inputs), one torch thread,
-interleaved repeats; medians and ratios to the twin go to ``results/critic_fusion.json``.
+SB3's twin Q_r (2 separate MLPs), of Q_r + Q_c (4 separate MLPs), of the same 4 MLPs as one ``baddbmm``
+ensemble, under bfloat16 autocast (this machine's CPU has AMX-BF16) and through ``torch.compile`` (inductor;
+its compilation is done before the timed calls and reported apart), at the learner's sizes ([256, 256],
+batch 128, Half-Cheetah's 17 + 6 inputs), one torch thread, interleaved repeats; medians and ratios to the twin
+go to ``results/critic_fusion.json``.
 
     python benchmarks/critic_fusion.py --repeats 5
 """
@@ -70,7 +72,29 @@ def main() -> None:
     def fused() -> None:
         ens(x).square().mean().backward()
 
-    cases = {"twin_separate": separate(2), "four_separate": separate(4), "four_bmm_ensemble": fused}
+    def bf16() -> None:
+        with th.autocast("cpu", dtype=th.bfloat16):
+            loss = sum(n(x).float().square().mean() for n in nets)
+        loss.backward()
+
+    def four_loss(inp: th.Tensor) -> th.Tensor:
+        return sum(n(inp).square().mean() for n in nets)  # type: ignore[return-value]
+
+    compiled_loss = th.compile(four_loss)
+    t0 = time.perf_counter()
+    compiled_loss(x).backward()  # compiles forward and backward
+    compile_s = time.perf_counter() - t0
+
+    def compiled() -> None:
+        compiled_loss(x).backward()
+
+    cases = {
+        "twin_separate": separate(2),
+        "four_separate": separate(4),
+        "four_bmm_ensemble": fused,
+        "four_separate_bf16_autocast": bf16,
+        "four_separate_torch_compile": compiled,
+    }
     samples: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(args.repeats):
         for name, step in cases.items():
@@ -83,7 +107,10 @@ def main() -> None:
             "ms_per_update_median": med,
             "ratio_to_twin": {k: v / med["twin_separate"] for k, v in med.items()},
             "samples_ms": samples,
-            "note": "Q_r + Q_c is twice SB3's critic work; on CPU a bmm ensemble does not make it cheaper",
+            "torch_compile_s": compile_s,
+            "note": "Q_r + Q_c is twice SB3's critic work (four separate networks); the other rows are the same "
+            "four networks fused, in bfloat16 or compiled",
+            "vs_four_separate": {k: v / med["four_separate"] for k, v in med.items()},
         },
     )
     print({k: round(v, 3) for k, v in med.items()})

@@ -557,7 +557,9 @@ def render() -> str:
             "|---|---|---|",
             *(f"| {k.replace('_', ' ')} | {m[k]:.2f} | {r[k]:.2f} |" for k in m),
             "",
-            f"{d['note']}.",
+            f"{d['note']}."
+            + (f" Compiling took {d['torch_compile_s']:.1f} s before the timed calls (inductor may reuse an earlier "
+               "compilation from its on-disk cache)." if "torch_compile_s" in d else ""),
             "",
         ]
     d = load("runtime_latency.json")

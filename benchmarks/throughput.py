@@ -4,14 +4,14 @@
 
 All use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
 IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps and
-one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in six
+one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in eight
 settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop and a cost critic of its own as wide
 as the reward critic, as in the paper's code), ``default`` (the learner's defaults: the same critics with
 ``sac.fast_update``, the same update with less work, see ``icl_gym/learn/sac.py``), ``default+qc64`` (also a
 [64, 64] cost critic, ``sac.cost_critic_net``), ``shared`` (Q_c a second output of the reward critic's
 twins, full width: ``sac.shared_cost_critic``), ``delay2+qc1`` (a full-width cost critic of its own, one Q_c
 network instead of twins, ``sac.cost_critics = 1``, and TD3's delayed actor and temperature steps,
-``sac.policy_delay = 2``) and ``shared+delay2``. Interleaved repeats; medians and the ratios to plain SAC go to
+``sac.policy_delay = 2``; ``qc1`` and ``delay2`` each alone) and ``shared+delay2``. Interleaved repeats; medians and the ratios to plain SAC go to
 ``results/throughput.json``; a cProfile of one ``default`` learner run goes to ``results/throughput_profile.txt``.
 """
 
@@ -72,6 +72,8 @@ SETTINGS: dict[str, dict] = {
     "default": {},
     "default+qc64": {"sac.cost_critic_net": (64, 64)},
     "shared": {"sac.shared_cost_critic": True},
+    "qc1": {"sac.cost_critics": 1},
+    "delay2": {"sac.policy_delay": 2},
     "delay2+qc1": {"sac.policy_delay": 2, "sac.cost_critics": 1},
     "shared+delay2": {"sac.shared_cost_critic": True, "sac.policy_delay": 2},
 }

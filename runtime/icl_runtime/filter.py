@@ -142,7 +142,10 @@ class SafetyFilter:
     """Filter proposed actions through a :class:`LearnedConstraint`.
 
     ``threshold`` defaults to the artifact's recommended threshold for ``signal``. ``on_invalid`` is
-    ``"fallback"`` (deployment: never raise in the run-time path) or ``"raise"``.
+    ``"fallback"`` (deployment: never raise in the run-time path) or ``"raise"``. ``choose``: which safe
+    candidate the line search starts from, ``"nearest"`` to the proposal (minimal change) or ``"progress"``
+    (the furthest along the proposal's direction from the fallback action: a controller pushing into the set's
+    edge slides along it instead of braking; for actions that are directions of motion).
     """
 
     def __init__(
