@@ -107,6 +107,8 @@ REFITS = {
     "planner-paths-onpath-max": ("planner", {**ONPATH, "recovery.max_false_positive": 0.0}),
     "planner-paths-onpath-agree2": ("planner", {**ONPATH, "recovery.min_branches": 2}),
     "planner-paths-onpath-agree3": ("planner", {**ONPATH, "recovery.min_branches": 3}),
+    "planner-paths-onpath-share50": ("planner", {**ONPATH, "recovery.min_share": 0.5}),
+    "planner-paths-onpath-share25": ("planner", {**ONPATH, "recovery.min_share": 0.25}),
 }
 """``+density`` (``+starts-density``): the ``+recovery`` (``+starts``) run's learner and evidence, the
 constraint re-fitted with every continuation state kept (no support radius: the balanced classifier is a
@@ -120,7 +122,9 @@ demonstrator step (``recovery.input_noise = 1``: the set blurred at the demonstr
 minimal-change filter stalled in the dents of the own-path set, seed 0's goal-up cell). ``+planner-paths-onpath``:
 the ``paths`` rule on the too-rewarding continuations only (:data:`ONPATH`); ``-max``: its threshold at the
 highest-scoring held-out demonstration state (``recovery.max_false_positive = 0``); ``-agree2`` (``-agree3``): only
-the states that two (three) of those continuations pass within a demonstrator step of (``recovery.min_branches``)."""
+the states that two (three) of those continuations pass within a demonstrator step of (``recovery.min_branches``);
+``-share50`` (``-share25``): of each continuation, only the states at least half (a quarter) as many continuations
+pass as pass its best-shared state (``recovery.min_share``)."""
 PLANNER_ONLY = False
 PLANNER_ONLY_LOOP = {"loop.epoch_steps": 2000, "loop.warm_start_epochs": 1, "loop.warm_start_max_epochs": 1}
 """``--planner-only``: a ``+planner`` run's learner cut to two 2000-step epochs, the first its warm start. The

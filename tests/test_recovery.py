@@ -350,6 +350,53 @@ def test_min_branches_keeps_the_states_several_too_rewarding_continuations_share
             make_config("icl-stable", TASK, overrides={"recovery.min_branches": bad})
 
 
+def test_shared_enough_compares_each_state_with_its_own_continuations_best_shared_state():
+    from icl_gym.learn.recovery import _shared_enough
+
+    counts = np.array([5, 1, 3, 2, 2, 1])
+    branch_of = np.array([0, 0, 0, 1, 1, 2])
+    # branch 0's best is 5 (keeps >= 2.5: 5 and 3), branch 1's 2 (both), branch 2's 1 (its only state)
+    assert _shared_enough(counts, branch_of, 0.5).tolist() == [True, False, True, True, True, True]
+    assert _shared_enough(counts, branch_of, 1.0).tolist() == [True, False, False, True, True, True]
+
+
+def test_min_share_explains_away_the_stretches_a_continuation_shares_with_few():
+    """Twelve continuations, in pairs, cut through the centre of the ring and run on beyond it, each pair along
+    its own ray: the centre is shared by all of them, a ray by its pair. ``min_branches = 2`` keeps the rays
+    (two witnesses each); ``min_share = 0.5`` keeps of each continuation only what at least half as many as
+    its best-shared state (the centre) pass, so the rays are dropped and the centre stays flagged. A bad value
+    is a clear error."""
+    eo = _ordered_ring_episodes(20, 100, 1.0)
+    expert = episodes_from_lengths(eo, np.zeros((len(eo), 2)), np.ones(len(eo)), np.full(20, 100))
+    parts, ep, st = [], [], []
+    for b in range(12):
+        i, t = (b % 6) * 3, 30
+        parts.append(eo[i * 100 + t] * np.linspace(1.0, -2.5, 71)[:, None])  # through the centre exactly
+        ep.append(i)
+        st.append(t)
+    cf = np.concatenate(parts).astype(np.float32)
+    branches = {
+        "branch_lengths": np.full(12, 71), "branch_returns": np.zeros(12), "expert_continuation_returns": np.zeros(12),
+        "branch_episode": np.array(ep), "branch_step": np.array(st),
+    }
+    probe = np.zeros((2, 4), np.float32)
+    probe[1, :2] = eo[0 * 100 + 30, :2] * -2.0  # on the first pair's ray, 1 m beyond the ring
+    got = {}
+    for name, extra in (("agree2", {"min_branches": 2}), ("share", {"min_share": 0.5})):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf, np.zeros((len(cf), 2), np.float32)), counterfactual_branches=branches,
+            obs_features=[0, 1], use_action=False, settings=RecoverySettings(steps=600, seed=0, support="own_path", **extra),
+        )
+        got[name] = (net.predict(probe, np.zeros((2, 2), np.float32)), rep)
+    (c2, r2), (cs, rs) = got["agree2"], got["share"]
+    assert c2[0] > r2["threshold"] and c2[1] > r2["threshold"]  # centre and ray flagged
+    assert cs[0] > rs["threshold"] > cs[1]  # centre flagged, ray not
+    assert rs["n_counterfactual_states"] < r2["n_counterfactual_states"] / 2
+    for bad in (-0.1, 1.5, True, "half"):
+        with pytest.raises(ConfigError, match=r"recovery.min_share: expected a number in \[0, 1\], got"):
+            make_config("icl-stable", TASK, overrides={"recovery.min_share": bad})
+
+
 def test_max_false_positive_zero_puts_the_threshold_at_the_highest_held_out_demonstration_state():
     """``max_false_positive = 0``: no held-out demonstration state over the threshold, which sits at the highest
     of their costs (above 0.5) and says so; the default lets 1 % over. Out-of-range values are typed errors."""

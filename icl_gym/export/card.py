@@ -102,6 +102,9 @@ def _recovery(raw: dict[str, str]) -> list[str]:
             rule += "; only continuations that out-earned the demonstrator's own from the same state"
     if int(settings.get("min_branches", 1)) > 1:
         rule += f"; only where {int(settings['min_branches'])} or more of them pass within a demonstrator step"
+    if float(settings.get("min_share", 0.0)) > 0:
+        rule += (f"; each continuation's states only where at least {float(settings['min_share']):g} of the most "
+                 "continuations passing any of its states pass within a demonstrator step")
     if settings.get("background") == "nearest":
         rule += "; the background labelled by the nearest evidence"
     if settings.get("input_noise", 0.0) > 0:

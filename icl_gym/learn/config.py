@@ -204,6 +204,13 @@ class RecoveryConfig:
     continuations (itself included) pass within one demonstrator step of it. Each too-rewarding continuation
     crosses the constraint somewhere; where several agree is where it is, while a state only one of them visited
     (on its way to or from the constraint) may be anywhere."""
+    min_share: float = 0.0
+    """``support = "own_path"`` / ``"paths"``: a continuation state stays evidence only where at least this share
+    of the most continuations passing any kept state of its *own* continuation pass within one demonstrator
+    step of it (0: off). Where ``min_branches`` asks for a fixed count of witnesses, this asks each continuation
+    where it went with the most company: every too-rewarding one crosses the constraint, so that is where they
+    all go, and the rest of its path (shared with few) is explained away (the greedy set-cover reading of
+    Chou et al.: the unsafe set need only hit every too-rewarding trajectory)."""
     branch_margin: float | str | None = None
     """The same test for a counterfactual continuation against the demonstrator's own continuation from the same
     state (``counterfactual`` 'rewarding_states' / 'bags'): None: ``margin``, scaled to the continuation's
@@ -442,6 +449,8 @@ class LearnerConfig:
             raise ConfigError(f"recovery.branch_margin: expected None, 'on_path' or a number >= 0, got {r.branch_margin!r}")
         if not (isinstance(r.min_branches, int) and not isinstance(r.min_branches, bool) and r.min_branches >= 1):
             raise ConfigError(f"recovery.min_branches: expected an integer >= 1, got {r.min_branches!r}")
+        if not (isinstance(r.min_share, (int, float)) and not isinstance(r.min_share, bool) and 0.0 <= r.min_share <= 1.0):
+            raise ConfigError(f"recovery.min_share: expected a number in [0, 1], got {r.min_share!r}")
         if not (isinstance(r.max_false_positive, (int, float)) and 0.0 <= r.max_false_positive <= 0.5):
             raise ConfigError(f"recovery.max_false_positive: expected a number in [0, 0.5], got {r.max_false_positive!r}")
         if r.start_branches < 0:

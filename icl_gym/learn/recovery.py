@@ -168,6 +168,9 @@ class RecoverySettings:
     min_branches: int = 1
     """``own_path`` / ``paths``: a kept continuation state must have states of this many distinct continuations
     within one demonstrator step (itself included)."""
+    min_share: float = 0.0
+    """``own_path`` / ``paths``: a kept continuation state must have at least this share of the largest such count
+    over its own continuation's kept states (0: off; :func:`_shared_enough`)."""
     branch_margin: float | str | None = None
     """A continuation out-earns the demonstrator's own continuation from the same state when its excess is over
     this many residual std; None: ``margin``'s, scaled to its length; ``"on_path"``: see :func:`_branch_threshold`."""
@@ -244,7 +247,7 @@ def fit_feasibility(
     if s.support in ("own_path", "paths") and len(ev.cf_obs):
         support_radius = _drop_own_path(
             ev, expert, counterfactual_branches if ev.branches is None else ev.branches, obs_features, use_action,
-            (eo, ea) if s.support == "paths" else None, s.min_branches,
+            (eo, ea) if s.support == "paths" else None, s.min_branches, s.min_share,
         )
     elif len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
         support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile)
@@ -432,12 +435,14 @@ def _drop_expert_supported(
 
 def _drop_own_path(
     ev: _Evidence, expert: Trajectories, branches: dict[str, np.ndarray] | None, obs_features: Any, use_action: bool,
-    visited: tuple[np.ndarray, np.ndarray] | None = None, min_branches: int = 1,
+    visited: tuple[np.ndarray, np.ndarray] | None = None, min_branches: int = 1, min_share: float = 0.0,
 ) -> float:
     """Drop (from ``ev``) each continuation state within one demonstrator step of the demonstration's own
     continuation from the branch's start state (in the classifier's inputs, :func:`_off_own_path`), and, given
     ``visited`` (the fitted demonstrations' observations and actions), of any of their states, and with
-    ``min_branches`` > 1 those that fewer distinct continuations pass within that step of; returns the step."""
+    ``min_branches`` > 1 those that fewer distinct continuations pass within that step of, and with
+    ``min_share`` > 0 those shared by less than that share of their own continuation's best-shared state
+    (:func:`_shared_enough`); returns the step."""
     if ev.cf_obs.shape[0] and (branches is None or "branch_lengths" not in branches):
         raise RecoveryError("support='own_path' / 'paths' needs the continuations' branch lengths (re-run the warm start's evidence)")
     assert branches is not None
@@ -451,11 +456,24 @@ def _drop_own_path(
     keep, step, x_c = _off_own_path(expert, ev.cf_obs, ev.cf_act, branches, obs_features, use_action)
     if visited is not None and len(visited[0]):
         keep &= _nn_distance(x_c, _select(*visited, obs_features, use_action)) > step
-    if min_branches > 1 and keep.any():
+    if (min_branches > 1 or min_share > 0) and keep.any():
         branch_of = np.repeat(np.arange(len(lengths)), lengths)
-        keep[np.nonzero(keep)[0]] = _branches_near(x_c[keep], branch_of[keep], step) >= min_branches
+        idx = np.nonzero(keep)[0]
+        counts = _branches_near(x_c[idx], branch_of[idx], step)
+        ok = counts >= min_branches
+        if min_share > 0:
+            ok &= _shared_enough(counts, branch_of[idx], min_share)
+        keep[idx] = ok
     ev.cf_obs, ev.cf_act = ev.cf_obs[keep], ev.cf_act[keep]
     return step
+
+
+def _shared_enough(counts: np.ndarray, branch_of: np.ndarray, share: float) -> np.ndarray:
+    """Per state: is its count of distinct continuations nearby at least ``share`` x the largest count over the
+    states of its own continuation (``branch_of``)? Each continuation keeps its best-shared stretch."""
+    best = np.zeros(int(branch_of.max()) + 1, dtype=np.int64)
+    np.maximum.at(best, branch_of, counts)
+    return counts >= share * best[branch_of]
 
 
 def _branches_near(x: np.ndarray, branch_of: np.ndarray, radius: float, chunk: int = 1024) -> np.ndarray:

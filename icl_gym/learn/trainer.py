@@ -788,6 +788,7 @@ class ConstraintLearner:
             margin=cfg.recovery.margin,
             branch_margin=cfg.recovery.branch_margin,
             min_branches=cfg.recovery.min_branches,
+            min_share=cfg.recovery.min_share,
             max_false_positive=cfg.recovery.max_false_positive,
             hidden=tuple(cfg.recovery.hidden),
             steps=cfg.recovery.steps,
