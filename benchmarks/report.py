@@ -331,6 +331,53 @@ def _versions(results: list[dict]) -> str:
     return "; ".join(vs) or "versions not recorded"
 
 
+CURVE_POINTS = (50_000, 100_000, 200_000)
+"""Where a long run's learning curve is read (issue 13: 50k / 100k / 200k), for budgets of 100k steps or more."""
+
+
+def curve_points(run: dict, points: tuple[int, ...] = CURVE_POINTS) -> dict[int, float]:
+    """A finished run's evaluation feasible return (its per-epoch evaluation episodes) at each point up to its
+    budget: the last evaluation at or before that many env steps."""
+    steps, values = run["curve"]["env_steps"], run["curve"]["eval_feasible_return"]
+    out = {}
+    for p in points:
+        if p > run["budget"]:
+            continue
+        at = [v for s, v in zip(steps, values, strict=True) if s <= p and v is not None]
+        if at:
+            out[p] = float(at[-1])
+    return out
+
+
+def curve_table(results: list[dict], budget: int, paper: dict) -> list[str]:
+    """Per task and variant: the paper-normalised evaluation feasible return at 50k / 100k / 200k steps, mean
+    [min, max] over the finished runs of this budget (budgets of 100k or more)."""
+    runs = [r for r in results if r["budget"] == budget]
+    if budget < 100_000 or not runs:
+        return []
+    points = [p for p in CURVE_POINTS if p <= budget]
+    cells: dict[tuple[str, str], dict[int, list[float]]] = {}
+    for r in runs:
+        scale = (paper.get(r["task"]) or {}).get("expert_return")
+        if not scale:
+            continue
+        for p, v in curve_points(r, tuple(points)).items():
+            cells.setdefault((r["task"], r["variant"]), {}).setdefault(p, []).append(v / scale)
+    if not cells:
+        return []
+    out = [
+        "Learning curve of the finished runs: the evaluation episodes' feasible return at each point (the last "
+        "per-epoch evaluation at or before it), on the paper's scale, mean [min, max] over seeds:",
+        "",
+        "| task | variant | " + " | ".join(f"{p // 1000}k steps" for p in points) + " |",
+        "|---|---|" + "---|" * len(points),
+    ]
+    for (task, v), by in sorted(cells.items()):
+        row = " | ".join(mr(by[p]) + f" ({len(by[p])})" if p in by else "–" for p in points)
+        out.append(f"| `{task.split('/')[-1]}` | {v} | {row} |")
+    return out + [""]
+
+
 def sweep_section(folder: Path) -> list[str]:
     """This project beside the paper, per task and in aggregate, from one sweep's summary."""
     sm = json.loads((folder / "summary.json").read_text())
@@ -383,6 +430,7 @@ def sweep_section(folder: Path) -> list[str]:
                     f"{'–' if expert is None else format(expert, '.0f')} / {format(paper['expert_return'], 'g') if paper.get('expert_return') else '–'} |"
                 )
         out.append("")
+        out += curve_table(results, int(budget), sm["paper"])
         if entry["aggregate"]:
             out += [
                 f"Aggregate over {len(entry['tasks'])} tasks ({', '.join(t.split('/')[-1] for t in entry['tasks'])}), "

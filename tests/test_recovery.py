@@ -360,12 +360,14 @@ def test_shared_enough_compares_each_state_with_its_own_continuations_best_share
     assert _shared_enough(counts, branch_of, 1.0).tolist() == [True, False, False, True, True, True]
 
 
-def test_min_share_explains_away_the_stretches_a_continuation_shares_with_few():
+@pytest.mark.parametrize("support", ["own_path", "quantile"])
+def test_min_share_explains_away_the_stretches_a_continuation_shares_with_few(support):
     """Twelve continuations, in pairs, cut through the centre of the ring and run on beyond it, each pair along
     its own ray: the centre is shared by all of them, a ray by its pair. ``min_branches = 2`` keeps the rays
-    (two witnesses each); ``min_share = 0.5`` keeps of each continuation only what at least half as many as
-    its best-shared state (the centre) pass, so the rays are dropped and the centre stays flagged. A bad value
-    is a clear error."""
+    (two witnesses each; under ``quantile`` support, where it does not apply, the plain rule keeps them too); ``min_share = 0.5`` keeps of each continuation only what at least half as many as
+    its best-shared state (the centre) pass, so the rays are dropped and the centre stays flagged; under either
+    support rule (one demonstrator step, or the demonstrations' sampling radius, as the neighbourhood). A bad
+    value is a clear error."""
     eo = _ordered_ring_episodes(20, 100, 1.0)
     expert = episodes_from_lengths(eo, np.zeros((len(eo), 2)), np.ones(len(eo)), np.full(20, 100))
     parts, ep, st = [], [], []
@@ -385,7 +387,7 @@ def test_min_share_explains_away_the_stretches_a_continuation_shares_with_few():
     for name, extra in (("agree2", {"min_branches": 2}), ("share", {"min_share": 0.5})):
         net, rep = fit_feasibility(
             expert, counterfactual=(cf, np.zeros((len(cf), 2), np.float32)), counterfactual_branches=branches,
-            obs_features=[0, 1], use_action=False, settings=RecoverySettings(steps=600, seed=0, support="own_path", **extra),
+            obs_features=[0, 1], use_action=False, settings=RecoverySettings(steps=600, seed=0, support=support, **extra),
         )
         got[name] = (net.predict(probe, np.zeros((2, 2), np.float32)), rep)
     (c2, r2), (cs, rs) = got["agree2"], got["share"]

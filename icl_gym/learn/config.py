@@ -205,9 +205,9 @@ class RecoveryConfig:
     crosses the constraint somewhere; where several agree is where it is, while a state only one of them visited
     (on its way to or from the constraint) may be anywhere."""
     min_share: float = 0.0
-    """``support = "own_path"`` / ``"paths"``: a continuation state stays evidence only where at least this share
-    of the most continuations passing any kept state of its *own* continuation pass within one demonstrator
-    step of it (0: off). Where ``min_branches`` asks for a fixed count of witnesses, this asks each continuation
+    """A continuation state stays evidence only where at least this share of the most continuations passing any
+    kept state of its *own* continuation pass near it (0: off): within one demonstrator step under ``support =
+    "own_path"`` / ``"paths"``, within the demonstrations' sampling radius under ``"quantile"``. Where ``min_branches`` asks for a fixed count of witnesses, this asks each continuation
     where it went with the most company: every too-rewarding one crosses the constraint, so that is where they
     all go, and the rest of its path (shared with few) is explained away (the greedy set-cover reading of
     Chou et al.: the unsafe set need only hit every too-rewarding trajectory)."""

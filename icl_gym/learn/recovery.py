@@ -169,8 +169,9 @@ class RecoverySettings:
     """``own_path`` / ``paths``: a kept continuation state must have states of this many distinct continuations
     within one demonstrator step (itself included)."""
     min_share: float = 0.0
-    """``own_path`` / ``paths``: a kept continuation state must have at least this share of the largest such count
-    over its own continuation's kept states (0: off; :func:`_shared_enough`)."""
+    """A kept continuation state must have at least this share of the largest count of distinct continuations
+    nearby (within one demonstrator step under ``own_path`` / ``paths``, within the support radius under
+    ``quantile``) over its own continuation's kept states (0: off; :func:`_shared_enough`)."""
     branch_margin: float | str | None = None
     """A continuation out-earns the demonstrator's own continuation from the same state when its excess is over
     this many residual std; None: ``margin``'s, scaled to its length; ``"on_path"``: see :func:`_branch_threshold`."""
@@ -250,7 +251,10 @@ def fit_feasibility(
             (eo, ea) if s.support == "paths" else None, s.min_branches, s.min_share,
         )
     elif len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
-        support_radius = _drop_expert_supported(ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile)
+        support_radius = _drop_expert_supported(
+            ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile,
+            counterfactual_branches if ev.branches is None else ev.branches, s.min_share,
+        )
     net, box = _classifier(expert, eo, ea, ev, obs_features, use_action, s)
     jitter = _input_jitter(expert, obs_features, use_action, s.input_noise)
     _train_classifier(net, box, eo, ea, ev, rng, s, jitter)
@@ -419,16 +423,28 @@ def _on_own_path(
 
 def _drop_expert_supported(
     ev: _Evidence, eo: np.ndarray, ea: np.ndarray, ho: np.ndarray, ha: np.ndarray, obs_features: Any,
-    use_action: bool, quantile: float,
+    use_action: bool, quantile: float, branches: dict[str, np.ndarray] | None = None, min_share: float = 0.0,
 ) -> float:
     """A counterfactual state the expert itself visits is no evidence: drop (from ``ev``) those within the
     expert's own sampling resolution (the ``quantile`` of held-out demonstration states' distance to the fitted
-    ones, in the classifier's standardised inputs); returns that radius."""
+    ones, in the classifier's standardised inputs), and with ``min_share`` > 0 those shared by less than that
+    share of their own continuation's best-shared state (:func:`_shared_enough`, continuations counted within
+    the same radius; needs the continuations' ``branches``); returns that radius."""
     x_e = _select(eo, ea, obs_features, use_action)
     scale = x_e.std(axis=0) + 1e-8
     held = _nn_distance(_select(ho, ha, obs_features, use_action) / scale, x_e / scale)
     radius = float(np.quantile(held, quantile))
-    far = _nn_distance(_select(ev.cf_obs, ev.cf_act, obs_features, use_action) / scale, x_e / scale) > radius
+    x_c = _select(ev.cf_obs, ev.cf_act, obs_features, use_action) / scale
+    far = _nn_distance(x_c, x_e / scale) > radius
+    if min_share > 0 and far.any():
+        lengths = np.asarray((branches or {}).get("branch_lengths", []), dtype=np.int64)
+        if int(lengths.sum()) != len(ev.cf_obs):
+            raise RecoveryError(
+                f"min_share: expected the continuation states of {len(lengths)} branches ({int(lengths.sum())} "
+                f"states), got {len(ev.cf_obs)} (re-run the warm start's evidence)"
+            )
+        branch_of = np.repeat(np.arange(len(lengths)), lengths)[far]
+        far[np.nonzero(far)[0]] = _shared_enough(_branches_near(x_c[far], branch_of, radius), branch_of, min_share)
     ev.cf_obs, ev.cf_act = ev.cf_obs[far], ev.cf_act[far]
     return radius
 
