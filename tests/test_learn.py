@@ -666,3 +666,22 @@ def test_the_delay_and_the_cost_critic_count_are_checked_and_default_to_the_pape
     assert config_diff(d, make_config("irl-plus", TASK, overrides={"policy_delay": 2}).to_dict()) == [
         "sac.policy_delay"
     ]
+
+
+def test_the_recommended_preset_is_the_five_task_sweeps_shaped_learner():
+    """``icl-shaped`` is IRL-Plus plus the two switches the five-task sweep measured as ``irl-plus-demos-shaped``:
+    on every benchmark task the preset gives that variant's config field for field (so its committed results
+    are the preset's), and it differs from IRL-Plus in exactly those switches."""
+    from icl_gym.learn.config import config_diff
+    from icl_gym.sweep.spec import RunKey, load_spec
+
+    spec = load_spec(os.path.join(os.path.dirname(__file__), "..", "benchmarks", "sweeps", "five_task_30k.toml"))
+    for task in spec.tasks:
+        swept = spec.config(RunKey(task, "irl-plus-demos-shaped", 0, 30000))
+        preset = make_config("icl-shaped", task, overrides={**{k: v for k, v in spec.overrides.items()},
+                                                            "total_steps": 30000, "seed": 0, "variant": swept.variant})
+        assert config_diff(json.loads(json.dumps(preset.to_dict())), json.loads(json.dumps(swept.to_dict()))) == [], task
+    plain = make_config("irl-plus", TASK)
+    shaped = make_config("icl-shaped", TASK)
+    diff = config_diff(json.loads(json.dumps(plain.to_dict())), json.loads(json.dumps(shaped.to_dict())))
+    assert diff == ["recovery.mode", "recovery.penalty", "sac.demo_sampling", "variant"]

@@ -733,6 +733,19 @@ VARIANTS: dict[str, dict[str, Any]] = {
         "sac": {"separate_critics": True, "cost_critic_entropy": False, "policy_reset": False},
         "loop": {"warm_start": True},
     },
+    # The recommended learner on the MuJoCo benchmark tasks (benchmarks/sweeps/five_task_30k.toml's
+    # irl-plus-demos-shaped: paper-normalised IQM 0.45 against IRL-Plus's 0.17 at 30k steps, P(better) 0.87):
+    # IRL-Plus as the paper ran it, plus RLPD's symmetric sampling (half of every SAC batch from the
+    # demonstrations, their reward corrected like the learner's) and the policy paying for the set recovered
+    # from the counterfactual continuations (a flagged step costs twice the demonstrator's mean reward per
+    # step). The policy still maximises r - c with c learned adversarially; the recovered set is added to c.
+    "icl-shaped": {
+        "cost": {"head": "plus"},
+        "constraint": {"l2_coef": 0.1},
+        "sac": {"separate_critics": True, "policy_reset": True, "demo_sampling": 0.5},
+        "loop": {"warm_start": True},
+        "recovery": {"mode": "counterfactual", "penalty": 2.0},
+    },
     "three-level": {
         "cost": {"head": "feasibility"},
         "constraint": {"l2_coef": 0.0},
