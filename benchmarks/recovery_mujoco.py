@@ -18,8 +18,9 @@ then measure
 Variants: a learner preset, optionally ``+recovery`` (counterfactual recovery with the task's recovery
 settings: the classifier reads the root's horizontal position, continuations also from the start states) or
 ``+recovery-full`` (the same evidence, the classifier reading what c reads: the full state and the action)
-or ``+recovery-nearest`` (``+recovery``'s evidence re-fitted with the background labelled by the nearest
-evidence, :data:`REFITS`).
+or ``+recovery-planner`` (the continuations rolled by the reward planner through the simulator instead of
+the warm-start policy: ``recovery.blind = "planner"``) or ``+recovery-nearest`` (``+recovery``'s evidence
+re-fitted with the background labelled by the nearest evidence, :data:`REFITS`).
 One result file per (task, variant, seed) in ``results/recovery_mujoco/``; a finished one is skipped.
 ``--summary`` aggregates them into ``results/recovery_mujoco.json``.
 """
@@ -55,6 +56,7 @@ SUFFIXES = {
     "": {},
     "recovery": {"recovery": "counterfactual"},
     "recovery-full": {"recovery": "counterfactual", "recovery_obs_features": None, "recovery_use_action": None},
+    "recovery-planner": {"recovery": "counterfactual", "recovery.blind": "planner"},
 }
 REFITS = {"recovery-nearest": ("recovery", {"recovery.background": "nearest"})}
 """``+recovery-nearest``: the ``+recovery`` run's learner and evidence, the classifier re-fitted with its
