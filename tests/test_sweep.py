@@ -319,6 +319,26 @@ def test_a_variant_added_to_a_finished_sweep_stays_out_of_the_aggregate_until_do
     assert "late" in partial["per_task"][PN] and "late" not in partial["aggregate"]
 
 
+def test_probability_of_improvement_compares_feasible_returns_not_each_sets_normaliser(pool_sweep):
+    """A variant that learned from its own demonstrations (``demos = PATH``) is normalised by that set's mean
+    return; P(variant > reference) compares the runs' feasible returns, which a common scale does not change:
+    a variant ahead on every run wins with P = 1 even when a richer set's normaliser puts it behind."""
+    from icl_gym.sweep.summary import summarize
+
+    out, _ = pool_sweep
+    base = load_spec(SMOKE).to_dict()
+    spec = SweepSpec.from_dict({**base, "reference": "irl-plus", "variants": {"irl-plus": {}, "own": {"preset": "irl-plus"}}})
+    results = read_results(out)
+    own = [
+        dict(r, variant="own", run_id=r["run_id"].replace(".irl-plus.", ".own."),
+             final=dict(r["final"], feasible_return=r["final"]["feasible_return"] + 1000.0,
+                        normalised_feasible_return=r["final"]["normalised_feasible_return"] - 1000.0))
+        for r in results
+    ]
+    entry = summarize(spec, results + own, reps=200)["budgets"]["400"]
+    assert entry["probability_of_improvement"]["own"] == [1.0, 1.0, 1.0]
+
+
 def test_a_killed_sweep_leaves_no_worker_training(tmp_path):
     """The local engine's pool workers end with their parent: SIGKILL a process holding a pool built like the
     engine's (spawn, ``exit_with_parent``) while its worker is busy, and the worker is gone within seconds (a

@@ -115,7 +115,10 @@ def _budget_entry(spec: SweepSpec, rows: list[dict[str, Any]], reps: int) -> dic
     est = {m: interval_estimates(mm, reps=reps, seed=BOOTSTRAP_SEED) for m, mm in mats.items()}
     entry["aggregate"] = {v: {m: est[m][v] for m in est} for v in variants}
     if spec.reference is not None:
-        x = mats["normalised_feasible_return"]
+        # on the feasible return itself: the pairwise comparisons within a task do not change under a scale the
+        # two variants share, and variants that learned from different demonstration sets (a variant's own
+        # ``demos``) do not share the "ours" normaliser, each run's own set's mean return
+        x = {v: score_matrix({t: [_metric(r, "feasible_return") for r in cell[(t, v)]] for t in complete}) for v in variants}
         entry["probability_of_improvement"] = {
             v: probability_of_improvement(x[v], x[spec.reference], reps=reps, seed=BOOTSTRAP_SEED)
             for v in variants
