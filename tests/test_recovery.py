@@ -311,6 +311,18 @@ def test_on_path_branch_margin_keeps_the_continuations_that_out_earn_where_their
             make_config("icl-stable", TASK, overrides={"recovery.branch_margin": bad})
 
 
+def _radial_branches(eo: np.ndarray, rays: list) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Continuations along rays through the origin: each (episode, step, profile) starts at that ring state and
+    visits it scaled by ``profile``; with the branch records the own-path rules read."""
+    cf = np.concatenate([eo[i * 100 + t] * prof[:, None] for i, t, prof in rays]).astype(np.float32)
+    n = len(rays)
+    return cf, {
+        "branch_lengths": np.array([len(prof) for _, _, prof in rays]), "branch_returns": np.zeros(n),
+        "expert_continuation_returns": np.zeros(n), "branch_episode": np.array([i for i, _, _ in rays]),
+        "branch_step": np.array([t for _, t, _ in rays]),
+    }
+
+
 def test_min_branches_keeps_the_states_several_too_rewarding_continuations_share():
     """Twelve branches cut through the centre of the ring (they share it) and six run outwards along their own
     rays (each alone out there). With ``min_branches = 1`` every state off the demonstrations' paths is
@@ -319,18 +331,9 @@ def test_min_branches_keeps_the_states_several_too_rewarding_continuations_share
     A bad value is a clear error."""
     eo = _ordered_ring_episodes(20, 100, 1.0)
     expert = episodes_from_lengths(eo, np.zeros((len(eo), 2)), np.ones(len(eo)), np.full(20, 100))
-    parts, ep, st = [], [], []
-    for b in range(18):
-        i, t = b % 18, 30
-        s0 = eo[i * 100 + t]
-        parts.append(s0 * (np.linspace(1.0, -1.0, 40) if b < 12 else np.linspace(1.0, 2.5, 40))[:, None])
-        ep.append(i)
-        st.append(t)
-    cf = np.concatenate(parts).astype(np.float32)
-    branches = {
-        "branch_lengths": np.full(18, 40), "branch_returns": np.zeros(18), "expert_continuation_returns": np.zeros(18),
-        "branch_episode": np.array(ep), "branch_step": np.array(st),
-    }
+    cf, branches = _radial_branches(
+        eo, [(b, 30, np.linspace(1.0, -1.0, 40) if b < 12 else np.linspace(1.0, 2.5, 40)) for b in range(18)]
+    )
     ray = eo[12 * 100 + 30, :2] * 2.0  # on the first outward ray, 1 m beyond the ring
     probe = np.zeros((2, 4), np.float32)
     probe[1, :2] = ray
@@ -370,17 +373,8 @@ def test_min_share_explains_away_the_stretches_a_continuation_shares_with_few(su
     value is a clear error."""
     eo = _ordered_ring_episodes(20, 100, 1.0)
     expert = episodes_from_lengths(eo, np.zeros((len(eo), 2)), np.ones(len(eo)), np.full(20, 100))
-    parts, ep, st = [], [], []
-    for b in range(12):
-        i, t = (b % 6) * 3, 30
-        parts.append(eo[i * 100 + t] * np.linspace(1.0, -2.5, 71)[:, None])  # through the centre exactly
-        ep.append(i)
-        st.append(t)
-    cf = np.concatenate(parts).astype(np.float32)
-    branches = {
-        "branch_lengths": np.full(12, 71), "branch_returns": np.zeros(12), "expert_continuation_returns": np.zeros(12),
-        "branch_episode": np.array(ep), "branch_step": np.array(st),
-    }
+    # through the centre exactly (71 points from 1 to -2.5)
+    cf, branches = _radial_branches(eo, [((b % 6) * 3, 30, np.linspace(1.0, -2.5, 71)) for b in range(12)])
     probe = np.zeros((2, 4), np.float32)
     probe[1, :2] = eo[0 * 100 + 30, :2] * -2.0  # on the first pair's ray, 1 m beyond the ring
     got = {}

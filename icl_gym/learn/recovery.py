@@ -443,8 +443,7 @@ def _drop_expert_supported(
                 f"min_share: expected the continuation states of {len(lengths)} branches ({int(lengths.sum())} "
                 f"states), got {len(ev.cf_obs)} (re-run the warm start's evidence)"
             )
-        branch_of = np.repeat(np.arange(len(lengths)), lengths)[far]
-        far[np.nonzero(far)[0]] = _shared_enough(_branches_near(x_c[far], branch_of, radius), branch_of, min_share)
+        _keep_agreed(far, x_c, np.repeat(np.arange(len(lengths)), lengths), radius, 1, min_share)
     ev.cf_obs, ev.cf_act = ev.cf_obs[far], ev.cf_act[far]
     return radius
 
@@ -472,16 +471,25 @@ def _drop_own_path(
     keep, step, x_c = _off_own_path(expert, ev.cf_obs, ev.cf_act, branches, obs_features, use_action)
     if visited is not None and len(visited[0]):
         keep &= _nn_distance(x_c, _select(*visited, obs_features, use_action)) > step
-    if (min_branches > 1 or min_share > 0) and keep.any():
-        branch_of = np.repeat(np.arange(len(lengths)), lengths)
-        idx = np.nonzero(keep)[0]
-        counts = _branches_near(x_c[idx], branch_of[idx], step)
-        ok = counts >= min_branches
-        if min_share > 0:
-            ok &= _shared_enough(counts, branch_of[idx], min_share)
-        keep[idx] = ok
+    if min_branches > 1 or min_share > 0:
+        _keep_agreed(keep, x_c, np.repeat(np.arange(len(lengths)), lengths), step, min_branches, min_share)
     ev.cf_obs, ev.cf_act = ev.cf_obs[keep], ev.cf_act[keep]
     return step
+
+
+def _keep_agreed(
+    keep: np.ndarray, x: np.ndarray, branch_of: np.ndarray, radius: float, min_branches: int, min_share: float
+) -> None:
+    """In place: of the kept rows of ``x``, keep those that at least ``min_branches`` distinct branches pass
+    within ``radius`` of and (``min_share`` > 0) that are :func:`_shared_enough` within their own branch."""
+    idx = np.nonzero(keep)[0]
+    if not len(idx):
+        return
+    counts = _branches_near(x[idx], branch_of[idx], radius)
+    ok = counts >= min_branches
+    if min_share > 0:
+        ok &= _shared_enough(counts, branch_of[idx], min_share)
+    keep[idx] = ok
 
 
 def _shared_enough(counts: np.ndarray, branch_of: np.ndarray, share: float) -> np.ndarray:
