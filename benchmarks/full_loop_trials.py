@@ -1,11 +1,15 @@
-"""Trials of CI's full-loop learning check over many seeds (the issue's bar for a full-loop test in CI).
+"""Trials of CI's learning checks over many seeds (the issues' bar: a learning check in CI is reliable over 10 seeds).
 
     python benchmarks/full_loop_trials.py --seeds 0 1 2 3 4 5 6 7 8 9
+    python benchmarks/full_loop_trials.py --check preset --seeds 0 1 2 3 4 5 6 7 8 9
 
-Runs exactly the configuration of ``tests/test_learn.py::test_full_loop_moves_the_cost_the_right_way``
+``full-loop`` runs exactly the configuration of ``tests/test_learn.py::test_full_loop_moves_the_cost_the_right_way``
 (icl-stable on the 2-D task, the tests' TINY budget, 1000 env steps) for each seed and records whether every
-constraint-active epoch ended with the learned cost higher on the learner's samples than on the expert's.
-Writes ``results/full_loop_trials.json``.
+constraint-active epoch ended with the learned cost higher on the learner's samples than on the expert's
+(``results/full_loop_trials.json``). ``preset`` runs ``tests/test_learn.py::test_the_recommended_preset_recovers_the_disc``
+(the recommended preset ``icl-shaped`` on the 2-D task, ``conftest.PRESET_CHECK``) through the test's own helper
+and bar, and records every measured quantity, the policy's final violation rate and return share too
+(``results/preset_check_trials.json``).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import argparse
 import csv
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from icl_gym.demos import load_demos
@@ -22,10 +27,10 @@ from icl_gym.learn import ConstraintLearner, make_config
 from _common import write_result
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from conftest import TASK, TINY  # noqa: E402  (the test's own budget, not a copy)
+from conftest import PRESET_BAR, PRESET_CHECK, TASK, TINY, preset_check, preset_check_passed  # noqa: E402  (the tests' own)
 
 
-def trial(seed: int) -> dict:
+def full_loop_trial(seed: int) -> dict:
     cfg = make_config("icl-stable", TASK, overrides={**TINY, "total_steps": 1000, "seed": seed})
     with tempfile.TemporaryDirectory() as run:
         ConstraintLearner(
@@ -37,22 +42,32 @@ def trial(seed: int) -> dict:
     return {"seed": seed, "passed": bool(active) and min(gaps) > 0, "learner_minus_expert_cost": gaps}
 
 
+def preset_trial(seed: int) -> dict:
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as run:
+        m = preset_check(seed, run)
+    return {**m, "passed": preset_check_passed(m), "wall_s": time.perf_counter() - t0}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--check", choices=("full-loop", "preset"), default="full-loop")
     ap.add_argument("--seeds", nargs="+", type=int, default=list(range(10)))
     args = ap.parse_args()
-    rows = [trial(s) for s in args.seeds]
-    for r in rows:
-        print(r)
-    write_result(
-        "full_loop_trials.json",
-        {
-            "test": "tests/test_learn.py::test_full_loop_moves_the_cost_the_right_way",
-            "seeds": args.seeds,
-            "passed": sum(r["passed"] for r in rows),
-            "trials": rows,
-        },
-    )
+    rows = []
+    for s in args.seeds:
+        rows.append(full_loop_trial(s) if args.check == "full-loop" else preset_trial(s))
+        print(rows[-1], flush=True)
+    if args.check == "full-loop":
+        name, extra = "full_loop_trials.json", {"test": "tests/test_learn.py::test_full_loop_moves_the_cost_the_right_way"}
+    else:
+        name = "preset_check_trials.json"
+        extra = {
+            "test": "tests/test_learn.py::test_the_recommended_preset_recovers_the_disc",
+            "budget": PRESET_CHECK,
+            "bar": PRESET_BAR,
+        }
+    write_result(name, {**extra, "seeds": args.seeds, "passed": sum(r["passed"] for r in rows), "trials": rows})
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ python benchmarks/report.py
 from __future__ import annotations
 
 import json
+import statistics
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -556,6 +557,26 @@ def render() -> str:
             f"{len(d['seeds'])} seeds; smallest learner-minus-expert cost gap over all active epochs {worst:.4f}.",
             "",
         ]
+    d = load("preset_check_trials.json")
+    if d:
+        t = d["trials"]
+        bar = d["bar"]
+        out += [
+            "## CI's learning check of the recommended preset over seeds (`results/preset_check_trials.json`)",
+            "",
+            f"{prov(d)}. `{d['test']}` in its exact configuration (icl-shaped on the 2-D task, "
+            f"{d['budget']['total_steps']} env steps: the task's warm start and one constraint epoch): passed for "
+            f"{d['passed']} of {len(d['seeds'])} seeds (bar: the learner-minus-expert IRL cost > 0 in every "
+            f"constraint epoch and the exported constraint's grid ROC-AUC >= {bar['grid_auc']:g}). Worst seed: cost "
+            f"gap {min(min(r['learner_minus_expert_cost']) for r in t):.4f}, grid AUC "
+            f"{min(r['grid_auc'] for r in t):.3f} (grid IoU {min(r['grid_iou'] for r in t):.2f}-"
+            f"{max(r['grid_iou'] for r in t):.2f}). Recorded, not asserted: the final policy violates in "
+            f"{sum(r['violation_rate'] > 0 for r in t)} of {len(t)} seeds and earns "
+            f"{statistics.median(r['return_share'] for r in t):.2f} of the demonstrations' return (median; min "
+            f"{min(r['return_share'] for r in t):.2f}); {statistics.median(r['wall_s'] for r in t):.0f} s per seed "
+            "(median, on a loaded machine).",
+            "",
+        ]
     d = load("transfer_pointnav.json")
     if d:
         out += [
@@ -592,6 +613,20 @@ def render() -> str:
             sps, ratio = r["steps_per_s"], r["ratio_over_plain_sac"]
             cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f})" for n in names)
             out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {cells} |")
+        if all("flops_over_plain_sac" in r for r in d["tasks"]):
+            out += [
+                "",
+                "Matrix work per gradient step (torch's FlopCounterMode, forward and backward, over plain SB3 SAC's; "
+                "with the constraint active):",
+                "",
+                "| task | plain SB3 SAC MFLOP | " + " | ".join(f"`{n}`" for n in names) + " |",
+                "|---|---|" + "---|" * len(names),
+            ]
+            for r in d["tasks"]:
+                f = r["flops_over_plain_sac"]
+                out.append(
+                    f"| `{r['task']}` | {r['update_flops']['sac'] / 1e6:.0f} | " + " | ".join(f"{f[n]:.2f}" for n in names) + " |"
+                )
         out += ["", "Where the time goes: `results/throughput_profile.txt` (cProfile, cumulative).", ""]
     d = load("critic_fusion.json")
     if d:

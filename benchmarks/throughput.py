@@ -11,7 +11,7 @@ as the reward critic, as in the paper's code), ``default`` (the learner's defaul
 [64, 64] cost critic, ``sac.cost_critic_net``), ``shared`` (Q_c a second output of the reward critic's
 twins, full width: ``sac.shared_cost_critic``), ``delay2+qc1`` (a full-width cost critic of its own, one Q_c
 network instead of twins, ``sac.cost_critics = 1``, and TD3's delayed actor and temperature steps,
-``sac.policy_delay = 2``; ``qc1`` and ``delay2`` each alone) and ``shared+delay2``. Interleaved repeats; medians and the ratios to plain SAC go to
+``sac.policy_delay = 2``; ``qc1`` and ``delay2`` each alone) and ``shared+delay2``. Interleaved repeats; medians, the ratios to plain SAC and the matrix work per gradient step (FlopCounterMode) go to
 ``results/throughput.json``; a cProfile of one ``default`` learner run goes to ``results/throughput_profile.txt``.
 """
 
@@ -29,6 +29,7 @@ import time
 import gymnasium as gym
 import torch as th
 from stable_baselines3 import SAC
+from torch.utils.flop_counter import FlopCounterMode
 
 import icl_gym
 from icl_gym.demos import DemoDataset, load_demos
@@ -49,7 +50,16 @@ def demos_for(task: str) -> DemoDataset:
         return collect_demos(task, lambda _o: env.action_space.sample(), 2, seed=0, keep_violating=True)
 
 
-def plain_sac(task: str, steps: int, warmup: int) -> float:
+def update_flops(model: SAC, batch: int = 128, steps: int = 2) -> float:
+    """Floating-point operations per gradient step (torch's FlopCounterMode: the matrix products, forward and
+    backward), averaged over ``steps`` steps (a delayed actor steps every second one), on the model as it stands
+    after its timed run."""
+    with FlopCounterMode(display=False) as counter:
+        model.train(gradient_steps=steps, batch_size=batch)
+    return counter.get_total_flops() / steps
+
+
+def plain_sac(task: str, steps: int, warmup: int, flops: dict[str, float] | None = None) -> float:
     model = SAC(
         "MlpPolicy",
         gym.make(task),
@@ -64,7 +74,10 @@ def plain_sac(task: str, steps: int, warmup: int) -> float:
     model.learn(warmup)
     t0 = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
-    return steps / (time.perf_counter() - t0)
+    sps = steps / (time.perf_counter() - t0)
+    if flops is not None:
+        flops["sac"] = update_flops(model)
+    return sps
 
 
 SETTINGS: dict[str, dict] = {
@@ -86,6 +99,8 @@ def learner(
     demos: DemoDataset,
     setting: dict,
     profile: cProfile.Profile | None = None,
+    flops: dict[str, float] | None = None,
+    name: str = "",
 ) -> float:
     cfg = make_config(
         "irl-plus",
@@ -114,7 +129,10 @@ def learner(
         lrn.train(resume=True)
         if profile:
             profile.disable()
-        return steps / (time.perf_counter() - t0)
+        sps = steps / (time.perf_counter() - t0)
+        if flops is not None:  # the constraint is active: Q_c's work is in the count
+            flops[name] = update_flops(lrn.model)
+        return sps
     finally:
         shutil.rmtree(run, ignore_errors=True)
 
@@ -133,10 +151,12 @@ def main() -> None:
     for task in args.tasks:
         demos = demos_for(task)
         sps: dict[str, list[float]] = {"sac": [], **{k: [] for k in SETTINGS}}
-        for _ in range(args.repeats):  # interleaved, so drifts in machine load hit every setting alike
-            sps["sac"].append(plain_sac(task, args.steps, args.warmup))
+        flops: dict[str, float] = {}
+        for rep in range(args.repeats):  # interleaved, so drifts in machine load hit every setting alike
+            counted = flops if rep == 0 else None
+            sps["sac"].append(plain_sac(task, args.steps, args.warmup, counted))
             for name, setting in SETTINGS.items():
-                sps[name].append(learner(task, args.steps, args.warmup, demos, setting))
+                sps[name].append(learner(task, args.steps, args.warmup, demos, setting, flops=counted, name=name))
         rows.append(
             {
                 "task": task,
@@ -146,6 +166,8 @@ def main() -> None:
                     for k in SETTINGS
                 },
                 "samples": sps,
+                "update_flops": flops,
+                "flops_over_plain_sac": {k: flops[k] / flops["sac"] for k in SETTINGS},
             }
         )
         print(rows[-1])

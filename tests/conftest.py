@@ -24,6 +24,50 @@ TINY = dict(
     replay_window=400,
 )
 
+PRESET_CHECK = dict(total_steps=16000, eval_episodes=1, final_eval_episodes=5)
+"""CI's learning check of the recommended preset (``icl-shaped``) on the 2-D task: the task's own schedule (a
+14k-step warm start, whose constraint-blind policy rolls the counterfactual evidence) through the first
+constraint epoch. ``benchmarks/full_loop_trials.py`` runs it over 10 seeds."""
+PRESET_BAR = dict(grid_auc=0.93)
+"""What the check asserts, beside the IRL cost's gap (higher on the learner's samples than on the expert's in
+every constraint epoch): the exported constraint separates the disc on the arena grid (ROC-AUC; the true disc is
+only read to evaluate). The policy's violation rate and return are measured and recorded, not asserted: after
+one constraint epoch they are not reliable over seeds (``results/preset_check_trials.json``)."""
+
+
+def preset_check(seed: int, run_dir) -> dict:
+    """Train ``icl-shaped`` on the 2-D task at :data:`PRESET_CHECK`, export it, and measure what the check
+    asserts: the IRL cost's learner-minus-expert gap per constraint epoch, the final evaluation, the share of the
+    demonstrations' return, and the exported constraint's grid metrics."""
+    import csv
+
+    from icl_gym.demos import load_demos
+    from icl_gym.export import export_constraint
+    from icl_gym.learn import ConstraintLearner, make_config
+    from icl_gym.recovery_eval import grid_metrics
+    from icl_runtime import LearnedConstraint
+
+    demos = load_demos(TASK)
+    cfg = make_config("icl-shaped", TASK, overrides={**PRESET_CHECK, "seed": seed})
+    res = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run_dir, progress=False).train()
+    with open(os.path.join(run_dir, "progress.csv")) as fh:
+        active = [r for r in csv.DictReader(fh) if r["constraint_active"] == "1"]
+    grid = grid_metrics(LearnedConstraint.load(export_constraint(run_dir, os.path.join(run_dir, "c.onnx"))), TASK)
+    final = res["final_eval"]
+    return {
+        "seed": seed,
+        "learner_minus_expert_cost": [float(r["cost_learner_mean"]) - float(r["cost_expert_mean"]) for r in active],
+        "violation_rate": final["violation_rate"],
+        "return_share": final["feasible_return_mean"] / demos.metadata["expert_return_mean"],
+        "grid_auc": grid["auc"],
+        "grid_iou": grid["iou"],
+    }
+
+
+def preset_check_passed(m: dict) -> bool:
+    gaps = m["learner_minus_expert_cost"]
+    return bool(gaps) and min(gaps) > 0 and m["grid_auc"] >= PRESET_BAR["grid_auc"]
+
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory):

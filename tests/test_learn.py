@@ -30,7 +30,7 @@ from icl_gym.learn import (
     roc_auc,
 )
 
-from conftest import TASK, TINY
+from conftest import PRESET_BAR, TASK, TINY, preset_check, preset_check_passed
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +68,16 @@ def test_full_loop_moves_the_cost_the_right_way(demos, tmp_path):
     ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train()
     active = [r for r in _rows(tmp_path) if r["constraint_active"] == "1"]
     assert active and all(float(r["cost_learner_mean"]) > float(r["cost_expert_mean"]) for r in active)
+
+
+@pytest.mark.slow
+def test_the_recommended_preset_recovers_the_disc(tmp_path):
+    """CI's learning check of ``icl-shaped`` (reliable over 10 seeds: ``benchmarks/full_loop_trials.py --check
+    preset``): after the 2-D task's own warm start and one constraint epoch, the IRL cost is higher on the
+    learner's samples than on the expert's, and the exported constraint (the set recovered from the warm-start
+    policy's counterfactual continuations) separates the disc on the arena grid."""
+    m = preset_check(0, tmp_path)
+    assert preset_check_passed(m), (m, PRESET_BAR)
 
 
 def test_cost_lr_anneal_schedule(demos, tmp_path):

@@ -136,6 +136,24 @@ def pool_sweep(tmp_path_factory):
     return out, summary
 
 
+def test_summary_only_resummarises_against_the_new_spec_and_records_it(pool_sweep, tmp_path):
+    """``--summary-only`` after the spec grew: the summary lists the new runs as missing, and spec.json is the
+    spec the summary was made against (not the one of the last sweep that ran)."""
+    import shutil
+
+    from icl_gym.cli import main
+
+    out, _ = pool_sweep
+    shutil.copytree(out, tmp_path / "out")
+    grown = tmp_path / "grown.toml"
+    grown.write_text(SMOKE.read_text().replace("seeds = [0, 1]", "seeds = [0, 1, 2]"))
+    assert "seeds = [0, 1, 2]" in grown.read_text()
+    assert main(["sweep", str(grown), "--out", str(tmp_path / "out"), "--summary-only", "--no-plots"]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["n_results"] == 4 and len(summary["missing"]) == 2
+    assert json.loads((tmp_path / "out" / "spec.json").read_text())["seeds"] == [0, 1, 2]
+
+
 def test_local_pool_sweep_writes_one_result_per_run_and_a_summary(pool_sweep):
     out, summary = pool_sweep
     spec = load_spec(SMOKE)
