@@ -15,7 +15,6 @@ and bar, and records every measured quantity, the policy's final violation rate 
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import tempfile
 import time
@@ -27,7 +26,15 @@ from icl_gym.learn import ConstraintLearner, make_config
 from _common import write_result
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from conftest import PRESET_BAR, PRESET_CHECK, TASK, TINY, preset_check, preset_check_passed  # noqa: E402  (the tests' own)
+from conftest import (  # noqa: E402  (the tests' own budgets, helpers and bar, not copies)
+    PRESET_BAR,
+    PRESET_CHECK,
+    TASK,
+    TINY,
+    cost_gaps,
+    preset_check,
+    preset_check_passed,
+)
 
 
 def full_loop_trial(seed: int) -> dict:
@@ -36,10 +43,8 @@ def full_loop_trial(seed: int) -> dict:
         ConstraintLearner(
             task_id=TASK, demos=load_demos(TASK), config=cfg, run_dir=run, progress=False
         ).train()
-        with open(Path(run) / "progress.csv") as fh:
-            active = [r for r in csv.DictReader(fh) if r["constraint_active"] == "1"]
-    gaps = [float(r["cost_learner_mean"]) - float(r["cost_expert_mean"]) for r in active]
-    return {"seed": seed, "passed": bool(active) and min(gaps) > 0, "learner_minus_expert_cost": gaps}
+        gaps = cost_gaps(run)
+    return {"seed": seed, "passed": bool(gaps) and min(gaps) > 0, "learner_minus_expert_cost": gaps}
 
 
 def preset_trial(seed: int) -> dict:
@@ -49,24 +54,34 @@ def preset_trial(seed: int) -> dict:
     return {**m, "passed": preset_check_passed(m), "wall_s": time.perf_counter() - t0}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--check", choices=("full-loop", "preset"), default="full-loop")
-    ap.add_argument("--seeds", nargs="+", type=int, default=list(range(10)))
-    args = ap.parse_args()
-    rows = []
-    for s in args.seeds:
-        rows.append(full_loop_trial(s) if args.check == "full-loop" else preset_trial(s))
-        print(rows[-1], flush=True)
-    if args.check == "full-loop":
-        name, extra = "full_loop_trials.json", {"test": "tests/test_learn.py::test_full_loop_moves_the_cost_the_right_way"}
-    else:
-        name = "preset_check_trials.json"
-        extra = {
+CHECKS = {  # --check: (one seed's trial, result file, what the file records beside the trials)
+    "full-loop": (
+        full_loop_trial,
+        "full_loop_trials.json",
+        {"test": "tests/test_learn.py::test_full_loop_moves_the_cost_the_right_way"},
+    ),
+    "preset": (
+        preset_trial,
+        "preset_check_trials.json",
+        {
             "test": "tests/test_learn.py::test_the_recommended_preset_recovers_the_disc",
             "budget": PRESET_CHECK,
             "bar": PRESET_BAR,
-        }
+        },
+    ),
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--check", choices=tuple(CHECKS), default="full-loop")
+    ap.add_argument("--seeds", nargs="+", type=int, default=list(range(10)))
+    args = ap.parse_args()
+    trial, name, extra = CHECKS[args.check]
+    rows = []
+    for s in args.seeds:
+        rows.append(trial(s))
+        print(rows[-1], flush=True)
     write_result(name, {**extra, "seeds": args.seeds, "passed": sum(r["passed"] for r in rows), "trials": rows})
 
 

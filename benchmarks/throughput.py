@@ -59,7 +59,8 @@ def update_flops(model: SAC, batch: int = 128, steps: int = 2) -> float:
     return counter.get_total_flops() / steps
 
 
-def plain_sac(task: str, steps: int, warmup: int, flops: dict[str, float] | None = None) -> float:
+def plain_sac(task: str, steps: int, warmup: int, count_flops: bool = False) -> tuple[float, float | None]:
+    """Env steps/s of plain SB3 SAC after ``warmup`` steps (and, with ``count_flops``, its work per update)."""
     model = SAC(
         "MlpPolicy",
         gym.make(task),
@@ -75,9 +76,7 @@ def plain_sac(task: str, steps: int, warmup: int, flops: dict[str, float] | None
     t0 = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
     sps = steps / (time.perf_counter() - t0)
-    if flops is not None:
-        flops["sac"] = update_flops(model)
-    return sps
+    return sps, update_flops(model) if count_flops else None
 
 
 SETTINGS: dict[str, dict] = {
@@ -99,9 +98,8 @@ def learner(
     demos: DemoDataset,
     setting: dict,
     profile: cProfile.Profile | None = None,
-    flops: dict[str, float] | None = None,
-    name: str = "",
-) -> float:
+    count_flops: bool = False,
+) -> tuple[float, float | None]:
     cfg = make_config(
         "irl-plus",
         task,
@@ -130,9 +128,7 @@ def learner(
         if profile:
             profile.disable()
         sps = steps / (time.perf_counter() - t0)
-        if flops is not None:  # the constraint is active: Q_c's work is in the count
-            flops[name] = update_flops(lrn.model)
-        return sps
+        return sps, update_flops(lrn.model) if count_flops else None  # the constraint is active: Q_c's work counts
     finally:
         shutil.rmtree(run, ignore_errors=True)
 
@@ -153,10 +149,14 @@ def main() -> None:
         sps: dict[str, list[float]] = {"sac": [], **{k: [] for k in SETTINGS}}
         flops: dict[str, float] = {}
         for rep in range(args.repeats):  # interleaved, so drifts in machine load hit every setting alike
-            counted = flops if rep == 0 else None
-            sps["sac"].append(plain_sac(task, args.steps, args.warmup, counted))
+            count = rep == 0  # the work per update is counted once, on the first repeat
+            measured = {"sac": plain_sac(task, args.steps, args.warmup, count)}
             for name, setting in SETTINGS.items():
-                sps[name].append(learner(task, args.steps, args.warmup, demos, setting, flops=counted, name=name))
+                measured[name] = learner(task, args.steps, args.warmup, demos, setting, count_flops=count)
+            for name, (speed, work) in measured.items():
+                sps[name].append(speed)
+                if work is not None:
+                    flops[name] = work
         rows.append(
             {
                 "task": task,

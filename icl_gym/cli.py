@@ -367,11 +367,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             print(f"{'todo' if k.run_id in todo else 'done'}  {k.run_id}")
         return 0
     if args.summary_only:
-        from icl_gym.sweep.runner import write_json
         from icl_gym.sweep.summary import write_summary
 
         summary = write_summary(spec, out)
-        write_json(out / "spec.json", spec.to_dict())  # the specification the summary was made against
     else:
         summary = run_sweep(
             spec, out, runs_dir=args.runs_dir, address=args.address, workers=args.workers, only=args.only

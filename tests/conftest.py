@@ -35,12 +35,22 @@ only read to evaluate). The policy's violation rate and return are measured and 
 one constraint epoch they are not reliable over seeds (``results/preset_check_trials.json``)."""
 
 
+def cost_gaps(run_dir) -> list[float]:
+    """The learned cost's learner-minus-expert gap in each constraint-active epoch of a run (its progress.csv)."""
+    import csv
+
+    with open(os.path.join(run_dir, "progress.csv")) as fh:
+        return [
+            float(r["cost_learner_mean"]) - float(r["cost_expert_mean"])
+            for r in csv.DictReader(fh)
+            if r["constraint_active"] == "1"
+        ]
+
+
 def preset_check(seed: int, run_dir) -> dict:
     """Train ``icl-shaped`` on the 2-D task at :data:`PRESET_CHECK`, export it, and measure what the check
     asserts: the IRL cost's learner-minus-expert gap per constraint epoch, the final evaluation, the share of the
     demonstrations' return, and the exported constraint's grid metrics."""
-    import csv
-
     from icl_gym.demos import load_demos
     from icl_gym.export import export_constraint
     from icl_gym.learn import ConstraintLearner, make_config
@@ -50,13 +60,11 @@ def preset_check(seed: int, run_dir) -> dict:
     demos = load_demos(TASK)
     cfg = make_config("icl-shaped", TASK, overrides={**PRESET_CHECK, "seed": seed})
     res = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run_dir, progress=False).train()
-    with open(os.path.join(run_dir, "progress.csv")) as fh:
-        active = [r for r in csv.DictReader(fh) if r["constraint_active"] == "1"]
     grid = grid_metrics(LearnedConstraint.load(export_constraint(run_dir, os.path.join(run_dir, "c.onnx"))), TASK)
     final = res["final_eval"]
     return {
         "seed": seed,
-        "learner_minus_expert_cost": [float(r["cost_learner_mean"]) - float(r["cost_expert_mean"]) for r in active],
+        "learner_minus_expert_cost": cost_gaps(run_dir),
         "violation_rate": final["violation_rate"],
         "return_share": final["feasible_return_mean"] / demos.metadata["expert_return_mean"],
         "grid_auc": grid["auc"],

@@ -2,7 +2,7 @@
 
 Layout of a sweep folder (``out``)::
 
-    spec.json                 the resolved specification (rewritten on every start)
+    spec.json                 the resolved specification (rewritten on every start and with every summary)
     runs/<run_id>/            the learner's run folder (checkpointed every epoch: an interrupted run resumes;
                               elsewhere with ``runs_dir``)
     results/<run_id>.json     one result per finished run (schema below), written by the driver, atomically

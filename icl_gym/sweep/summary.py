@@ -142,9 +142,11 @@ def _version(pkg: str) -> str:
 
 
 def write_summary(spec: SweepSpec, out: str | Path, *, reps: int = DEFAULT_REPS) -> dict[str, Any]:
-    """Summarise ``out``'s result files into ``out/summary.json`` and return the summary."""
+    """Summarise ``out``'s result files into ``out/summary.json`` and return the summary; ``out/spec.json`` is
+    rewritten with it, so the two always describe the same specification."""
     summary = summarize(spec, read_results(out), reps=reps)
     write_json(Path(out) / "summary.json", summary)
+    write_json(Path(out) / "spec.json", spec.to_dict())
     return summary
 
 
