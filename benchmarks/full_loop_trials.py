@@ -32,6 +32,7 @@ from conftest import (  # noqa: E402  (the tests' own budgets, helpers and bar, 
     TASK,
     TINY,
     cost_gaps,
+    cost_moved,
     preset_check,
     preset_check_passed,
 )
@@ -44,7 +45,7 @@ def full_loop_trial(seed: int) -> dict:
             task_id=TASK, demos=load_demos(TASK), config=cfg, run_dir=run, progress=False
         ).train()
         gaps = cost_gaps(run)
-    return {"seed": seed, "passed": bool(gaps) and min(gaps) > 0, "learner_minus_expert_cost": gaps}
+    return {"seed": seed, "passed": cost_moved(gaps), "learner_minus_expert_cost": gaps}
 
 
 def preset_trial(seed: int) -> dict:

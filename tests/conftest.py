@@ -47,6 +47,12 @@ def cost_gaps(run_dir) -> list[float]:
         ]
 
 
+def cost_moved(gaps: list[float]) -> bool:
+    """The full-loop checks' bar on :func:`cost_gaps`: at least one constraint epoch, and the cost higher on the
+    learner's samples than on the expert's in every one."""
+    return bool(gaps) and min(gaps) > 0
+
+
 def preset_check(seed: int, run_dir) -> dict:
     """Train ``icl-shaped`` on the 2-D task at :data:`PRESET_CHECK`, export it, and measure what the check
     asserts: the IRL cost's learner-minus-expert gap per constraint epoch, the final evaluation, the share of the
@@ -73,8 +79,7 @@ def preset_check(seed: int, run_dir) -> dict:
 
 
 def preset_check_passed(m: dict) -> bool:
-    gaps = m["learner_minus_expert_cost"]
-    return bool(gaps) and min(gaps) > 0 and m["grid_auc"] >= PRESET_BAR["grid_auc"]
+    return cost_moved(m["learner_minus_expert_cost"]) and m["grid_auc"] >= PRESET_BAR["grid_auc"]
 
 
 @pytest.fixture(scope="session")

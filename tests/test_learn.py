@@ -30,7 +30,7 @@ from icl_gym.learn import (
     roc_auc,
 )
 
-from conftest import PRESET_BAR, TASK, TINY, preset_check, preset_check_passed
+from conftest import PRESET_BAR, TASK, TINY, cost_gaps, cost_moved, preset_check, preset_check_passed
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +66,8 @@ def test_full_loop_moves_the_cost_the_right_way(demos, tmp_path):
     """After constraint learning switches on, c is higher on the learner's samples than on the expert's."""
     cfg = make_config("icl-stable", TASK, overrides={**TINY, "total_steps": 1000})
     ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path, progress=False).train()
-    active = [r for r in _rows(tmp_path) if r["constraint_active"] == "1"]
-    assert active and all(float(r["cost_learner_mean"]) > float(r["cost_expert_mean"]) for r in active)
+    gaps = cost_gaps(tmp_path)
+    assert cost_moved(gaps), gaps
 
 
 @pytest.mark.slow
