@@ -109,6 +109,18 @@ REFITS = {
     "planner-paths-onpath-agree3": ("planner", {**ONPATH, "recovery.min_branches": 3}),
     "planner-paths-onpath-share50": ("planner", {**ONPATH, "recovery.min_share": 0.5}),
     "planner-paths-onpath-share25": ("planner", {**ONPATH, "recovery.min_share": 0.25}),
+    "planner-paths-onpath-cover2": ("planner", {**ONPATH, "recovery.min_region_branches": 2}),
+    "planner-paths-onpath-cover3": ("planner", {**ONPATH, "recovery.min_region_branches": 3}),
+    "planner-paths-onpath-cover2-floor0": (
+        "planner", {**ONPATH, "recovery.min_region_branches": 2, "recovery.threshold_floor": 0.0}
+    ),
+    "planner-paths-onpath-floor0": ("planner", {**ONPATH, "recovery.threshold_floor": 0.0}),
+    "planner-paths-onpath-cover2-smooth": (
+        "planner", {**ONPATH, "recovery.min_region_branches": 2, "recovery.input_noise": 1.0}
+    ),
+    "planner-paths-onpath-cover3-smooth": (
+        "planner", {**ONPATH, "recovery.min_region_branches": 3, "recovery.input_noise": 1.0}
+    ),
 }
 """``+density`` (``+starts-density``): the ``+recovery`` (``+starts``) run's learner and evidence, the
 constraint re-fitted with every continuation state kept (no support radius: the balanced classifier is a
@@ -124,7 +136,12 @@ the ``paths`` rule on the too-rewarding continuations only (:data:`ONPATH`); ``-
 highest-scoring held-out demonstration state (``recovery.max_false_positive = 0``); ``-agree2`` (``-agree3``): only
 the states that two (three) of those continuations pass within a demonstrator step of (``recovery.min_branches``);
 ``-share50`` (``-share25``): of each continuation, only the states at least half (a quarter) as many continuations
-pass as pass its best-shared state (``recovery.min_share``)."""
+pass as pass its best-shared state (``recovery.min_share``); ``-cover2`` (``-cover3``): only the regions of those
+states that a greedy cover of the continuations picks while each explains at least two (three) continuations no
+earlier region explains (``recovery.min_region_branches``); ``-cover2-floor0``, ``-floor0``: the threshold's
+floor at 0 (``recovery.threshold_floor``: the largest set that flags at most 1 % of held-out demonstration
+states); ``-cover2-smooth`` (``-cover3-smooth``): the cover with every input jittered by one demonstrator step
+(``+planner-smooth``'s ``recovery.input_noise = 1``)."""
 PLANNER_ONLY = False
 PLANNER_ONLY_LOOP = {"loop.epoch_steps": 2000, "loop.warm_start_epochs": 1, "loop.warm_start_max_epochs": 1}
 """``--planner-only``: a ``+planner`` run's learner cut to two 2000-step epochs, the first its warm start. The
@@ -144,17 +161,18 @@ def use_source(task: str, tag: str | None = None) -> None:
     its transfer tasks and the probe set its artifacts read. ``tag``: result files in ``<stem>_<tag>/`` and
     ``<stem>_<tag>.json`` instead (a table measured side by side, on the same blind policies; run folders and
     blind policies are shared with the untagged table)."""
-    global SOURCE_TASK, OUT, RUN_DIR, TRANSFER_TASKS, PROBE_TASK
+    global SOURCE_TASK, OUT, RUN_DIR, TRANSFER_TASKS, PROBE_TASK, TAG
     if task not in SOURCES:
         raise SystemExit(f"--source expected one of {sorted(SOURCES)}, got {task!r}")
     if tag is not None and not tag.replace("_", "").isalnum():
         raise SystemExit(f"--tag expected letters, digits and underscores, got {tag!r}")
-    SOURCE_TASK, OUT = task, RESULTS / (SOURCES[task] + (f"_{tag}" if tag else ""))
+    SOURCE_TASK, OUT, TAG = task, RESULTS / (SOURCES[task] + (f"_{tag}" if tag else "")), tag
     RUN_DIR = RUNS if task == SOURCE else RUNS / SOURCES[task]
     TRANSFER_TASKS, PROBE_TASK = (GOALS_TRANSFER, GOALS) if task == GOALS else (TRANSFER, SOURCE)
 
 
 SOURCE_TASK, RUN_DIR, TRANSFER_TASKS, PROBE_TASK = SOURCE, RUNS, TRANSFER, SOURCE
+TAG: str | None = None
 
 
 def learner_config(variant: str, seed: int, steps: int) -> Any:
@@ -335,16 +353,24 @@ def ship(variant: str, seed: int, out: Path) -> Path:
         f, o, n = rows["filter"], rows["oracle_filter"], rows["none"]
         lines.append(
             f"`{t}`: its constraint-blind SAC behind this filter ({HORIZON}-step lookahead through the exact "
-            f"point-mass model, braking backup): violation rate {f['violation_rate']:.2f} (bare "
+            f"point-mass model, braking backup{', choosing by progress' if CHOOSE == 'progress' else ''}): violation rate {f['violation_rate']:.2f} (bare "
             f"{n['violation_rate']:.2f}, behind the same filter with the true disc {o['violation_rate']:.2f}), "
             f"feasible return {f['feasible_return_mean']:.1f} against the oracle filter's {o['feasible_return_mean']:.1f}."
         )
+    if PLANNER_ONLY:
+        lines.append(
+            "The run's learner was cut to 4000 steps (`--planner-only`): the reward planner's evidence and this "
+            "constraint are a full run's, the source-task policy above is that short learner's."
+        )
     lines.append(f"`results/{OUT.name}/{variant}_s{seed}.json`; all seeds in `results/{OUT.name}.json`.")
+    flags = "".join(
+        f" {f}" for f, on in ((f"--tag {TAG}", TAG), ("--planner-only", PLANNER_ONLY), (f"--choose {CHOOSE}", CHOOSE != "nearest")) if on
+    )
     extra = {
         "Recovery and deployment figures (evaluation against the true disc)": "\n\n".join(lines),
         "Provenance": (
-            f"`python benchmarks/recovery_pointnav.py --source {SOURCE_TASK} --variants {variant} --seeds {seed}` "
-            f"(run `{run.relative_to(ROOT)}`), then `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK} "
+            f"`python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags} --variants {variant} --seeds {seed}` "
+            f"(run `{run.relative_to(ROOT)}`), then `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags} "
             f"--ship {variant} {seed} {out}`"
         ),
     }

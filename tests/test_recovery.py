@@ -415,6 +415,93 @@ def test_max_false_positive_zero_puts_the_threshold_at_the_highest_held_out_demo
             make_config("icl-stable", TASK, overrides={"recovery.max_false_positive": bad})
 
 
+def test_threshold_floor_lets_the_set_grow_out_to_the_held_out_demonstrations():
+    """``threshold_floor`` below 0.5: the threshold is the held-out quantile alone (the largest set that flags at
+    most ``max_false_positive`` of them), so with every demonstration scoring under 0.5 it drops below the
+    classifier's boundary, and the rule says which floor; bad floors are typed errors in both places."""
+    from icl_gym.learn.recovery import calibrate
+
+    class Net:
+        def predict(self, o, a):
+            return o[:, 0]
+
+    hold = (np.linspace(0.0, 0.4, 1001)[:, None], np.zeros((1001, 1)))
+    assert calibrate(Net(), hold, 0.0)["threshold"] == pytest.approx(0.5)
+    low = calibrate(Net(), hold, 0.0, floor=0.0)
+    assert low["threshold"] == pytest.approx(0.4) and low["holdout_false_positive_rate"] == 0.0
+    assert low["threshold_rule"].startswith("max(0, the highest cost over 1001")
+    one = calibrate(Net(), hold, 0.01, floor=0.0)
+    assert one["threshold"] == pytest.approx(0.396, abs=1e-3) and 0.0 < one["holdout_false_positive_rate"] <= 0.01
+    with pytest.raises(RecoveryError, match=r"threshold floor: expected a number in \[0, 1\), got 1.0"):
+        calibrate(Net(), hold, 0.0, floor=1.0)
+    for bad in (-0.1, 1.0, True, "low"):
+        with pytest.raises(ConfigError, match=r"recovery.threshold_floor: expected a number in \[0, 1\), got"):
+            make_config("icl-stable", TASK, overrides={"recovery.threshold_floor": bad})
+
+
+def test_regions_link_rows_within_the_radius_transitively_and_along_chains():
+    from icl_gym.learn.recovery import _regions
+
+    x = np.array([[0.0, 0.0], [0.09, 0.0], [0.18, 0.0], [1.0, 1.0], [1.05, 1.0], [3.0, 0.0], [5.0, 0.0]])
+    label = _regions(x, 0.1, chunk=2)  # chunks smaller than the rows: links across chunks too
+    assert label[0] == label[1] == label[2] and label[3] == label[4]
+    assert len({label[0], label[3], label[5], label[6]}) == 4
+    chained = np.array([False, False, False, False, False, True])  # row 5 -> row 6: one path's next state
+    joined = _regions(x, 0.1, chained)
+    assert joined[5] == joined[6] and joined[0] != joined[5]
+
+
+def test_cover_regions_keeps_the_regions_that_explain_continuations_no_larger_one_explains():
+    """Hand-made: region A (near the origin) is passed by continuations 0-4, region B by 3 and 5, region C by 6
+    alone, region D by 0 only (already explained by A). The greedy cover picks A (5 new), then B and C (one new
+    each) with ``min_branches = 1``, only A with 2, and never D."""
+    from icl_gym.learn.recovery import _cover_regions
+
+    centres = {"A": (0.0, 0.0), "B": (2.0, 0.0), "C": (0.0, 2.0), "D": (-2.0, -2.0)}
+    passes = {"A": [0, 1, 2, 3, 4], "B": [3, 5], "C": [6], "D": [0]}
+    rows = [(centres[r], b) for r, bs in passes.items() for b in bs]
+    x = np.array([c for c, _ in rows]) + 0.01 * np.arange(len(rows))[:, None]
+    branch_of = np.array([b for _, b in rows])
+    region = np.array([r for r, bs in passes.items() for _ in bs])
+    keep = np.ones(len(x), dtype=bool)
+    rep = _cover_regions(keep, x, branch_of, 0.5, 2)
+    assert set(region[keep]) == {"A"} and rep["region_cover_gains"] == [5] and rep["n_evidence_regions"] == 4
+    keep = np.ones(len(x), dtype=bool)
+    assert _cover_regions(keep, x, branch_of, 0.5, 1)["region_cover_gains"] == [5, 1, 1]
+    assert set(region[keep]) == {"A", "B", "C"}
+    keep[:] = False
+    assert _cover_regions(keep, x, branch_of, 0.5, 2)["n_evidence_regions"] == 0
+
+
+def test_min_region_branches_keeps_the_regions_enough_continuations_explain():
+    """Twelve continuations cut through the centre of the ring (one region, all through the origin); two more
+    run outwards along one ray together, and one alone along another. ``min_region_branches = 1`` keeps all
+    three regions; 2 drops the lone ray; 3 the pair's too, the centre flagged throughout, the report counting
+    the regions. A bad value is a clear error."""
+    eo = _ordered_ring_episodes(20, 100, 1.0)
+    expert = episodes_from_lengths(eo, np.zeros((len(eo), 2)), np.ones(len(eo)), np.full(20, 100))
+    out = np.linspace(1.0, 2.5, 30)
+    rays = [(b, 30, np.linspace(1.0, -1.0, 41)) for b in range(12)] + [(14, 30, out), (14, 30, out * 1.0005), (17, 30, out)]
+    cf, branches = _radial_branches(eo, rays)
+    probe = np.zeros((3, 4), np.float32)
+    probe[1, :2] = eo[14 * 100 + 30, :2] * 2.0  # on the pair's ray
+    probe[2, :2] = eo[17 * 100 + 30, :2] * 2.0  # on the lone ray
+    flagged, gains = {}, {}
+    for k in (1, 2, 3):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf, np.zeros((len(cf), 2), np.float32)), counterfactual_branches=branches,
+            obs_features=[0, 1], use_action=False,
+            settings=RecoverySettings(steps=600, seed=0, support="own_path", min_region_branches=k),
+        )
+        flagged[k] = (net.predict(probe, np.zeros((3, 2), np.float32)) > rep["threshold"]).tolist()
+        gains[k] = rep.get("region_cover_gains")
+    assert flagged == {1: [True, True, True], 2: [True, True, False], 3: [True, False, False]}
+    assert gains == {1: None, 2: [12, 2], 3: [12]}
+    for bad in (0, 1.5, True):
+        with pytest.raises(ConfigError, match=r"recovery.min_region_branches: expected an integer >= 1, got"):
+            make_config("icl-stable", TASK, overrides={"recovery.min_region_branches": bad})
+
+
 def test_branch_noise_perturbs_two_thirds_of_the_branches():
     from icl_gym.demos import load_demos
 

@@ -211,6 +211,13 @@ class RecoveryConfig:
     where it went with the most company: every too-rewarding one crosses the constraint, so that is where they
     all go, and the rest of its path (shared with few) is explained away (the greedy set-cover reading of
     Chou et al.: the unsafe set need only hit every too-rewarding trajectory)."""
+    min_region_branches: int = 1
+    """``support = "own_path"`` / ``"paths"``: the kept continuation states grouped into regions (linked within
+    one demonstrator step), the too-rewarding continuations explained greedily (the region most of them pass
+    that no picked region explains, next), and a region kept while it explains at least this many of them (1:
+    every region kept). Each too-rewarding continuation crosses the constraint somewhere (Chou et al.); the
+    fewest regions that explain them all are where it is, and a region that only one continuation explains is
+    where it went on its way to or from the constraint."""
     branch_margin: float | str | None = None
     """The same test for a counterfactual continuation against the demonstrator's own continuation from the same
     state (``counterfactual`` 'rewarding_states' / 'bags'): None: ``margin``, scaled to the continuation's
@@ -249,6 +256,11 @@ class RecoveryConfig:
     """Calibration (``recovery.py::calibrate``): the threshold is the lowest that flags at most this share of
     held-out demonstration states (and at least 0.5); 0: none of them, i.e. the set's rim at the held-out
     demonstration state that scores highest (where the demonstrations came closest to the set)."""
+    threshold_floor: float = 0.5
+    """Calibration: the threshold is at least this. 0.5: the classifier's own decision boundary (raised only if
+    that flags more than ``max_false_positive`` of held-out demonstration states); lower: the largest set that
+    flags at most that share, its rim pushed out towards where the demonstrations came closest (a margin the
+    data allows, for a filter that slides along the rim)."""
     support_quantile: float = 0.99
     """A continuation state within the demonstrations' resolution is no evidence: the resolution is this
     quantile of held-out demonstration states' distance to the fitted ones. 0: keep every continuation state
@@ -449,8 +461,12 @@ class LearnerConfig:
             raise ConfigError(f"recovery.branch_margin: expected None, 'on_path' or a number >= 0, got {r.branch_margin!r}")
         if not (isinstance(r.min_branches, int) and not isinstance(r.min_branches, bool) and r.min_branches >= 1):
             raise ConfigError(f"recovery.min_branches: expected an integer >= 1, got {r.min_branches!r}")
+        if not (isinstance(r.min_region_branches, int) and not isinstance(r.min_region_branches, bool) and r.min_region_branches >= 1):
+            raise ConfigError(f"recovery.min_region_branches: expected an integer >= 1, got {r.min_region_branches!r}")
         if not (isinstance(r.min_share, (int, float)) and not isinstance(r.min_share, bool) and 0.0 <= r.min_share <= 1.0):
             raise ConfigError(f"recovery.min_share: expected a number in [0, 1], got {r.min_share!r}")
+        if not (isinstance(r.threshold_floor, (int, float)) and not isinstance(r.threshold_floor, bool) and 0.0 <= r.threshold_floor < 1.0):
+            raise ConfigError(f"recovery.threshold_floor: expected a number in [0, 1), got {r.threshold_floor!r}")
         if not (isinstance(r.max_false_positive, (int, float)) and 0.0 <= r.max_false_positive <= 0.5):
             raise ConfigError(f"recovery.max_false_positive: expected a number in [0, 0.5], got {r.max_false_positive!r}")
         if r.start_branches < 0:

@@ -172,6 +172,11 @@ class RecoverySettings:
     """A kept continuation state must have at least this share of the largest count of distinct continuations
     nearby (within one demonstrator step under ``own_path`` / ``paths``, within the support radius under
     ``quantile``) over its own continuation's kept states (0: off; :func:`_shared_enough`)."""
+    min_region_branches: int = 1
+    """``own_path`` / ``paths``: group the kept continuation states into regions (linked within one demonstrator
+    step) and explain the too-rewarding continuations greedily, the region that explains the most not yet
+    explained first; keep a region while it explains at least this many continuations no earlier region does
+    (1: every region; :func:`_cover_regions`)."""
     branch_margin: float | str | None = None
     """A continuation out-earns the demonstrator's own continuation from the same state when its excess is over
     this many residual std; None: ``margin``'s, scaled to its length; ``"on_path"``: see :func:`_branch_threshold`."""
@@ -181,6 +186,9 @@ class RecoverySettings:
     """Share of demonstration episodes held out from the fit, for the threshold and its false-positive rate."""
     max_false_positive: float = 0.01
     """Calibration: at most this share of held-out demonstration states may score over the threshold."""
+    threshold_floor: float = 0.5
+    """Calibration: the threshold is at least this (0.5: the classifier's decision boundary; lower: the set
+    grows out to where held-out demonstration states begin to score over it)."""
     input_noise: float = 0.0
     """Gaussian jitter of every training input, in demonstrator steps per feature (:func:`_input_jitter`); 0:
     none."""
@@ -241,6 +249,7 @@ def fit_feasibility(
     ho, ha = _gather(expert, hold_eps)
     n_rolled = len(ev.cf_obs)
     support_radius = float("nan")
+    regions: dict[str, Any] = {}
     if s.background not in BACKGROUND_RULES:
         raise RecoveryError(f"background: expected one of {list(BACKGROUND_RULES)}, got {s.background!r}")
     if s.support not in SUPPORT_RULES:
@@ -248,7 +257,7 @@ def fit_feasibility(
     if s.support in ("own_path", "paths") and len(ev.cf_obs):
         support_radius = _drop_own_path(
             ev, expert, counterfactual_branches if ev.branches is None else ev.branches, obs_features, use_action,
-            (eo, ea) if s.support == "paths" else None, s.min_branches, s.min_share,
+            (eo, ea) if s.support == "paths" else None, s.min_branches, s.min_share, s.min_region_branches, regions,
         )
     elif len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
         support_radius = _drop_expert_supported(
@@ -258,7 +267,7 @@ def fit_feasibility(
     net, box = _classifier(expert, eo, ea, ev, obs_features, use_action, s)
     jitter = _input_jitter(expert, obs_features, use_action, s.input_noise)
     _train_classifier(net, box, eo, ea, ev, rng, s, jitter)
-    report = calibrate(net, (ho, ha) if len(ho) else (eo, ea), s.max_false_positive)
+    report = calibrate(net, (ho, ha) if len(ho) else (eo, ea), s.max_false_positive, s.threshold_floor)
     if len(ev.bags):
         report["evidence_cut_rate"] = float((bag_maxima(net, ev.learner, ev.bags) > report["threshold"]).mean())  # type: ignore[arg-type]
     if len(ev.cf_obs):
@@ -270,6 +279,7 @@ def fit_feasibility(
         n_counterfactual_states=int(len(ev.cf_obs)),
         n_counterfactual_bags=ev.n_cf_bags,
         n_counterfactual_states_rolled=int(n_rolled),
+        **regions,
         expert_support_radius=support_radius,
         n_learner_episodes=0 if ev.learner is None else len(ev.learner),  # with "bags": continuations too
         n_evidence_episodes=int(len(ev.bags)),
@@ -451,13 +461,15 @@ def _drop_expert_supported(
 def _drop_own_path(
     ev: _Evidence, expert: Trajectories, branches: dict[str, np.ndarray] | None, obs_features: Any, use_action: bool,
     visited: tuple[np.ndarray, np.ndarray] | None = None, min_branches: int = 1, min_share: float = 0.0,
+    min_region_branches: int = 1, regions: dict[str, Any] | None = None,
 ) -> float:
     """Drop (from ``ev``) each continuation state within one demonstrator step of the demonstration's own
     continuation from the branch's start state (in the classifier's inputs, :func:`_off_own_path`), and, given
     ``visited`` (the fitted demonstrations' observations and actions), of any of their states, and with
     ``min_branches`` > 1 those that fewer distinct continuations pass within that step of, and with
     ``min_share`` > 0 those shared by less than that share of their own continuation's best-shared state
-    (:func:`_shared_enough`); returns the step."""
+    (:func:`_shared_enough`), and with ``min_region_branches`` > 1 the regions that explain too few
+    continuations (:func:`_cover_regions`, its counts into ``regions``); returns the step."""
     if ev.cf_obs.shape[0] and (branches is None or "branch_lengths" not in branches):
         raise RecoveryError("support='own_path' / 'paths' needs the continuations' branch lengths (re-run the warm start's evidence)")
     assert branches is not None
@@ -473,8 +485,70 @@ def _drop_own_path(
         keep &= _nn_distance(x_c, _select(*visited, obs_features, use_action)) > step
     if min_branches > 1 or min_share > 0:
         _keep_agreed(keep, x_c, np.repeat(np.arange(len(lengths)), lengths), step, min_branches, min_share)
+    if min_region_branches > 1:
+        report = _cover_regions(keep, x_c, np.repeat(np.arange(len(lengths)), lengths), step, min_region_branches)
+        if regions is not None:
+            regions.update(report)
     ev.cf_obs, ev.cf_act = ev.cf_obs[keep], ev.cf_act[keep]
     return step
+
+
+def _regions(x: np.ndarray, radius: float, chained: np.ndarray | None = None, chunk: int = 1024) -> np.ndarray:
+    """Connected components of the rows of ``x`` linked within ``radius``, and row i with row i + 1 where
+    ``chained[i]`` (consecutive states of one path; union-find); a label per row."""
+    parent = np.arange(len(x))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = int(parent[i])
+        return i
+
+    def link(a: int, b: int) -> None:
+        ra, rb = root(a), root(b)
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+
+    if chained is not None:
+        for i in np.nonzero(chained)[0]:
+            link(int(i), int(i) + 1)
+    sq = (x**2).sum(axis=1)
+    for i in range(0, len(x), chunk):
+        d2 = sq[i : i + chunk, None] - 2.0 * x[i : i + chunk] @ x.T + sq[None, :]
+        for a, b in zip(*np.nonzero(d2 <= radius**2), strict=True):
+            link(i + int(a), int(b))
+    return np.array([root(i) for i in range(len(x))])
+
+
+def _cover_regions(
+    keep: np.ndarray, x: np.ndarray, branch_of: np.ndarray, radius: float, min_branches: int
+) -> dict[str, Any]:
+    """In place: of the kept rows of ``x``, keep the regions (:func:`_regions`: within ``radius``, and along each
+    continuation's unbroken stretches of kept states) that a greedy
+    cover of the continuations (``branch_of``) picks: the region passed by the most continuations no picked
+    region explains next, while it explains at least ``min_branches`` (Chou et al.: the forbidden set meets
+    every too-rewarding continuation; the fewest regions that do, a region explaining fewer than that being
+    what one continuation did on its way to or from the constraint). Returns the counts for the report."""
+    idx = np.nonzero(keep)[0]
+    if not len(idx):
+        return {"n_evidence_regions": 0, "n_evidence_regions_kept": 0, "region_cover_gains": []}
+    chained = (np.diff(idx) == 1) & (np.diff(branch_of[idx]) == 0)
+    label = _regions(x[idx], radius, chained)
+    names = np.unique(label)
+    passed = {int(r): set(branch_of[idx][label == r].tolist()) for r in names}
+    explained: set[int] = set()
+    picked: list[int] = []
+    gains: list[int] = []
+    while passed:
+        r = max(passed, key=lambda k: (len(passed[k] - explained), -k))
+        gain = len(passed[r] - explained)
+        if gain < min_branches:
+            break
+        picked.append(r)
+        gains.append(gain)
+        explained |= passed.pop(r)
+    keep[idx] = np.isin(label, picked)
+    return {"n_evidence_regions": int(len(names)), "n_evidence_regions_kept": len(picked), "region_cover_gains": gains}
 
 
 def _keep_agreed(
@@ -688,23 +762,26 @@ def bag_maxima(net: CostNet, tr: Trajectories, episodes: np.ndarray) -> np.ndarr
 
 
 def calibrate(
-    net: CostNet, holdout: tuple[np.ndarray, np.ndarray], max_false_positive: float
+    net: CostNet, holdout: tuple[np.ndarray, np.ndarray], max_false_positive: float, floor: float = 0.5
 ) -> dict[str, Any]:
     """The threshold from data alone: the feasible side is pinned by held-out demonstrations.
 
-    ``tau`` = max(0.5, the (1 - max_false_positive) quantile of the held-out demonstration states' cost): the
-    classifier's own decision boundary unless that would flag more than ``max_false_positive`` of unseen expert
-    states."""
+    ``tau`` = max(``floor``, the (1 - max_false_positive) quantile of the held-out demonstration states' cost):
+    with the floor at 0.5, the classifier's own decision boundary unless that would flag more than
+    ``max_false_positive`` of unseen expert states; with a lower floor, the largest set that flags at most that
+    share (its rim out to where the demonstrations came closest)."""
+    if not 0.0 <= floor < 1.0:
+        raise RecoveryError(f"threshold floor: expected a number in [0, 1), got {floor!r}")
     hold = net.predict(*holdout)
-    tau = max(0.5, float(np.quantile(hold, 1.0 - max_false_positive)))  # 0: the highest, np.quantile(hold, 1)
+    tau = max(floor, float(np.quantile(hold, 1.0 - max_false_positive)))  # 0: the highest, np.quantile(hold, 1)
     tau = float(np.nextafter(np.float32(tau), np.float32(1.0)))  # float32 like the artifact's output
     return {
         "threshold": tau,
         "threshold_rule": (
-            f"max(0.5, quantile {1 - max_false_positive:g} of the cost over {len(hold)} held-out "
+            f"max({floor:g}, quantile {1 - max_false_positive:g} of the cost over {len(hold)} held-out "
             "demonstration states)"
             if max_false_positive > 0
-            else f"max(0.5, the highest cost over {len(hold)} held-out demonstration states)"
+            else f"max({floor:g}, the highest cost over {len(hold)} held-out demonstration states)"
         ),
         "holdout_false_positive_rate": float((hold > tau).mean()),
     }
