@@ -1,5 +1,6 @@
 """Per-task tables of a sweep in the learner benchmark's file layout (one ``results/<sweep>_<task>.json`` per task:
-``task``, ``runs`` with ``variant``, ``seed``, ``env_steps``, ``final_feasible_return``, ``final_violation_rate``,
+``task``, ``runs`` with ``variant`` (the sweep's variant at its budget, ``name@steps``: readers that key runs by
+variant never mix two budgets of one variant), ``sweep_variant``, ``seed``, ``env_steps``, ``final_feasible_return``, ``final_violation_rate``,
 the two normalised returns, and the summary's per-task IQMs), so per-task readers of ``results/*.json`` see the
 sweep's runs too. Rewritten from the sweep's result files; nothing is rerun.
 
@@ -36,7 +37,8 @@ def main() -> None:
                 "sweep": str(folder),
                 "runs": [
                     {
-                        "variant": r["variant"],
+                        "variant": f"{r['variant']}@{r['budget']}",  # one configuration per budget
+                        "sweep_variant": r["variant"],
                         "seed": r["seed"],
                         "budget": r["budget"],
                         "env_steps": r["final"]["env_steps"],
