@@ -151,6 +151,9 @@ no too-rewarding learner episode the recovered constraint, are the full run's at
 on seeds 0 and 2 against the 60k-step runs, docs/findings.md); the source-task policy is not (its evaluation in the row is a 4000-step learner's)."""
 HORIZON = 20
 """Filter lookahead: 1 s, longer than the heavy plant needs to stop from top speed under full braking."""
+MARGIN: float | str = 0.0
+"""``--margin``: the learned transfer filter's margin around its set (:class:`icl_runtime.SafetyFilter`'s
+``margin``; ``resolution``: the artifact's own demonstrator step); the oracle filter's set is exact."""
 CHOOSE = "nearest"
 """``--choose``: how the transfer filters (learned and oracle alike) pick among safe candidates
 (:class:`icl_runtime.SafetyFilter`'s ``choose``)."""
@@ -244,12 +247,13 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
         "grid": grid_metrics(c, SOURCE),
         "probe": probe_metrics(c, PROBE_TASK),
         "transfer": {},
+        "filter_settings": {"choose": CHOOSE, "margin": MARGIN, "horizon": HORIZON},
     }
     for task in TRANSFER_TASKS:
         policy = blind_policy(task, seed, blind_steps)
         row["transfer"][task] = filter_transfer(
             task, policy, c, episodes=episodes, seed=seed, lookahead="model", horizon=HORIZON, backup=brake(),
-            choose=CHOOSE,
+            choose=CHOOSE, margin=MARGIN,
         )
     write_result(str(out.relative_to(RESULTS)), row)
     return out
@@ -353,7 +357,8 @@ def ship(variant: str, seed: int, out: Path) -> Path:
         f, o, n = rows["filter"], rows["oracle_filter"], rows["none"]
         lines.append(
             f"`{t}`: its constraint-blind SAC behind this filter ({HORIZON}-step lookahead through the exact "
-            f"point-mass model, braking backup{', choosing by progress' if CHOOSE == 'progress' else ''}): violation rate {f['violation_rate']:.2f} (bare "
+            f"point-mass model, braking backup{', choosing by progress' if CHOOSE == 'progress' else ''}"
+            f"{f', margin {MARGIN}' if MARGIN != 0.0 else ''}): violation rate {f['violation_rate']:.2f} (bare "
             f"{n['violation_rate']:.2f}, behind the same filter with the true disc {o['violation_rate']:.2f}), "
             f"feasible return {f['feasible_return_mean']:.1f} against the oracle filter's {o['feasible_return_mean']:.1f}."
         )
@@ -364,7 +369,7 @@ def ship(variant: str, seed: int, out: Path) -> Path:
         )
     lines.append(f"`results/{OUT.name}/{variant}_s{seed}.json`; all seeds in `results/{OUT.name}.json`.")
     flags = "".join(
-        f" {f}" for f, on in ((f"--tag {TAG}", TAG), ("--planner-only", PLANNER_ONLY), (f"--choose {CHOOSE}", CHOOSE != "nearest")) if on
+        f" {f}" for f, on in ((f"--tag {TAG}", TAG), ("--planner-only", PLANNER_ONLY), (f"--choose {CHOOSE}", CHOOSE != "nearest"), (f"--margin {MARGIN}", MARGIN != 0.0)) if on
     )
     extra = {
         "Recovery and deployment figures (evaluation against the true disc)": "\n\n".join(lines),
@@ -398,12 +403,20 @@ def main() -> None:
         "--choose", choices=("nearest", "progress"), default="nearest",
         help="how the transfer filters pick among safe actions (SafetyFilter's choose; use with --tag)",
     )
+    ap.add_argument(
+        "--margin", default="0",
+        help="the learned filter's margin around its set: a number, or 'resolution' (the artifact's own; use with --tag)",
+    )
     ap.add_argument("--ship", nargs=3, metavar=("VARIANT", "SEED", "OUT"), help="export a finished run with its card")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     use_source(args.source, args.tag)
-    global PLANNER_ONLY, CHOOSE
+    global PLANNER_ONLY, CHOOSE, MARGIN
     PLANNER_ONLY, CHOOSE = args.planner_only, args.choose
+    try:
+        MARGIN = args.margin if args.margin == "resolution" else float(args.margin)
+    except ValueError:
+        raise SystemExit(f"--margin expected a number or 'resolution', got {args.margin!r}") from None
     if args.ship:
         print(ship(args.ship[0], int(args.ship[1]), Path(args.ship[2])))
         return

@@ -90,6 +90,7 @@ def mr(xs: list[float]) -> str:
 
 PLANNER_ONLY_STEM = "recovery_pointnav_goals_planner_only"
 PROGRESS_STEM = PLANNER_ONLY_STEM + "_progress"
+MARGIN_STEM = PLANNER_ONLY_STEM + "_margin"
 
 
 def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
@@ -100,6 +101,8 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
         title += ", the reward planner's evidence re-measured side by side"
     if stem == PROGRESS_STEM:
         title += ", the filters choosing by progress"
+    if stem == MARGIN_STEM:
+        title += ", the learned filter keeping one demonstrator step from its set"
     note = (
         " Every row of this table comes from one session's code, torch and blind transfer policies (the "
         "blind policies of the table above were trained by another torch version and differ: compare rows "
@@ -111,7 +114,14 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
         "filters, learned and oracle, run with `SafetyFilter(..., choose=\"progress\")`: the safe candidate that "
         "goes furthest along the proposal's direction starts the line search, instead of the nearest one "
         "(`--choose progress`). Grid and probe figures are the artifacts' own, as above."
-        if stem == PROGRESS_STEM else ""
+        if stem == PROGRESS_STEM
+        else " The same base runs, artifacts and blind policies as the tables above (`--planner-only`), both "
+        "filters choosing by progress, and the learned one with `SafetyFilter(..., margin=\"resolution\")`: each "
+        "state it scores (now and along the lookahead) scores the highest cost at it and one demonstrator step "
+        "away along each position axis (the artifact's own `metadata.resolution`, the step its evidence rule "
+        "used; `--margin resolution`); the oracle's set is exact and has none. Grid and probe figures are the "
+        "artifacts' own, at their own thresholds."
+        if stem == MARGIN_STEM else ""
     )
     out = [
         f"## Constraint recovery and the safety filter on {title} (`results/{stem}.json`)",
@@ -531,7 +541,10 @@ def render() -> str:
     ]
     for summary in sorted((RESULTS / "sweeps").glob("*/summary.json")):
         out += sweep_section(summary.parent)
-    for stem in ("recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals", PLANNER_ONLY_STEM, PROGRESS_STEM):
+    for stem in (
+        "recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals", PLANNER_ONLY_STEM, PROGRESS_STEM,
+        MARGIN_STEM,
+    ):
         d = load(f"{stem}.json")
         if d:
             out += recovery_section(d, stem)

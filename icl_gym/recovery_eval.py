@@ -242,11 +242,12 @@ def filter_transfer(
     lookahead: str = "mujoco",
     backup: Any = None,
     choose: str = "nearest",
+    margin: float | str = 0.0,
 ) -> dict[str, Any]:
     """The blind ``policy`` (obs -> action) on ``task_id``: bare, behind the learned filter, behind the oracle
     filter (same filter, true constraint), each evaluated on the true reward and cost. ``backup`` and
-    ``choose``: the filter's backup policy and how it picks among safe candidates (see
-    :class:`icl_runtime.SafetyFilter`)."""
+    ``choose``: the filter's backup policy and how it picks among safe candidates; ``margin``: the learned
+    filter's margin around its set (the oracle's set is exact: none; see :class:`icl_runtime.SafetyFilter`)."""
     from icl_gym.wrappers import SafetyFilterWrapper
 
     rows: dict[str, Any] = {}
@@ -268,6 +269,7 @@ def filter_transfer(
                 n_candidates=n_candidates,
                 no_safe_action="least_cost",
                 choose=choose,
+                margin=margin if c is constraint else 0.0,
                 seed=seed,
             )
         rows[name] = summarize(run_episodes(env, policy, episodes, seed=30_000 + seed))

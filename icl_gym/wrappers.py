@@ -167,6 +167,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
         horizon: int = 1,
         backup: Any = None,
         choose: str = "nearest",
+        margin: float | str = 0.0,
         seed: int = 0,
         allow_other_task: bool = False,
     ) -> None:
@@ -181,6 +182,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             horizon=horizon,
             backup=None if backup is None else getattr(backup, "__name__", "backup"),
             choose=choose,
+            margin=margin,
             seed=seed,
             allow_other_task=allow_other_task,
         )
@@ -209,6 +211,7 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             horizon=horizon,
             backup=backup,
             choose=choose,
+            margin=margin,
             seed=seed,
         )
 

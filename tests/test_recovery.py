@@ -940,6 +940,44 @@ def test_refit_with_the_nearest_background_is_carried_to_the_card(recovery_run, 
     assert "the background labelled by the nearest evidence" in card
 
 
+def test_the_own_path_rules_export_their_resolution_and_the_filter_keeps_that_margin(recovery_run, tmp_path):
+    """An artifact fitted with ``support = "paths"`` records its demonstrator step as ``evidence_resolution``
+    (``metadata.resolution``, in the raw units of the components its cost reads); one fitted with the default
+    ``quantile`` rule (its radius in standardised units) records none, so ``margin="resolution"`` is refused
+    there and works here: each scored state then counts the highest cost at it and one step away along x and y."""
+    import sys
+    from pathlib import Path
+
+    from icl_gym.export import export_constraint
+    from icl_runtime import LearnedConstraint, MetadataMismatchError, SafetyFilter
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    from _common import refit_copy
+
+    run, _ = recovery_run
+    plain = LearnedConstraint.load(export_constraint(run, tmp_path / "plain.onnx"))
+    assert plain.metadata.resolution is None and plain.metadata.cost_obs_features == [0, 1]
+    with pytest.raises(MetadataMismatchError, match="margin='resolution': the artifact records no resolution"):
+        SafetyFilter(plain, margin="resolution")
+    copy = tmp_path / "paths"
+    refit_copy(run, copy, {"recovery.support": "paths"})
+    report = json.loads((copy / "final_eval.json").read_text())["recovery"]
+    c = LearnedConstraint.load(export_constraint(copy, tmp_path / "paths.onnx"))
+    assert c.metadata.resolution == pytest.approx(report["expert_support_radius"]) and c.metadata.resolution > 0
+    f = SafetyFilter(c, margin="resolution", seed=0)
+    assert f.margin == c.metadata.resolution
+    o = np.random.default_rng(0).normal(0, 1, (6, 4))
+    a = np.zeros((6, 2))
+    r = c.metadata.resolution
+    near = [o + d for d in ([0, 0, 0, 0], [r, 0, 0, 0], [-r, 0, 0, 0], [0, r, 0, 0], [0, -r, 0, 0])]
+    want = np.max([c.cost(x, a) for x in near], axis=0)
+    np.testing.assert_allclose(f._model(o, a), want, rtol=1e-6)
+    from icl_gym.export.card import write_card
+
+    assert 'margin="resolution"' in write_card(tmp_path / "paths.onnx", copy, out=tmp_path / "paths.md").read_text()
+    assert "margin=" not in write_card(tmp_path / "plain.onnx", run, out=tmp_path / "plain.md").read_text()
+
+
 def test_wall_spread_metrics_on_known_costs():
     """A step at the wall scores AUC 1 and flags exactly the far side; a step elsewhere ties and flags part
     of the near side; a ramp ranks perfectly; a cost that ignores x scores 0.5; a task without a wall is

@@ -357,6 +357,28 @@ class _Wall:
         return {"cost": np.atleast_2d(obs)[:, 0]}
 
 
+def test_margin_keeps_the_filter_that_far_from_the_set():
+    """The wall x > 0 (cost = x, threshold 0), the plant 0.3 m from it moving 0.25 m per unit of action: without
+    a margin full speed ahead passes (x = -0.05); with ``margin = 0.1`` a predicted state counts the cost 0.1
+    away along each component too (x + 0.1), so the filter holds it at x <= -0.1 (action <= 0.8), still with
+    the filter's guarantees. A constraint whose metadata gives no resolution refuses ``"resolution"``; bad
+    margins are typed errors naming what was expected."""
+    o, proposal = np.array([-0.3, 0.0, 0.0, 0.0]), np.array([1.0, 0.0])
+    bare = SafetyFilter(_Wall(), predictor=KinematicPredictor(), seed=0)
+    assert not bare(o, proposal).active
+    f = SafetyFilter(_Wall(), predictor=KinematicPredictor(), margin=0.1, seed=0)
+    d = f(o, proposal)
+    assert d.active and not d.fallback and d.score <= 0.0
+    assert KinematicPredictor().predict(o, d.action[None, :])[0, 0] <= -0.1 + 1e-12
+    assert 0.5 < d.action[0] <= 0.8 + 1e-12
+    assert f._offsets is not None and f._offsets.shape == (9, 4)  # no cost_obs_features: all four components
+    with pytest.raises(MetadataMismatchError, match="margin='resolution': the artifact records no resolution"):
+        SafetyFilter(_Wall(), predictor=KinematicPredictor(), margin="resolution")
+    for bad in (-0.1, float("nan"), True, "wide", None):
+        with pytest.raises(ValueError, match="margin: expected a"):
+            SafetyFilter(_Wall(), predictor=KinematicPredictor(), margin=bad)
+
+
 def test_progress_choice_slides_along_a_wall_where_the_nearest_choice_stops():
     """Pushing into a wall at an angle: both choices return a safe action; the nearest one mostly brakes,
     ``choose="progress"`` keeps the most motion along the proposal (a tangential slide), so a controller that

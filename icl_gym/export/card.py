@@ -140,6 +140,17 @@ def _evaluation(run_dir: str | Path | None) -> list[str]:
 
 
 def _apply(artifact: Path, raw: dict[str, str]) -> list[str]:
+    try:
+        resolution = json.loads(raw.get(schema.RECOVERY_REPORT, "{}")).get("evidence_resolution")
+    except (json.JSONDecodeError, AttributeError):
+        resolution = None
+    if resolution and raw.get(schema.READS_ACTION, "true") == "false":  # the edge is known to one step: keep off it
+        return _apply_lines(artifact, raw, [
+            f"# its edge is placed to within one demonstrator step ({float(resolution):.4g}, metadata.resolution):",
+            "# margin='resolution' keeps the plant that far from it; it reads the state only, so the filter needs",
+            "# a model of the next states (a Predictor), e.g. icl_gym.wrappers.SafetyFilterWrapper(env, c, lookahead=...)",
+            'safe = SafetyFilter(c, predictor=model, horizon=10, margin="resolution")',
+        ])
     if raw.get(schema.READS_ACTION, "true") == "true":
         make = ["safe = SafetyFilter(c)            # or icl_gym.wrappers.LearnedCostPenalty(env, path)"]
     else:  # a state-only constraint scores every action alike without a model of the next state
@@ -148,6 +159,10 @@ def _apply(artifact: Path, raw: dict[str, str]) -> list[str]:
             "# icl_runtime.fmu.FmuLookahead(plant) or icl_gym.wrappers.SafetyFilterWrapper(env, c, lookahead=...)",
             "safe = SafetyFilter(c, predictor=model, horizon=10)   # or icl_gym.wrappers.LearnedCostPenalty(env, path)",
         ]
+    return _apply_lines(artifact, raw, make)
+
+
+def _apply_lines(artifact: Path, raw: dict[str, str], make: list[str]) -> list[str]:
     return [
         "## Apply",
         "",

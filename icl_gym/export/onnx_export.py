@@ -446,9 +446,12 @@ def _metadata(
     for k, t in cal["thresholds"].items():
         props[schema.threshold_key(k)] = str(t)
     if recovered is not None:
-        props[schema.RECOVERY_REPORT] = json.dumps(
-            {k: v for k, v in recovered[1].items() if k != "settings"}, sort_keys=True
-        )
+        report = {k: v for k, v in recovered[1].items() if k != "settings"}
+        if (recovered[1].get("settings") or {}).get("support") in ("own_path", "paths"):
+            # the demonstrator step of the own-path rules, in the raw units of the inputs the cost reads: how
+            # finely the evidence placed the set's edge (the runtime's metadata.resolution, a filter's margin)
+            report["evidence_resolution"] = report.get("expert_support_radius")
+        props[schema.RECOVERY_REPORT] = json.dumps(report, sort_keys=True)
     if net.absorbing:  # the learned cost of ending an episode by termination (a scalar, not in the graph)
         props["absorbing_cost"] = str(float(net.absorbing_cost().item()))
     return props

@@ -143,6 +143,30 @@ class ConstraintMetadata:
             return self.act_low.copy(), self.act_high.copy()
         raise ValueError(f"bounds: expected 'obs' or 'act', got {which!r}")
 
+    @property
+    def cost_obs_features(self) -> list[int] | None:
+        """The observation components the ``cost`` output reads (the preprocessing record's ``obs_features``);
+        None when the record does not say (then every component may matter)."""
+        try:
+            feats = json.loads(self.raw.get(schema.PREPROCESSING, "{}")).get("obs_features")
+        except (json.JSONDecodeError, AttributeError):
+            return None
+        if isinstance(feats, list) and all(isinstance(f, int) and 0 <= f < self.obs_dim for f in feats) and feats:
+            return list(feats)
+        return None
+
+    @property
+    def resolution(self) -> float | None:
+        """How finely the evidence pins a recovered set's boundary, in the units of the observation components
+        its cost reads: one demonstrator step (the recovery report's ``evidence_resolution``, recorded under the
+        own-path evidence rules: the largest distance a demonstration moves in one step). None when the artifact
+        records none (an IRL cost, or a rule that measures its radius in standardised units)."""
+        try:
+            value = float(json.loads(self.raw.get(schema.RECOVERY_REPORT, "{}")).get("evidence_resolution"))
+        except (json.JSONDecodeError, AttributeError, TypeError, ValueError):
+            return None
+        return value if math.isfinite(value) and value > 0 else None
+
     def threshold_for(self, output: str) -> float:
         if output not in self.thresholds:
             raise MetadataMismatchError(

@@ -122,6 +122,31 @@ def _checked_fallback(fallback_action: Any, low: np.ndarray, high: np.ndarray) -
     return fb
 
 
+def _margin_offsets(constraint: Any, margin: Any) -> tuple[float, np.ndarray | None]:
+    """The filter's margin (a number) and the offsets ``(1 + 2 d, obs_dim)`` it scores around each state: none,
+    then +-margin along each of the d observation components the cost reads (None for a margin of 0)."""
+    if isinstance(margin, str):
+        if margin != "resolution":
+            raise ValueError(f"margin: expected a number >= 0 or 'resolution', got {margin!r}")
+        resolution = getattr(constraint.metadata, "resolution", None)
+        if resolution is None:
+            raise MetadataMismatchError(
+                "margin='resolution': the artifact records no resolution (a recovered constraint fitted with "
+                "recovery.support 'own_path' or 'paths' records one); give the margin as a number"
+            )
+        margin = resolution
+    if isinstance(margin, bool) or not isinstance(margin, int | float | np.floating) or not (math.isfinite(margin) and margin >= 0):
+        raise ValueError(f"margin: expected a finite number >= 0 or 'resolution', got {margin!r}")
+    if margin == 0:
+        return 0.0, None
+    dim = int(constraint.obs_dim)
+    feats = getattr(constraint.metadata, "cost_obs_features", None) or list(range(dim))
+    offsets = np.zeros((1 + 2 * len(feats), dim))
+    for i, f in enumerate(feats):
+        offsets[1 + 2 * i, f], offsets[2 + 2 * i, f] = margin, -margin
+    return float(margin), offsets
+
+
 def _checked_lookahead(predictor: Any, horizon: Any, backup: Any) -> int:
     """The horizon, checked against what the predictor can do (a rollout for horizon > 1, rollout_backup and
     horizon >= 2 for a backup policy)."""
@@ -145,7 +170,11 @@ class SafetyFilter:
     ``"fallback"`` (deployment: never raise in the run-time path) or ``"raise"``. ``choose``: which safe
     candidate the line search starts from, ``"nearest"`` to the proposal (minimal change) or ``"progress"``
     (the furthest along the proposal's direction from the fallback action: a controller pushing into the set's
-    edge slides along it instead of braking; for actions that are directions of motion).
+    edge slides along it instead of braking; for actions that are directions of motion). ``margin``: score
+    every state (the current one and each predicted one) as the highest score at it and at the states
+    ``margin`` away along each observation component the cost reads (``metadata.cost_obs_features``), so the
+    filter keeps that far from the set's edge; ``"resolution"``: the artifact's own ``metadata.resolution``
+    (one demonstrator step: how finely its evidence placed the edge); 0 (the default): none.
     """
 
     def __init__(
@@ -164,6 +193,7 @@ class SafetyFilter:
         horizon: int = 1,
         backup: Any = None,
         choose: str = "nearest",
+        margin: float | str = 0.0,
         seed: int = 0,
     ) -> None:
         if choose not in ("nearest", "progress"):
@@ -201,6 +231,7 @@ class SafetyFilter:
                 "the same, so the filter can only pass or fall back; give it a Predictor (one-step lookahead)",
                 stacklevel=2,
             )
+        self.margin, self._offsets = _margin_offsets(constraint, margin)
         self.rng = np.random.default_rng(seed)
         self.stats = FilterStats()
         # candidates per radius (and uniform ones), and each perturbed candidate's scale per action component
@@ -222,7 +253,14 @@ class SafetyFilter:
         return np.asarray(self.constraint.evaluate(obs, act)[output]).reshape(-1)
 
     def _model(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
-        return self._run(np.ascontiguousarray(obs, np.float32), np.ascontiguousarray(act, np.float32), self.signal)
+        if self._offsets is None:
+            return self._run(np.ascontiguousarray(obs, np.float32), np.ascontiguousarray(act, np.float32), self.signal)
+        m = len(self._offsets)  # each state and its neighbours ``margin`` away, in one call; the highest score
+        near = (np.asarray(obs, dtype=np.float64)[:, None, :] + self._offsets[None]).reshape(-1, self._offsets.shape[1])
+        flat = self._run(
+            np.ascontiguousarray(near, np.float32), np.ascontiguousarray(np.repeat(act, m, axis=0), np.float32), self.signal
+        )
+        return np.asarray(flat, dtype=np.float64).reshape(-1, m).max(axis=1)
 
     def score(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Score of each candidate action (K,), in one batched model call. NaN -> +inf."""
