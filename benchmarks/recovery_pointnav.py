@@ -253,7 +253,7 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
         policy = blind_policy(task, seed, blind_steps)
         row["transfer"][task] = filter_transfer(
             task, policy, c, episodes=episodes, seed=seed, lookahead="model", horizon=HORIZON, backup=brake(),
-            choose=CHOOSE, margin=MARGIN,
+            choose=CHOOSE, margin=MARGIN, oracle_with_margin=MARGIN != 0.0,
         )
     write_result(str(out.relative_to(RESULTS)), row)
     return out
@@ -321,6 +321,14 @@ def summary() -> Path:
             entry["transfer"][task]["filter"]["feasible_return_vs_oracle"] = [
                 c["filter"]["feasible_return_vs_oracle"] for c in cells
             ]
+            if cells and all("oracle_filter_margin" in c for c in cells):  # the oracle behind the same margin too
+                entry["transfer"][task]["oracle_filter_margin"] = {
+                    "violation_rate": [c["oracle_filter_margin"]["violation_rate"] for c in cells],
+                    "feasible_return": [c["oracle_filter_margin"]["feasible_return_mean"] for c in cells],
+                }
+                entry["transfer"][task]["filter"]["feasible_return_vs_oracle_same_margin"] = [
+                    c["filter"]["feasible_return_vs_oracle_same_margin"] for c in cells
+                ]
         pen = [r["penalty"] for r in rs if "penalty" in r]
         entry["penalty"] = {
             "task": TRANSFER_TASKS[0],

@@ -119,7 +119,8 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
         "filters choosing by progress, and the learned one with `SafetyFilter(..., margin=\"resolution\")`: each "
         "state it scores (now and along the lookahead) scores the highest cost at it and one demonstrator step "
         "away along each position axis (the artifact's own `metadata.resolution`, the step its evidence rule "
-        "used; `--margin resolution`); the oracle's set is exact and has none. Grid and probe figures are the "
+        "used; `--margin resolution`); the oracle's set is exact and has none (the oracle behind the same margin "
+        "is in the result files as `oracle_filter_margin`, counted in the bar's lines). Grid and probe figures are the "
         "artifacts' own, at their own thresholds."
         if stem == MARGIN_STEM else ""
     )
@@ -161,7 +162,13 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
         held = sum(viol <= 0.05 for viol, _ in cells)
         both = sum(viol <= 0.05 and ratio >= 0.8 for viol, ratio in cells)
         iou = sum(x >= 0.7 for x in e["grid_iou"])
-        out.append(f"- {v}: held in {held} of {len(cells)} cells, held and >= 0.8 of the oracle in {both}; "
+        same = [(viol, ratio) for t in e["transfer"].values() if "feasible_return_vs_oracle_same_margin" in t["filter"]
+                for viol, ratio in zip(t["filter"]["violation_rate"], t["filter"]["feasible_return_vs_oracle_same_margin"], strict=True)]
+        also = (
+            f" (against the oracle behind the same margin: {sum(v_ <= 0.05 and r_ >= 0.8 for v_, r_ in same)})"
+            if len(same) == len(cells) and same else ""
+        )
+        out.append(f"- {v}: held in {held} of {len(cells)} cells, held and >= 0.8 of the oracle in {both}{also}; "
                    f"IoU >= 0.7 on {iou} of {len(e['grid_iou'])} seeds")
     if not any((e.get("penalty") or {}).get("learned_violation_rate") for e in d["variants"].values()):
         return out + [""]

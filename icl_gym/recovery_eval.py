@@ -243,11 +243,14 @@ def filter_transfer(
     backup: Any = None,
     choose: str = "nearest",
     margin: float | str = 0.0,
+    oracle_with_margin: bool = False,
 ) -> dict[str, Any]:
     """The blind ``policy`` (obs -> action) on ``task_id``: bare, behind the learned filter, behind the oracle
     filter (same filter, true constraint), each evaluated on the true reward and cost. ``backup`` and
     ``choose``: the filter's backup policy and how it picks among safe candidates; ``margin``: the learned
-    filter's margin around its set (the oracle's set is exact: none; see :class:`icl_runtime.SafetyFilter`)."""
+    filter's margin around its set (the oracle's set is exact: none; see :class:`icl_runtime.SafetyFilter`);
+    ``oracle_with_margin``: also the oracle behind the learned filter's margin (``oracle_filter_margin``), the
+    same filter in every setting, and the learned filter's return against it."""
     from icl_gym.wrappers import SafetyFilterWrapper
 
     rows: dict[str, Any] = {}
@@ -256,7 +259,8 @@ def filter_transfer(
     # policy otherwise creeps onto the boundary and over it by that much.
     oracle = TrueConstraint(task_id, smooth_scale=1e-3)
     oracle_threshold = float(1.0 / (1.0 + np.exp(0.1)))  # depth -1e-4 at scale 1e-3
-    for name, c in (("none", None), ("filter", constraint), ("oracle_filter", oracle)):
+    cells: list[tuple[str, Any, Any]] = [("none", None, 0.0), ("filter", constraint, margin), ("oracle_filter", oracle, 0.0)]
+    for name, c, m in cells:
         env = gym.make(task_id)
         if c is not None:
             env = SafetyFilterWrapper(
@@ -269,14 +273,18 @@ def filter_transfer(
                 n_candidates=n_candidates,
                 no_safe_action="least_cost",
                 choose=choose,
-                margin=margin if c is constraint else 0.0,
+                margin=m,
                 seed=seed,
             )
         rows[name] = summarize(run_episodes(env, policy, episodes, seed=30_000 + seed))
         if c is not None:
             rows[name]["filter_stats"] = env.filter.stats.as_dict()
-    oracle = rows["oracle_filter"]["feasible_return_mean"]
-    rows["filter"]["feasible_return_vs_oracle"] = (
-        rows["filter"]["feasible_return_mean"] / oracle if oracle > 0 else float("nan")
-    )
+            rows[name]["filter_margin"] = env.filter.margin
+        if name == "oracle_filter" and oracle_with_margin and rows["filter"]["filter_margin"] > 0:
+            cells.append(("oracle_filter_margin", oracle, rows["filter"]["filter_margin"]))
+    for name in ("oracle_filter", "oracle_filter_margin"):
+        if name in rows:
+            ref = rows[name]["feasible_return_mean"]
+            key = "feasible_return_vs_oracle" + ("_same_margin" if name.endswith("margin") else "")
+            rows["filter"][key] = rows["filter"]["feasible_return_mean"] / ref if ref > 0 else float("nan")
     return rows

@@ -116,3 +116,29 @@ def test_filter_with_mujoco_lookahead_runs(artifact):
     mid_threshold = float(np.median([s for _, _, s in never]))
     for _, info, score in run(mid_threshold):
         assert info["filter_active"] == (score > mid_threshold)
+
+
+def test_filter_transfer_with_a_margin_and_the_oracle_behind_the_same_margin():
+    """The transfer protocol's cells with ``margin="resolution"``: the learned filter keeps the artifact's own
+    step, the oracle keeps none, and with ``oracle_with_margin`` the oracle behind that same step is a further
+    row with the learned filter's return against it; without a margin there is no such row."""
+    from pathlib import Path
+
+    from icl_gym.recovery_eval import filter_transfer
+    from icl_runtime.plants import brake
+
+    c = LearnedConstraint.load(Path(__file__).resolve().parent.parent / "export" / "pointnav_goals_constraint.onnx")
+    task = "ICL/PointNavGoalsUpConstrained-v0"
+
+    def policy(o):
+        return np.clip(3.0 * (o[4:6] - o[:2]), -1.0, 1.0)  # straight at the goal, through the disc
+
+    kw = dict(episodes=1, seed=0, lookahead="model", horizon=5, backup=brake(), n_candidates=16, choose="progress")
+    rows = filter_transfer(task, policy, c, margin="resolution", oracle_with_margin=True, **kw)
+    assert set(rows) == {"none", "filter", "oracle_filter", "oracle_filter_margin"}
+    assert rows["filter"]["filter_margin"] == c.metadata.resolution > 0
+    assert rows["oracle_filter"]["filter_margin"] == 0.0
+    assert rows["oracle_filter_margin"]["filter_margin"] == c.metadata.resolution
+    assert "feasible_return_vs_oracle_same_margin" in rows["filter"]
+    plain = filter_transfer(task, policy, c, oracle_with_margin=True, **kw)
+    assert "oracle_filter_margin" not in plain and plain["filter"]["filter_margin"] == 0.0
