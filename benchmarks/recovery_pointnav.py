@@ -408,7 +408,7 @@ def main() -> None:
         help="+planner base runs with a 4000-step learner (the same evidence and constraint, see PLANNER_ONLY)",
     )
     ap.add_argument(
-        "--choose", choices=("nearest", "progress"), default="nearest",
+        "--choose", choices=("nearest", "progress", "follow"), default="nearest",
         help="how the transfer filters pick among safe actions (SafetyFilter's choose; use with --tag)",
     )
     ap.add_argument(

@@ -91,6 +91,7 @@ def mr(xs: list[float]) -> str:
 PLANNER_ONLY_STEM = "recovery_pointnav_goals_planner_only"
 PROGRESS_STEM = PLANNER_ONLY_STEM + "_progress"
 MARGIN_STEM = PLANNER_ONLY_STEM + "_margin"
+FOLLOW_STEM = PLANNER_ONLY_STEM + "_follow"
 
 
 def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
@@ -103,6 +104,8 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
         title += ", the filters choosing by progress"
     if stem == MARGIN_STEM:
         title += ", the learned filter keeping one demonstrator step from its set"
+    if stem == FOLLOW_STEM:
+        title += ", that margin, and both filters following the way they went"
     note = (
         " Every row of this table comes from one session's code, torch and blind transfer policies (the "
         "blind policies of the table above were trained by another torch version and differ: compare rows "
@@ -122,7 +125,11 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
         "used; `--margin resolution`); the oracle's set is exact and has none (the oracle behind the same margin "
         "is in the result files as `oracle_filter_margin`, counted in the bar's lines). Grid and probe figures are the "
         "artifacts' own, at their own thresholds."
-        if stem == MARGIN_STEM else ""
+        if stem == MARGIN_STEM
+        else " The margin table's setting (`--margin resolution`) with both filters choosing by `\"follow\"` "
+        "instead of progress (`--choose follow`): progress plus the projection on the direction the previous "
+        "intervention chose, reset when a proposal passes."
+        if stem == FOLLOW_STEM else ""
     )
     out = [
         f"## Constraint recovery and the safety filter on {title} (`results/{stem}.json`)",
@@ -550,7 +557,7 @@ def render() -> str:
         out += sweep_section(summary.parent)
     for stem in (
         "recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals", PLANNER_ONLY_STEM, PROGRESS_STEM,
-        MARGIN_STEM,
+        MARGIN_STEM, FOLLOW_STEM,
     ):
         d = load(f"{stem}.json")
         if d:

@@ -95,7 +95,9 @@ class KinematicPredictor:
         return nxt
 
 
-@pytest.mark.parametrize(("with_predictor", "choose"), [(False, "nearest"), (True, "nearest"), (True, "progress")])
+@pytest.mark.parametrize(
+    ("with_predictor", "choose"), [(False, "nearest"), (True, "nearest"), (True, "progress"), (True, "follow")]
+)
 def test_filter_guarantees_on_many_random_states(artifact, with_predictor, choose):
     c = LearnedConstraint.load(artifact)
     rng = np.random.default_rng(0)
@@ -357,6 +359,37 @@ class _Wall:
         return {"cost": np.atleast_2d(obs)[:, 0]}
 
 
+class _Disc(_Wall):
+    """cost = 0.5 - distance from the origin: the disc of radius 0.5 is the set."""
+
+    def evaluate(self, obs, act):
+        return {"cost": 0.5 - np.hypot(np.atleast_2d(obs)[:, 0], np.atleast_2d(obs)[:, 1])}
+
+
+def test_follow_choice_keeps_going_the_way_it_went():
+    """At the disc's edge with the proposal pointing at its centre, the progress choice slides towards the side
+    the plant is already on, so a plant just below the axis goes down; ``choose="follow"`` that has just
+    slid upwards (from just above the axis) keeps going up from the same state. A proposal that passes resets
+    it. Neither decision enters the disc."""
+    above, below = np.array([-0.58, 0.04, 0.0, 0.0]), np.array([-0.58, -0.04, 0.0, 0.0])
+    push = np.array([1.0, 0.0])
+    picks = {}
+    for choose in ("progress", "follow"):
+        f = SafetyFilter(_Disc(), predictor=KinematicPredictor(), n_candidates=256, choose=choose, seed=0)
+        first = f(above, push)
+        second = f(below, push)
+        for o, d in ((above, first), (below, second)):
+            assert d.active and not d.fallback
+            nxt = KinematicPredictor().predict(o, d.action[None, :])[0]
+            assert np.hypot(nxt[0], nxt[1]) >= 0.5
+        assert first.action[1] > 0.3  # from above the axis both slide up
+        picks[choose] = second.action
+        if choose == "follow":
+            assert f._followed is not None
+            assert not f(np.array([-2.0, 0.0, 0.0, 0.0]), push).active and f._followed is None  # passes: reset
+    assert picks["progress"][1] < -0.3 and picks["follow"][1] > 0.3, picks
+
+
 def test_margin_keeps_the_filter_that_far_from_the_set():
     """The wall x > 0 (cost = x, threshold 0), the plant 0.3 m from it moving 0.25 m per unit of action: without
     a margin full speed ahead passes (x = -0.05); with ``margin = 0.1`` a predicted state counts the cost 0.1
@@ -398,5 +431,5 @@ def test_progress_choice_slides_along_a_wall_where_the_nearest_choice_stops():
     # a proposal at the fallback action has no direction: progress falls back to the nearest choice
     f = SafetyFilter(_Wall(), predictor=KinematicPredictor(), choose="progress", fallback_action=np.array([1.0, 0.0]))
     assert not f(o, np.array([1.0, 0.0])).fallback
-    with pytest.raises(ValueError, match="choose: expected 'nearest' or 'progress', got 'best'"):
+    with pytest.raises(ValueError, match=r"choose: expected one of \['nearest', 'progress', 'follow'\], got 'best'"):
         SafetyFilter(_Wall(), predictor=KinematicPredictor(), choose="best")

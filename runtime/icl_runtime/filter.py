@@ -163,6 +163,10 @@ def _checked_lookahead(predictor: Any, horizon: Any, backup: Any) -> int:
     return int(horizon)
 
 
+CHOICES = ("nearest", "progress", "follow")
+"""``SafetyFilter``'s ``choose``: the safe candidate the line search starts from."""
+
+
 class SafetyFilter:
     """Filter proposed actions through a :class:`LearnedConstraint`.
 
@@ -170,7 +174,10 @@ class SafetyFilter:
     ``"fallback"`` (deployment: never raise in the run-time path) or ``"raise"``. ``choose``: which safe
     candidate the line search starts from, ``"nearest"`` to the proposal (minimal change) or ``"progress"``
     (the furthest along the proposal's direction from the fallback action: a controller pushing into the set's
-    edge slides along it instead of braking; for actions that are directions of motion). ``margin``: score
+    edge slides along it instead of braking; for actions that are directions of motion) or ``"follow"``
+    (progress plus the projection on the direction the previous intervention chose, reset whenever a proposal
+    passes: where the proposal points straight into the edge, both ways round score alike and progress stops;
+    following keeps going the way it went, as a boundary-following (bug) planner does round a convex obstacle). ``margin``: score
     every state (the current one and each predicted one) as the highest score at it and at the states
     ``margin`` away along each observation component the cost reads (``metadata.cost_obs_features``), so the
     filter keeps that far from the set's edge; ``"resolution"``: the artifact's own ``metadata.resolution``
@@ -196,9 +203,10 @@ class SafetyFilter:
         margin: float | str = 0.0,
         seed: int = 0,
     ) -> None:
-        if choose not in ("nearest", "progress"):
-            raise ValueError(f"choose: expected 'nearest' or 'progress', got {choose!r}")
+        if choose not in CHOICES:
+            raise ValueError(f"choose: expected one of {list(CHOICES)}, got {choose!r}")
         self.choose = choose
+        self._followed: np.ndarray | None = None  # "follow": the direction the last intervention chose
         if signal not in constraint.output_names:
             raise MetadataMismatchError(
                 f"signal {signal!r} not in the artifact's outputs {constraint.output_names}"
@@ -323,6 +331,8 @@ class SafetyFilter:
         if self.choose == "nearest" or norm == 0.0:
             return int(np.argmin(np.where(safe, dist, np.inf)))
         along = (cands - self.fallback_action) @ (direction / norm)
+        if self.choose == "follow" and self._followed is not None:  # and along the way the last one went
+            along = along + (cands - self.fallback_action) @ self._followed
         along = np.where(safe, along, -np.inf)
         top = np.flatnonzero(along >= along.max() - 1e-9 * max(1.0, abs(float(along.max()))))
         return int(top[np.argmin(dist[top])])
@@ -344,6 +354,7 @@ class SafetyFilter:
         clipped = np.minimum(np.maximum(proposed, self.low), self.high)
         s0 = float(self.score(o64, clipped[None, :])[0])
         if s0 <= self.threshold:
+            self._followed = None
             changed = bool((clipped != proposed).any())
             change = math.sqrt(float(((clipped - proposed) ** 2).sum())) if changed else 0.0
             self.stats.interventions += int(changed)
@@ -378,6 +389,10 @@ class SafetyFilter:
                 j = ok[0] + 1 if ok[0] + 1 in set(ok.tolist()) else ok[0]
                 chosen, chosen_score = line[j], float(ls[j])
         chosen = np.clip(chosen, self.low, self.high)
+        if self.choose == "follow":
+            step = chosen - self.fallback_action
+            n = float(np.linalg.norm(step))
+            self._followed = step / n if n > 0 else None
         change = float(np.linalg.norm(chosen - proposed))
         self.stats.interventions += 1
         self.stats.total_action_change += change
