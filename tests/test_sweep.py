@@ -332,9 +332,34 @@ def test_a_variant_added_to_a_finished_sweep_stays_out_of_the_aggregate_until_do
     entry = summarize(grown, results, reps=200)["budgets"]["400"]
     assert entry["tasks"] == [PN, IP] and "late" not in entry["aggregate"]
     assert entry["aggregate_variants"] == [v for v in base["variants"]]
-    one = [dict(r, variant="late") for r in results if r["variant"] == "irl-plus" and r["task"] == PN]
+    one = [  # its own run ids: a copy under the reference's id would replace that run
+        dict(r, variant="late", run_id=r["run_id"].replace(".irl-plus.", ".late."))
+        for r in results
+        if r["variant"] == "irl-plus" and r["task"] == PN
+    ]
     partial = summarize(grown, results + one, reps=200)["budgets"]["400"]
     assert "late" in partial["per_task"][PN] and "late" not in partial["aggregate"]
+    assert partial["aggregate_variants"] == list(base["variants"]) and partial["tasks"] == [PN, IP]
+
+
+def test_the_finished_variants_are_aggregated_while_the_reference_is_still_running(pool_sweep):
+    """A reference variant with only some of its runs done: the finished variants' aggregate is over every task
+    (not none), and with the reference outside it there is no probability of improvement yet."""
+    from icl_gym.sweep.summary import summarize
+
+    out, _ = pool_sweep
+    base = load_spec(SMOKE).to_dict()
+    spec = SweepSpec.from_dict({**base, "reference": "slow", "variants": {**base["variants"], "slow": {"preset": "irl-plus"}}})
+    results = read_results(out)
+    one = [
+        dict(r, variant="slow", run_id=r["run_id"].replace(".irl-plus.", ".slow."))
+        for r in results
+        if r["variant"] == "irl-plus" and r["task"] == PN
+    ][:1]
+    entry = summarize(spec, results + one, reps=200)["budgets"]["400"]
+    assert entry["aggregate_variants"] == list(base["variants"]) and entry["tasks"] == [PN, IP]
+    assert set(entry["aggregate"]) == set(base["variants"]) and entry["probability_of_improvement"] == {}
+    assert "slow" in entry["per_task"][PN]
 
 
 def test_probability_of_improvement_compares_feasible_returns_not_each_sets_normaliser(pool_sweep):

@@ -5,8 +5,9 @@
 - ``per_task[task][variant]``: IQM [95 % CI] over seeds of the feasible return, the normalised feasible return
   (by the demonstrations' expert) and the violation rate, and the seeds present;
 - ``aggregate[variant]``: over the tasks where every variant in it has every seed (``tasks``; the variants in it,
-  ``aggregate_variants``, are those with every run done when there are any, so a variant added to a finished sweep
-  does not shrink the others' aggregate to the tasks it has reached; else all), rliable's IQM, median,
+  ``aggregate_variants``, are those with every run done when there are any (the reference among them or not), so
+  a variant added to a finished sweep does not shrink the others' aggregate to the tasks it has reached; else
+  all), rliable's IQM, median,
   mean and optimality gap with stratified-bootstrap CIs of the normalised feasible return (and of the return
   normalised by the *paper's* expert where every task has one), and of the violation rate;
 - ``probability_of_improvement[variant]``: P(variant > reference) on normalised feasible return, with CI;
@@ -93,7 +94,7 @@ def _budget_entry(spec: SweepSpec, rows: list[dict[str, Any]], reps: int) -> dic
         return len(cell[(t, v)]) == len(spec.seeds)
 
     finished = [v for v in variants if all(done(t, v) for t in spec.tasks)]
-    if finished and (spec.reference is None or spec.reference in finished):
+    if finished:
         variants = finished
     complete = [t for t in spec.tasks if all(done(t, v) for v in variants)]
     entry: dict[str, Any] = {
@@ -114,7 +115,7 @@ def _budget_entry(spec: SweepSpec, rows: list[dict[str, Any]], reps: int) -> dic
     }
     est = {m: interval_estimates(mm, reps=reps, seed=BOOTSTRAP_SEED) for m, mm in mats.items()}
     entry["aggregate"] = {v: {m: est[m][v] for m in est} for v in variants}
-    if spec.reference is not None:
+    if spec.reference is not None and spec.reference in variants:
         # on the feasible return itself: the pairwise comparisons within a task do not change under a scale the
         # two variants share, and variants that learned from different demonstration sets (a variant's own
         # ``demos``) do not share the "ours" normaliser, each run's own set's mean return
