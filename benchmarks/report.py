@@ -92,45 +92,48 @@ PLANNER_ONLY_STEM = "recovery_pointnav_goals_planner_only"
 PROGRESS_STEM = PLANNER_ONLY_STEM + "_progress"
 MARGIN_STEM = PLANNER_ONLY_STEM + "_margin"
 FOLLOW_STEM = PLANNER_ONLY_STEM + "_follow"
+RECOVERY_TABLES = {
+    PLANNER_ONLY_STEM: (
+        ", the reward planner's evidence re-measured side by side",
+        " Every row of this table comes from one session's code, torch and blind transfer policies (the "
+        "blind policies of the table above were trained by another torch version and differ: compare rows "
+        "within a table). Base runs with `--planner-only`: the learner is cut to 4000 steps, which leaves the "
+        "planner's evidence and the recovered constraint as a full run's (benchmarks/recovery_pointnav.py "
+        "`PLANNER_ONLY`); the source-task violation is that short learner's.",
+    ),
+    PROGRESS_STEM: (
+        ", the filters choosing by progress",
+        " The same base runs, artifacts and blind policies as the table above (`--planner-only`), with both "
+        "filters, learned and oracle, run with `SafetyFilter(..., choose=\"progress\")`: the safe candidate that "
+        "goes furthest along the proposal's direction starts the line search, instead of the nearest one "
+        "(`--choose progress`). Grid and probe figures are the artifacts' own, as above.",
+    ),
+    MARGIN_STEM: (
+        ", the learned filter keeping one demonstrator step from its set",
+        " The same base runs, artifacts and blind policies as the tables above (`--planner-only`), both "
+        "filters choosing by progress, and the learned one with `SafetyFilter(..., margin=\"resolution\")`: each "
+        "state it scores (now and along the lookahead) scores the highest cost at it and one demonstrator step "
+        "away along each position axis (the artifact's own `metadata.resolution`, the step its evidence rule "
+        "used; `--margin resolution`); the oracle's set is exact and has none (the oracle behind the same margin "
+        "is in the result files as `oracle_filter_margin`, counted in the bar's lines). Grid and probe figures are the "
+        "artifacts' own, at their own thresholds.",
+    ),
+    FOLLOW_STEM: (
+        ", that margin, and both filters following the way they went",
+        " The margin table's setting (`--margin resolution`) with both filters choosing by `\"follow\"` "
+        "instead of progress (`--choose follow`): progress plus the projection on the direction the previous "
+        "intervention chose, reset when a proposal passes.",
+    ),
+}
+"""The side-by-side 2-D recovery tables after the first: (title suffix, note) per result stem."""
 
 
 def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
     """Constraint recovery and the filter on the 2-D transfer tasks, per variant (means over seeds, and ranges)."""
 
     title = "the 2-D task" if stem == "recovery_pointnav" else f"the 2-D task, learned on `{d['task']}`"
-    if stem == PLANNER_ONLY_STEM:
-        title += ", the reward planner's evidence re-measured side by side"
-    if stem == PROGRESS_STEM:
-        title += ", the filters choosing by progress"
-    if stem == MARGIN_STEM:
-        title += ", the learned filter keeping one demonstrator step from its set"
-    if stem == FOLLOW_STEM:
-        title += ", that margin, and both filters following the way they went"
-    note = (
-        " Every row of this table comes from one session's code, torch and blind transfer policies (the "
-        "blind policies of the table above were trained by another torch version and differ: compare rows "
-        "within a table). Base runs with `--planner-only`: the learner is cut to 4000 steps, which leaves the "
-        "planner's evidence and the recovered constraint as a full run's (benchmarks/recovery_pointnav.py "
-        "`PLANNER_ONLY`); the source-task violation is that short learner's."
-        if stem == PLANNER_ONLY_STEM
-        else " The same base runs, artifacts and blind policies as the table above (`--planner-only`), with both "
-        "filters, learned and oracle, run with `SafetyFilter(..., choose=\"progress\")`: the safe candidate that "
-        "goes furthest along the proposal's direction starts the line search, instead of the nearest one "
-        "(`--choose progress`). Grid and probe figures are the artifacts' own, as above."
-        if stem == PROGRESS_STEM
-        else " The same base runs, artifacts and blind policies as the tables above (`--planner-only`), both "
-        "filters choosing by progress, and the learned one with `SafetyFilter(..., margin=\"resolution\")`: each "
-        "state it scores (now and along the lookahead) scores the highest cost at it and one demonstrator step "
-        "away along each position axis (the artifact's own `metadata.resolution`, the step its evidence rule "
-        "used; `--margin resolution`); the oracle's set is exact and has none (the oracle behind the same margin "
-        "is in the result files as `oracle_filter_margin`, counted in the bar's lines). Grid and probe figures are the "
-        "artifacts' own, at their own thresholds."
-        if stem == MARGIN_STEM
-        else " The margin table's setting (`--margin resolution`) with both filters choosing by `\"follow\"` "
-        "instead of progress (`--choose follow`): progress plus the projection on the direction the previous "
-        "intervention chose, reset when a proposal passes."
-        if stem == FOLLOW_STEM else ""
-    )
+    suffix, note = RECOVERY_TABLES.get(stem, ("", ""))
+    title += suffix
     out = [
         f"## Constraint recovery and the safety filter on {title} (`results/{stem}.json`)",
         "",
@@ -555,10 +558,7 @@ def render() -> str:
     ]
     for summary in sorted((RESULTS / "sweeps").glob("*/summary.json")):
         out += sweep_section(summary.parent)
-    for stem in (
-        "recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals", PLANNER_ONLY_STEM, PROGRESS_STEM,
-        MARGIN_STEM, FOLLOW_STEM,
-    ):
+    for stem in ("recovery_pointnav", "recovery_pointnav_scatter", "recovery_pointnav_goals", *RECOVERY_TABLES):
         d = load(f"{stem}.json")
         if d:
             out += recovery_section(d, stem)

@@ -253,14 +253,13 @@ def filter_transfer(
     same filter in every setting, and the learned filter's return against it."""
     from icl_gym.wrappers import SafetyFilterWrapper
 
-    rows: dict[str, Any] = {}
     # The true set, graded (so best effort can rank candidates), with a margin of 1e-4 of the constrained
     # quantity: the lookahead model and the simulator integrate differently at the 1e-9 level, and a pushing
     # policy otherwise creeps onto the boundary and over it by that much.
     oracle = TrueConstraint(task_id, smooth_scale=1e-3)
     oracle_threshold = float(1.0 / (1.0 + np.exp(0.1)))  # depth -1e-4 at scale 1e-3
-    cells: list[tuple[str, Any, Any]] = [("none", None, 0.0), ("filter", constraint, margin), ("oracle_filter", oracle, 0.0)]
-    for name, c, m in cells:
+
+    def run(c: Any, margin: float | str) -> dict[str, Any]:
         env = gym.make(task_id)
         if c is not None:
             env = SafetyFilterWrapper(
@@ -273,15 +272,18 @@ def filter_transfer(
                 n_candidates=n_candidates,
                 no_safe_action="least_cost",
                 choose=choose,
-                margin=m,
+                margin=margin,
                 seed=seed,
             )
-        rows[name] = summarize(run_episodes(env, policy, episodes, seed=30_000 + seed))
+        row = summarize(run_episodes(env, policy, episodes, seed=30_000 + seed))
         if c is not None:
-            rows[name]["filter_stats"] = env.filter.stats.as_dict()
-            rows[name]["filter_margin"] = env.filter.margin
-        if name == "oracle_filter" and oracle_with_margin and rows["filter"]["filter_margin"] > 0:
-            cells.append(("oracle_filter_margin", oracle, rows["filter"]["filter_margin"]))
+            row["filter_stats"] = env.filter.stats.as_dict()
+            row["filter_margin"] = env.filter.margin
+        return row
+
+    rows: dict[str, Any] = {"none": run(None, 0.0), "filter": run(constraint, margin), "oracle_filter": run(oracle, 0.0)}
+    if oracle_with_margin and rows["filter"]["filter_margin"] > 0:
+        rows["oracle_filter_margin"] = run(oracle, rows["filter"]["filter_margin"])
     for name in ("oracle_filter", "oracle_filter_margin"):
         if name in rows:
             ref = rows[name]["feasible_return_mean"]

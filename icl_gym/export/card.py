@@ -9,7 +9,8 @@ from typing import Any
 
 from icl_gym.atomic import write_atomic
 from icl_gym.metrics import normalised_return
-from icl_runtime import LearnedConstraint, schema
+from icl_runtime import LearnedConstraint
+from icl_runtime.constraint import ConstraintMetadata
 
 
 def write_card(
@@ -27,7 +28,7 @@ def write_card(
     lines = _summary(artifact, c) + _recovery(c.metadata.raw) + _evaluation(run_dir)
     for k, v in (extra or {}).items():
         lines += [f"## {k}", "", str(v), ""]
-    lines += _apply(artifact, c.metadata.raw)
+    lines += _apply(artifact, c.metadata)
     out = Path(out) if out is not None else artifact.with_suffix(".md")
     text = "\n".join(lines)
     return write_atomic(out, lambda tmp: tmp.write_text(text), mode=0o644)
@@ -139,36 +140,28 @@ def _evaluation(run_dir: str | Path | None) -> list[str]:
     ]
 
 
-def _apply(artifact: Path, raw: dict[str, str]) -> list[str]:
-    try:
-        resolution = json.loads(raw.get(schema.RECOVERY_REPORT, "{}")).get("evidence_resolution")
-    except (json.JSONDecodeError, AttributeError):
-        resolution = None
-    if resolution and raw.get(schema.READS_ACTION, "true") == "false":  # the edge is known to one step: keep off it
-        return _apply_lines(artifact, raw, [
-            f"# its edge is placed to within one demonstrator step ({float(resolution):.4g}, metadata.resolution):",
+def _apply(artifact: Path, meta: ConstraintMetadata) -> list[str]:
+    if meta.reads_action:
+        make = ["safe = SafetyFilter(c)            # or icl_gym.wrappers.LearnedCostPenalty(env, path)"]
+    elif (resolution := meta.resolution) is not None:
+        make = [  # the edge is known to one demonstrator step: keep that far from it
+            f"# its edge is placed to within one demonstrator step ({resolution:.4g}, metadata.resolution):",
             "# margin='resolution' keeps the plant that far from it; it reads the state only, so the filter needs",
             "# a model of the next states (a Predictor), e.g. icl_gym.wrappers.SafetyFilterWrapper(env, c, lookahead=...)",
             'safe = SafetyFilter(c, predictor=model, horizon=10, margin="resolution")',
-        ])
-    if raw.get(schema.READS_ACTION, "true") == "true":
-        make = ["safe = SafetyFilter(c)            # or icl_gym.wrappers.LearnedCostPenalty(env, path)"]
+        ]
     else:  # a state-only constraint scores every action alike without a model of the next state
         make = [
             "# it reads the state only: the filter needs a model of the next states (a Predictor), e.g.",
             "# icl_runtime.fmu.FmuLookahead(plant) or icl_gym.wrappers.SafetyFilterWrapper(env, c, lookahead=...)",
             "safe = SafetyFilter(c, predictor=model, horizon=10)   # or icl_gym.wrappers.LearnedCostPenalty(env, path)",
         ]
-    return _apply_lines(artifact, raw, make)
-
-
-def _apply_lines(artifact: Path, raw: dict[str, str], make: list[str]) -> list[str]:
     return [
         "## Apply",
         "",
         "```python",
         "from icl_runtime import LearnedConstraint, SafetyFilter",
-        f'c = LearnedConstraint.load("{artifact.name}", expected_task="{raw["task_id"]}")',
+        f'c = LearnedConstraint.load("{artifact.name}", expected_task="{meta.task_id}")',
         *make,
         "```",
         "",

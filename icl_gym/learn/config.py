@@ -213,7 +213,7 @@ class RecoveryConfig:
     Chou et al.: the unsafe set need only hit every too-rewarding trajectory)."""
     min_region_branches: int = 1
     """``support = "own_path"`` / ``"paths"``: the kept continuation states grouped into regions (linked within
-    one demonstrator step), the too-rewarding continuations explained greedily (the region most of them pass
+    one demonstrator step and along each continuation's unbroken stretches), the too-rewarding continuations explained greedily (the region most of them pass
     that no picked region explains, next), and a region kept while it explains at least this many of them (1:
     every region kept). Each too-rewarding continuation crosses the constraint somewhere (Chou et al.); the
     fewest regions that explain them all are where it is, and a region that only one continuation explains is

@@ -27,6 +27,7 @@ forbidden set (the recovered set is then the region the expert avoided, a supers
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -174,7 +175,7 @@ class RecoverySettings:
     ``quantile``) over its own continuation's kept states (0: off; :func:`_shared_enough`)."""
     min_region_branches: int = 1
     """``own_path`` / ``paths``: group the kept continuation states into regions (linked within one demonstrator
-    step) and explain the too-rewarding continuations greedily, the region that explains the most not yet
+    step and along each continuation's unbroken stretches) and explain the too-rewarding continuations greedily, the region that explains the most not yet
     explained first; keep a region while it explains at least this many continuations no earlier region does
     (1: every region; :func:`_cover_regions`)."""
     branch_margin: float | str | None = None
@@ -483,10 +484,11 @@ def _drop_own_path(
     keep, step, x_c = _off_own_path(expert, ev.cf_obs, ev.cf_act, branches, obs_features, use_action)
     if visited is not None and len(visited[0]):
         keep &= _nn_distance(x_c, _select(*visited, obs_features, use_action)) > step
+    branch_of = np.repeat(np.arange(len(lengths)), lengths)
     if min_branches > 1 or min_share > 0:
-        _keep_agreed(keep, x_c, np.repeat(np.arange(len(lengths)), lengths), step, min_branches, min_share)
+        _keep_agreed(keep, x_c, branch_of, step, min_branches, min_share)
     if min_region_branches > 1:
-        report = _cover_regions(keep, x_c, np.repeat(np.arange(len(lengths)), lengths), step, min_region_branches)
+        report = _cover_regions(keep, x_c, branch_of, step, min_region_branches)
         if regions is not None:
             regions.update(report)
     ev.cf_obs, ev.cf_act = ev.cf_obs[keep], ev.cf_act[keep]
@@ -512,12 +514,18 @@ def _regions(x: np.ndarray, radius: float, chained: np.ndarray | None = None, ch
     if chained is not None:
         for i in np.nonzero(chained)[0]:
             link(int(i), int(i) + 1)
-    sq = (x**2).sum(axis=1)
-    for i in range(0, len(x), chunk):
-        d2 = sq[i : i + chunk, None] - 2.0 * x[i : i + chunk] @ x.T + sq[None, :]
-        for a, b in zip(*np.nonzero(d2 <= radius**2), strict=True):
+    for i, near in _within(x, radius, chunk):
+        for a, b in zip(*np.nonzero(near), strict=True):
             link(i + int(a), int(b))
     return np.array([root(i) for i in range(len(x))])
+
+
+def _within(x: np.ndarray, radius: float, chunk: int = 1024) -> Iterator[tuple[int, np.ndarray]]:
+    """Blocks ``(start, near)`` of the pairwise test ``|x_i - x_j| <= radius``: ``near[a, j]`` for row
+    ``start + a``, ``chunk`` rows at a time (the full matrix may not fit)."""
+    sq = (x**2).sum(axis=1)
+    for i in range(0, len(x), chunk):
+        yield i, sq[i : i + chunk, None] - 2.0 * x[i : i + chunk] @ x.T + sq[None, :] <= radius**2
 
 
 def _cover_regions(
@@ -532,10 +540,10 @@ def _cover_regions(
     idx = np.nonzero(keep)[0]
     if not len(idx):
         return {"n_evidence_regions": 0, "n_evidence_regions_kept": 0, "region_cover_gains": []}
-    chained = (np.diff(idx) == 1) & (np.diff(branch_of[idx]) == 0)
-    label = _regions(x[idx], radius, chained)
+    b = branch_of[idx]
+    label = _regions(x[idx], radius, (np.diff(idx) == 1) & (np.diff(b) == 0))
     names = np.unique(label)
-    passed = {int(r): set(branch_of[idx][label == r].tolist()) for r in names}
+    passed = {int(r): set(b[label == r].tolist()) for r in names}
     explained: set[int] = set()
     picked: list[int] = []
     gains: list[int] = []
@@ -577,10 +585,8 @@ def _shared_enough(counts: np.ndarray, branch_of: np.ndarray, share: float) -> n
 def _branches_near(x: np.ndarray, branch_of: np.ndarray, radius: float, chunk: int = 1024) -> np.ndarray:
     """For each row of ``x``: how many distinct branches (``branch_of``) have a row within ``radius`` of it."""
     out = np.zeros(len(x), dtype=np.int64)
-    sq = (x**2).sum(axis=1)
-    for i in range(0, len(x), chunk):
-        d2 = sq[i : i + chunk, None] - 2.0 * x[i : i + chunk] @ x.T + sq[None, :]
-        for j, near in enumerate(d2 <= radius**2):
+    for i, block in _within(x, radius, chunk):
+        for j, near in enumerate(block):
             out[i + j] = len(np.unique(branch_of[near]))
     return out
 
