@@ -8,7 +8,10 @@ run folders in ``runs/bench_recovery/``), export, then measure
 * recovery: grid ROC-AUC and IoU of ``{cost > the artifact's threshold}`` with the true disc; probe-set AUC,
   false positives on expert states and false negatives on blind violating states;
 * the penalty path on the first transfer task (``ICL/PointNavGoalUpConstrained-v0``): a fresh SAC on ``r - w c`` with the artifact's
-  recommended weight, beside one on ``r - 10 [true cost]`` (the reference);
+  recommended weight, beside one on ``r - 10 [true cost]`` (the reference); with ``--penalty-learner planner``
+  instead, on every transfer task, the cross-entropy planner through the simulator with each objective
+  (:func:`icl_gym.transfer.plan_and_evaluate`: it explores far enough to find the way round, which the fresh
+  SAC on the true penalty does not at the budgets measured);
 * the filter on every PointNav transfer task (new goals, new dynamics), a backup-policy filter: each candidate
   action once, then full braking (``icl_runtime.plants.brake``) for the rest of a 20-step horizon, predicted
   with the task's exact point-mass model (``lookahead="model"``; the MuJoCo rollout gives the same states,
@@ -49,6 +52,7 @@ import numpy as np
 
 from _common import RESULTS, cached_blind_policy, learned_row, provenance, refit_copy, write_result
 
+log = logging.getLogger("recovery_pointnav")
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "runs" / "bench_recovery"
 SOURCE = "ICL/PointNavConstrained-v0"
@@ -247,13 +251,16 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
         "grid": grid_metrics(c, SOURCE),
         "probe": probe_metrics(c, PROBE_TASK),
         "transfer": {},
-        "filter_settings": {"choose": CHOOSE, "margin": MARGIN, "horizon": HORIZON},
     }
+    # "resolution": the artifact's own demonstrator step where its evidence rule records one; an IRL cost or a
+    # quantile-rule set records none, and is deployed as its card says, without a margin
+    margin = 0.0 if MARGIN == "resolution" and c.metadata.resolution is None else MARGIN
+    row["filter_settings"] = {"choose": CHOOSE, "margin": margin, "horizon": HORIZON}
     for task in TRANSFER_TASKS:
         policy = blind_policy(task, seed, blind_steps)
         row["transfer"][task] = filter_transfer(
             task, policy, c, episodes=episodes, seed=seed, lookahead="model", horizon=HORIZON, backup=brake(),
-            choose=CHOOSE, margin=MARGIN, oracle_with_margin=MARGIN != 0.0,
+            choose=CHOOSE, margin=margin, oracle_with_margin=margin != 0.0,
         )
     write_result(str(out.relative_to(RESULTS)), row)
     return out
@@ -288,6 +295,38 @@ def add_penalty(variant: str, seed: int, steps: int) -> None:
         if ref["feasible_return_mean"] > 0
         else float("nan"),
     }
+    row.pop("provenance", None)
+    write_result(str(out.relative_to(RESULTS)), row)
+
+
+def add_planner_penalty(variant: str, seed: int, episodes: int) -> None:
+    """The penalty path of a planner on every transfer task: :func:`icl_gym.transfer.plan_and_evaluate` with the
+    learned penalty (the artifact's recommended weight), beside the same planner on r - 10 [true cost] (the
+    reference) and on r alone (both cached per task and seed, shared by all variants)."""
+    from icl_gym.transfer import plan_and_evaluate
+
+    out = OUT / f"{variant}_s{seed}.json"
+    row = json.loads(out.read_text())
+    if all(t in row.get("penalty_planner", {}) for t in TRANSFER_TASKS):
+        return
+    artifact = RUN_DIR / f"{variant}_s{seed}" / "constraint.onnx"
+    cells = row.setdefault("penalty_planner", {})
+    for task in TRANSFER_TASKS:
+        refs = {}
+        for mode in ("none", "true"):
+            ref_path = RUNS / "planner_penalty" / f"{task.split('/')[-1]}_s{seed}_{mode}_{episodes}.json"
+            if not ref_path.exists():
+                ref_path.parent.mkdir(parents=True, exist_ok=True)
+                ref_path.write_text(json.dumps(plan_and_evaluate(task, mode, None, seed=seed, episodes=episodes)))
+            refs[mode] = json.loads(ref_path.read_text())
+        learned = plan_and_evaluate(task, "penalty", artifact, seed=seed, episodes=episodes)
+        t = refs["true"]["feasible_return_mean"]
+        cells[task] = {
+            "learned": learned, "true": refs["true"], "none": refs["none"],
+            "feasible_return_vs_true": learned["feasible_return_mean"] / t if t > 0 else float("nan"),
+        }
+        log.info("%s s%d %s: planner penalty path %.1f (violation %.2f) against the true penalty's %.1f", variant,
+                 seed, task, learned["feasible_return_mean"], learned["violation_rate"], t)
     row.pop("provenance", None)
     write_result(str(out.relative_to(RESULTS)), row)
 
@@ -339,11 +378,26 @@ def summary() -> Path:
             "true_feasible_return": [p["true"]["feasible_return_mean"] for p in pen],
             "feasible_return_vs_true": [p["feasible_return_vs_true"] for p in pen],
         }
+        planned = [r["penalty_planner"] for r in rs if "penalty_planner" in r]
+        if planned:
+            entry["penalty_planner"] = {
+                task: {
+                    f"{mode}_{k}": [p[task][mode][m] for p in planned if task in p]
+                    for mode in ("learned", "true", "none")
+                    for k, m in (("violation_rate", "violation_rate"), ("feasible_return", "feasible_return_mean"))
+                }
+                | {"feasible_return_vs_true": [p[task]["feasible_return_vs_true"] for p in planned if task in p]}
+                for task in TRANSFER_TASKS
+            }
         entry["mean"] = {
             k: float(np.mean(entry[k])) for k in ("grid_auc", "grid_iou", "probe_auc", "expert_fpr", "blind_fnr")
         }
         table[v] = entry
     return write_result(f"{OUT.name}.json", {"task": SOURCE_TASK, "variants": table, "runs": len(rows)})
+
+
+CHOICE_WORDS = {"progress": ", choosing by progress", "follow": ", following the set's edge"}
+"""How the card names the filter's ``choose`` (nothing for the default, nearest)."""
 
 
 def ship(variant: str, seed: int, out: Path) -> Path:
@@ -365,10 +419,18 @@ def ship(variant: str, seed: int, out: Path) -> Path:
         f, o, n = rows["filter"], rows["oracle_filter"], rows["none"]
         lines.append(
             f"`{t}`: its constraint-blind SAC behind this filter ({HORIZON}-step lookahead through the exact "
-            f"point-mass model, braking backup{', choosing by progress' if CHOOSE == 'progress' else ''}"
+            f"point-mass model, braking backup{CHOICE_WORDS.get(CHOOSE, '')}"
             f"{f', margin {MARGIN}' if MARGIN != 0.0 else ''}): violation rate {f['violation_rate']:.2f} (bare "
             f"{n['violation_rate']:.2f}, behind the same filter with the true disc {o['violation_rate']:.2f}), "
             f"feasible return {f['feasible_return_mean']:.1f} against the oracle filter's {o['feasible_return_mean']:.1f}."
+        )
+    for t, cell in r.get("penalty_planner", {}).items():
+        lp, tp, np_ = cell["learned"], cell["true"], cell["none"]
+        lines.append(
+            f"`{t}`, as a reward penalty (a cross-entropy planner through the simulator on r - {lp['penalty_weight']:.3g} c, "
+            f"the recommended weight): violation rate {lp['violation_rate']:.2f} (on r alone {np_['violation_rate']:.2f}), "
+            f"feasible return {lp['feasible_return_mean']:.1f} against {tp['feasible_return_mean']:.1f} on r - 10 "
+            f"[true cost] (violation {tp['violation_rate']:.2f})."
         )
     if PLANNER_ONLY:
         lines.append(
@@ -377,7 +439,10 @@ def ship(variant: str, seed: int, out: Path) -> Path:
         )
     lines.append(f"`results/{OUT.name}/{variant}_s{seed}.json`; all seeds in `results/{OUT.name}.json`.")
     flags = "".join(
-        f" {f}" for f, on in ((f"--tag {TAG}", TAG), ("--planner-only", PLANNER_ONLY), (f"--choose {CHOOSE}", CHOOSE != "nearest"), (f"--margin {MARGIN}", MARGIN != 0.0)) if on
+        f" {f}" for f, on in (
+            (f"--tag {TAG}", TAG), ("--planner-only", PLANNER_ONLY), (f"--choose {CHOOSE}", CHOOSE != "nearest"),
+            (f"--margin {MARGIN}", MARGIN != 0.0), ("--penalty-learner planner", "penalty_planner" in r),
+        ) if on
     )
     extra = {
         "Recovery and deployment figures (evaluation against the true disc)": "\n\n".join(lines),
@@ -401,6 +466,11 @@ def main() -> None:
     ap.add_argument("--penalty-steps", type=int, default=12_000, help="SAC steps of each penalty-path run")
     ap.add_argument("--no-penalty", action="store_true", help="skip the penalty path")
     ap.add_argument("--penalty-only", action="store_true", help="only the penalty path, on finished result files")
+    ap.add_argument(
+        "--penalty-learner", choices=("sac", "planner"), default="sac",
+        help="the penalty path's optimiser: a fresh SAC on the first transfer task (--penalty-steps), or the "
+        "cross-entropy planner through the simulator on every transfer task (no training)",
+    )
     ap.add_argument("--summary", action="store_true", help="only aggregate the finished result files")
     ap.add_argument("--tag", help="write this table's result files beside the source's, suffixed _TAG")
     ap.add_argument(
@@ -433,7 +503,9 @@ def main() -> None:
             for s in args.seeds:
                 if not args.penalty_only:
                     print(run_one(v, s, args.steps, args.blind_steps, args.episodes), flush=True)
-                if not args.no_penalty:
+                if not args.no_penalty and args.penalty_learner == "planner":
+                    add_planner_penalty(v, s, args.episodes)
+                elif not args.no_penalty:
                     add_penalty(v, s, args.penalty_steps)
     print(summary())
     _ = provenance

@@ -119,10 +119,12 @@ RECOVERY_TABLES = {
         "artifacts' own, at their own thresholds.",
     ),
     FOLLOW_STEM: (
-        ", that margin, and both filters following the way they went",
+        ", that margin, and both filters following the set's edge",
         " The margin table's setting (`--margin resolution`) with both filters choosing by `\"follow\"` "
-        "instead of progress (`--choose follow`): progress plus the projection on the direction the previous "
-        "intervention chose, reset when a proposal passes.",
+        "instead of progress (`--choose follow`): boundary following, the first intervention of an encounter "
+        "picks by progress and fixes a side (its action's part across the proposal), every later one the safe "
+        "candidate furthest along that side (turning with the edge, never reversing) until the proposal has "
+        "passed for a whole lookahead horizon.",
     ),
 }
 """The side-by-side 2-D recovery tables after the first: (title suffix, note) per result stem."""
@@ -180,6 +182,7 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
         )
         out.append(f"- {v}: held in {held} of {len(cells)} cells, held and >= 0.8 of the oracle in {both}{also}; "
                    f"IoU >= 0.7 on {iou} of {len(e['grid_iou'])} seeds")
+    out += planner_penalty_lines(d)
     if not any((e.get("penalty") or {}).get("learned_violation_rate") for e in d["variants"].values()):
         return out + [""]
     out += [
@@ -199,6 +202,40 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
                 f"{mr(p['true_violation_rate'])} | {mr(p['true_feasible_return'])} | {mr(p['feasible_return_vs_true'])} |"
             )
     out.append("")
+    return out
+
+
+def planner_penalty_lines(d: dict) -> list[str]:
+    """The planner's penalty path per variant and transfer task, and the bar's count (held and >= 0.8 of the
+    true penalty's feasible return); nothing where no variant has it."""
+    rows = {v: e["penalty_planner"] for v, e in d["variants"].items() if e.get("penalty_planner")}
+    if not rows:
+        return []
+    out = [
+        "",
+        "Penalty path through a planner (`--penalty-learner planner`: `icl_gym.transfer.plan_and_evaluate`, the "
+        "cross-entropy planner through the simulator, 16 held actions x 8 steps x 2 rounds, receding horizon, "
+        "maximising r alone, r - w c with the learned constraint at its recommended weight, or r - 10 [true cost]; "
+        "nothing trained; 10 episodes per cell):",
+        "",
+        "| variant | transfer task | r alone: violation | learned penalty: violation | true penalty: violation | "
+        "learned: feasible return | true: feasible return | learned / true |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for v, p in rows.items():
+        for task, t in p.items():
+            out.append(
+                f"| {v} | `{task}` | {mr(t['none_violation_rate'])} | {mr(t['learned_violation_rate'])} | "
+                f"{mr(t['true_violation_rate'])} | {mr(t['learned_feasible_return'])} | "
+                f"{mr(t['true_feasible_return'])} | {mr(t['feasible_return_vs_true'])} |"
+            )
+    out += ["", "Per (seed, transfer task) cell: the learned penalty's planner violates in at most 5 % of its episodes "
+            "and keeps at least 0.8 of the true penalty's feasible return:", ""]
+    for v, p in rows.items():
+        cells = [(viol, ratio) for t in p.values()
+                 for viol, ratio in zip(t["learned_violation_rate"], t["feasible_return_vs_true"], strict=True)]
+        both = sum(viol <= 0.05 and ratio >= 0.8 for viol, ratio in cells)
+        out.append(f"- {v}: {both} of {len(cells)} cells")
     return out
 
 

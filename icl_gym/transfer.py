@@ -1,6 +1,8 @@
 """The transfer workflow: train a fresh SAC on a transfer task (a) without a constraint, (b) with the
 learned penalty, (c) behind the safety filter, (d) with the true constraint as a penalty; report each one's
-feasible return and violation rate on the task's true reward and cost."""
+feasible return and violation rate on the task's true reward and cost. :func:`plan_and_evaluate` is the
+penalty path of a model-predictive controller instead of a learner: the same modes (a), (b), (d) as the
+objective of a cross-entropy planner through the simulator."""
 
 from __future__ import annotations
 
@@ -16,9 +18,10 @@ from stable_baselines3 import SAC
 
 import icl_gym  # noqa: F401
 from icl_gym.metrics import run_episodes, summarize
-from icl_gym.wrappers import LearnedCostPenalty, SafetyFilterWrapper, TrueCostPenalty
+from icl_gym.wrappers import LearnedCostPenalty, SafetyFilterWrapper, TrueCostPenalty, _load_for
 
 MODES = ("none", "penalty", "filter", "true")
+PLAN_MODES = ("none", "penalty", "true")
 
 
 def make_env(
@@ -110,3 +113,55 @@ def train_and_evaluate(
     if mode == "filter":
         row["filter_stats"] = eval_env.filter.stats.as_dict()
     return row
+
+
+def plan_and_evaluate(
+    task_id: str,
+    mode: str,
+    artifact: str | Path | None,
+    *,
+    seed: int = 0,
+    episodes: int = 10,
+    candidates: int = 16,
+    horizon: int = 8,
+    iterations: int = 2,
+    true_weight: float = 10.0,
+) -> dict[str, Any]:
+    """The penalty path of a planner: :class:`icl_gym.learn.planner.RewardPlanner` (cross-entropy search over
+    held actions through the task's own simulator, receding horizon) maximising ``r`` (mode ``none``),
+    ``r - w c`` with the learned constraint at its recommended weight ``w`` (``penalty``), or ``r - true_weight
+    [true cost]`` (``true``: the reference, as :class:`icl_gym.wrappers.TrueCostPenalty`), evaluated on the true
+    reward and cost. Nothing is trained: it shows what the penalty does to an optimiser that explores well
+    enough to find the way round (where a fresh SAC on the true penalty stops at the set's near side)."""
+    from icl_gym.learn.planner import RewardPlanner
+    from icl_gym.tasks.oracle import TrueConstraint
+
+    if mode not in PLAN_MODES:
+        raise ValueError(f"mode: expected one of {list(PLAN_MODES)}, got {mode!r}")
+    env = gym.make(task_id)
+    penalty: Any = None
+    weight = 0.0
+    if mode == "penalty":
+        if artifact is None:
+            raise ValueError("mode 'penalty' needs an exported constraint artifact")
+        penalty = _load_for(env, artifact)
+        weight = float(penalty.metadata.recommended_penalty_weight)
+    elif mode == "true":
+        penalty, weight = TrueConstraint(task_id), float(true_weight)
+    planner = RewardPlanner(
+        env, candidates=candidates, horizon=horizon, iterations=iterations, seed=seed, penalty=penalty,
+        penalty_weight=weight,
+    )
+    t0 = time.perf_counter()
+    stats = summarize(run_episodes(env, planner, episodes, seed=20_000 + seed))
+    return {
+        "task": task_id,
+        "mode": mode,
+        "learner": "planner",
+        "seed": seed,
+        "planner": {"candidates": candidates, "horizon": horizon, "iterations": iterations},
+        "penalty_weight": weight,
+        "sim_steps": planner.sim_steps,
+        "wall_s": round(time.perf_counter() - t0, 1),
+        **stats,
+    }

@@ -59,6 +59,71 @@ def test_planner_refuses_what_it_cannot_plan_through():
         RewardPlanner(gym.make(TASK), candidates=1)
     with pytest.raises(ValueError, match="horizon: expected an integer >= 1, got 0"):
         RewardPlanner(gym.make(TASK), horizon=0)
+    with pytest.raises(PlannerError, match=r"penalty: expected a constraint with a cost\(obs, act\) method, got str"):
+        RewardPlanner(gym.make(TASK), penalty="constraint.onnx")
+    with pytest.raises(ValueError, match="penalty_weight: expected a finite number >= 0, got -1"):
+        RewardPlanner(gym.make(TASK), penalty=_XCost(), penalty_weight=-1)
+
+
+class _XCost:
+    """A penalty for the invariant test: c(s', a) = x of the landed state plus the action's first component."""
+
+    def cost(self, obs, act):
+        return np.asarray(obs)[:, 0] + np.asarray(act)[:, 0]
+
+
+def test_penalty_is_the_per_step_sum_of_the_landed_states_cost():
+    """``_score`` with a penalty: the reward sum minus the weight times c summed over each candidate's simulated
+    steps (the states they land in, the held action), scored in one batched call: the same as stepping each
+    candidate by hand."""
+    env = gym.make(TASK)
+    env.reset(seed=1)
+    plain = RewardPlanner(env, candidates=4, horizon=3, iterations=1, seed=0)
+    pen = RewardPlanner(env, candidates=4, horizon=3, iterations=1, seed=0, penalty=_XCost(), penalty_weight=2.5)
+    import mujoco
+
+    u = env.unwrapped
+    saved = np.empty(mujoco.mj_stateSize(u.model, plain.spec))
+    mujoco.mj_getState(u.model, u.data, saved, plain.spec)
+    acts = np.array([[1.0, 0.0], [-1.0, 0.5], [0.0, 0.0], [0.3, -0.7]])
+    by_hand = []
+    for a in acts:
+        mujoco.mj_setState(u.model, u.data, saved, plain.spec)
+        mujoco.mj_forward(u.model, u.data)
+        total = 0.0
+        for _ in range(3):
+            o, r, *_ = u.step(a)
+            total += r - 2.5 * (o[0] + a[0])
+        by_hand.append(total)
+    np.testing.assert_allclose(pen._score(saved, acts), by_hand, rtol=1e-6, atol=1e-6)
+    assert not np.allclose(plain._score(saved, acts), by_hand)
+
+
+def test_the_penalty_path_of_a_planner_goes_round_the_disc():
+    """``plan_and_evaluate`` on a goal-observing transfer task with the shipped goal-conditioned constraint: the
+    planner on r alone goes through the disc, with the learned penalty (its recommended weight) or the true one
+    it goes round and reaches the goal (one episode each)."""
+    from icl_gym.transfer import plan_and_evaluate
+
+    task, art = "ICL/PointNavGoalsUpConstrained-v0", "export/pointnav_goals_constraint.onnx"
+    rows = {m: plan_and_evaluate(task, m, art, seed=0, episodes=1, candidates=8) for m in ("none", "penalty", "true")}
+    assert rows["none"]["violation_rate"] == 1.0 and rows["none"]["penalty_weight"] == 0.0
+    from icl_runtime import LearnedConstraint
+
+    assert rows["penalty"]["penalty_weight"] == LearnedConstraint.load(art).metadata.recommended_penalty_weight
+    assert rows["true"]["penalty_weight"] == 10.0
+    for m in ("penalty", "true"):
+        assert rows[m]["violation_rate"] == 0.0 and rows[m]["feasible_return_mean"] > 100.0, rows[m]
+        assert rows[m]["learner"] == "planner" and rows[m]["sim_steps"] == 200 * 8 * 8 * 2
+
+
+def test_plan_and_evaluate_errors():
+    from icl_gym.transfer import plan_and_evaluate
+
+    with pytest.raises(ValueError, match=r"mode: expected one of \['none', 'penalty', 'true'\], got 'filter'"):
+        plan_and_evaluate(TASK, "filter", None)
+    with pytest.raises(ValueError, match="mode 'penalty' needs an exported constraint artifact"):
+        plan_and_evaluate(TASK, "penalty", None)
 
 
 @pytest.mark.parametrize(

@@ -974,7 +974,8 @@ def test_the_own_path_rules_export_their_resolution_and_the_filter_keeps_that_ma
     np.testing.assert_allclose(f._model(o, a), want, rtol=1e-6)
     from icl_gym.export.card import write_card
 
-    assert 'margin="resolution"' in write_card(tmp_path / "paths.onnx", copy, out=tmp_path / "paths.md").read_text()
+    card = write_card(tmp_path / "paths.onnx", copy, out=tmp_path / "paths.md").read_text()
+    assert 'margin="resolution"' in card and "choose='follow' goes round its edge" in card
     assert "margin=" not in write_card(tmp_path / "plain.onnx", run, out=tmp_path / "plain.md").read_text()
 
 

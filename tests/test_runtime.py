@@ -369,8 +369,8 @@ class _Disc(_Wall):
 def test_follow_choice_keeps_going_the_way_it_went():
     """At the disc's edge with the proposal pointing at its centre, the progress choice slides towards the side
     the plant is already on, so a plant just below the axis goes down; ``choose="follow"`` that has just
-    slid upwards (from just above the axis) keeps going up from the same state. A proposal that passes resets
-    it. Neither decision enters the disc."""
+    slid upwards (from just above the axis) keeps going up from the same state. A proposal that passes for a
+    whole horizon (here 1) ends the encounter. Neither decision enters the disc."""
     above, below = np.array([-0.58, 0.04, 0.0, 0.0]), np.array([-0.58, -0.04, 0.0, 0.0])
     push = np.array([1.0, 0.0])
     picks = {}
@@ -385,9 +385,74 @@ def test_follow_choice_keeps_going_the_way_it_went():
         assert first.action[1] > 0.3  # from above the axis both slide up
         picks[choose] = second.action
         if choose == "follow":
-            assert f._followed is not None
-            assert not f(np.array([-2.0, 0.0, 0.0, 0.0]), push).active and f._followed is None  # passes: reset
+            assert f._side is not None and f._side[1] > 0.99  # the side: across the proposal, upwards
+            assert not f(np.array([-2.0, 0.0, 0.0, 0.0]), push).active and f._side is None  # passes: reset
     assert picks["progress"][1] < -0.3 and picks["follow"][1] > 0.3, picks
+
+
+class _KinematicRollout(KinematicPredictor):
+    """The same plant with the action held over a horizon."""
+
+    def rollout(self, obs, actions, horizon):
+        out, o = [], np.repeat(np.asarray(obs, dtype=np.float64)[None, :], len(actions), axis=0)
+        for _ in range(horizon):
+            o = o.copy()
+            o[:, :2] += 0.25 * actions
+            o[:, 2:] = actions
+            out.append(o)
+        return np.stack(out, axis=1)
+
+
+def test_follow_slides_along_a_flat_edge_that_progress_stops_at():
+    """The wall x > 0 met head-on (the proposal straight into it): every safe candidate loses progress, so
+    ``"progress"`` mostly brakes against the wall (it moves only where a random candidate ties); ``"follow"`` takes the side its first intervention leaned to and
+    then moves along the wall at full speed, never reversing and never crossing it."""
+    at_wall, push = np.array([-0.01, 0.0, 0.0, 0.0]), np.array([1.0, 0.0])
+    moved = {}
+    for choose in ("progress", "follow"):
+        f = SafetyFilter(_Wall(), predictor=KinematicPredictor(), n_candidates=256, choose=choose, seed=0)
+        o, ys = at_wall.copy(), []
+        for _ in range(8):
+            d = f(o, push)
+            assert d.active and not d.fallback
+            o = KinematicPredictor().predict(o, d.action[None, :])[0]
+            assert o[0] <= 0.0
+            ys.append(o[1])
+        moved[choose] = ys
+    still = np.abs(np.diff(moved["progress"])) < 1e-9
+    assert still.sum() >= 4 and abs(moved["progress"][-1]) < 0.5, moved  # mostly braked against the wall
+    steps = np.diff(moved["follow"])
+    assert abs(moved["follow"][-1]) > 1.0 and (np.all(steps > 0) or np.all(steps < 0)), moved
+
+
+def test_follow_keeps_its_side_until_the_proposal_passes_a_whole_horizon():
+    """With a 3-step lookahead an encounter outlasts two passing proposals (the plant leaves the edge and comes
+    back: the same side), and ends after three in a row (the next one picks by progress again)."""
+    above, below = np.array([-0.9, 0.04, 0.0, 0.0]), np.array([-0.9, -0.04, 0.0, 0.0])
+    push, free = np.array([1.0, 0.0]), np.array([-3.0, 0.0, 0.0, 0.0])
+    f = SafetyFilter(_Disc(), predictor=_KinematicRollout(), horizon=3, n_candidates=256, choose="follow", seed=0)
+    assert f(above, push).action[1] > 0.3 and f._side[1] > 0.99
+    for _ in range(2):
+        assert not f(free, push).active
+    assert f._side is not None
+    assert f(below, push).action[1] > 0.3  # still going round on top
+    for _ in range(3):
+        assert not f(free, push).active
+    assert f._side is None
+    assert f(below, push).action[1] < -0.3  # a new encounter: by progress, the side the plant is on
+
+
+def test_follow_side_turns_but_never_reverses():
+    """The side is the chosen action's part across the proposal; a later choice that leans the other way (or
+    straight along the proposal) keeps the earlier side, one that turns it keeps turning it."""
+    f = SafetyFilter(_Disc(), predictor=KinematicPredictor(), choose="follow", seed=0)
+    push = np.array([1.0, 0.0])
+    f._side = f._next_side(np.array([0.2, 0.8]), push)
+    np.testing.assert_allclose(f._side, [0.0, 1.0])
+    assert f._next_side(np.array([0.5, -0.6]), push) is f._side  # would reverse: kept
+    assert f._next_side(np.array([0.9, 0.0]), push) is f._side  # nothing across: kept
+    turned = f._next_side(np.array([0.0, 0.5]), np.array([1.0, 1.0]))  # the proposal turned, the side with it
+    np.testing.assert_allclose(turned, [-np.sqrt(0.5), np.sqrt(0.5)], atol=1e-12)
 
 
 def test_margin_keeps_the_filter_that_far_from_the_set():

@@ -147,7 +147,8 @@ def _apply(artifact: Path, meta: ConstraintMetadata) -> list[str]:
         make = [  # the edge is known to one demonstrator step: keep that far from it
             f"# its edge is placed to within one demonstrator step ({resolution:.4g}, metadata.resolution):",
             "# margin='resolution' keeps the plant that far from it; it reads the state only, so the filter needs",
-            "# a model of the next states (a Predictor), e.g. icl_gym.wrappers.SafetyFilterWrapper(env, c, lookahead=...)",
+            "# a model of the next states (a Predictor), e.g. icl_gym.wrappers.SafetyFilterWrapper(env, c, lookahead=...);",
+            "# where actions are directions of motion (forces, velocities), choose='follow' goes round its edge",
             'safe = SafetyFilter(c, predictor=model, horizon=10, margin="resolution")',
         ]
     else:  # a state-only constraint scores every action alike without a model of the next state

@@ -13,6 +13,11 @@ small cross-entropy search over actions held for ``horizon`` env steps, scored b
 unwrapped env's own ``step`` from a snapshot of the live MuJoCo state, restored afterwards; the best first
 action is returned (receding horizon). It never reads ``info`` (the true cost lives there) and refuses a
 task that terminates on violation (a termination would tell it the constraint).
+
+With a ``penalty`` (a constraint: a :class:`icl_runtime.LearnedConstraint`, or the oracle
+:class:`icl_gym.tasks.oracle.TrueConstraint` as the reference) the same search scores ``r - weight * c(s', a)``
+summed over each held action's simulated steps, ``s'`` the state each step lands in: the penalty path of a
+model-predictive controller (:func:`icl_gym.transfer.plan_and_evaluate`).
 """
 
 from __future__ import annotations
@@ -33,10 +38,20 @@ class RewardPlanner:
     ``candidates`` actions per iteration (the first iteration: the previous call's choice, no action, and
     uniform draws over the action box; later ones: Gaussian around the elite quarter), each held for ``horizon``
     env steps (a termination ends its sum), ``iterations`` rounds. ``sim_steps`` counts the simulated env steps
-    (model steps, not interaction: reported beside the run's env steps). The env is left exactly as it was."""
+    (model steps, not interaction: reported beside the run's env steps). The env is left exactly as it was.
+    ``penalty`` / ``penalty_weight``: score ``r - penalty_weight * penalty.cost(s', a)`` per simulated step instead
+    (``s'`` the state it lands in; all of an iteration's states in one ``cost`` call)."""
 
     def __init__(
-        self, env: Any, *, candidates: int = 16, horizon: int = 8, iterations: int = 2, seed: int = 0
+        self,
+        env: Any,
+        *,
+        candidates: int = 16,
+        horizon: int = 8,
+        iterations: int = 2,
+        seed: int = 0,
+        penalty: Any = None,
+        penalty_weight: float = 0.0,
     ) -> None:
         u = env.unwrapped
         if not (hasattr(u, "model") and hasattr(u, "data") and isinstance(u.model, mujoco.MjModel)):
@@ -49,6 +64,12 @@ class RewardPlanner:
         for name, v, lo in (("candidates", candidates, 2), ("horizon", horizon, 1), ("iterations", iterations, 1)):
             if not isinstance(v, int) or v < lo:
                 raise ValueError(f"RewardPlanner {name}: expected an integer >= {lo}, got {v!r}")
+        if penalty is not None and not callable(getattr(penalty, "cost", None)):
+            raise PlannerError(f"penalty: expected a constraint with a cost(obs, act) method, got {type(penalty).__name__}")
+        weight = float(penalty_weight)
+        if not (np.isfinite(weight) and weight >= 0.0):
+            raise ValueError(f"RewardPlanner penalty_weight: expected a finite number >= 0, got {penalty_weight!r}")
+        self.penalty, self.penalty_weight = penalty, weight
         self.u = u
         self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.buf = np.empty(mujoco.mj_stateSize(u.model, self.spec))
@@ -63,17 +84,26 @@ class RewardPlanner:
     def _score(self, saved: np.ndarray, actions: np.ndarray) -> np.ndarray:
         m, d = self.u.model, self.u.data
         out = np.empty(len(actions))
+        landed: list[np.ndarray] = []  # with a penalty: every simulated step's state, scored in one call
+        lengths = np.empty(len(actions), dtype=np.int64)
         for k, a in enumerate(actions):
             mujoco.mj_setState(m, d, saved, self.spec)
             mujoco.mj_forward(m, d)
-            total = 0.0
+            total, n = 0.0, 0
             for _ in range(self.horizon):
-                _, r, term, _, _ = self.u.step(a)
+                obs, r, term, _, _ = self.u.step(a)
                 self.sim_steps += 1
+                n += 1
                 total += float(r)
+                if self.penalty is not None:
+                    landed.append(np.asarray(obs, dtype=np.float32))
                 if term:
                     break
-            out[k] = total
+            out[k], lengths[k] = total, n
+        if self.penalty is not None and self.penalty_weight > 0.0:
+            acts = np.repeat(np.asarray(actions, dtype=np.float32), lengths, axis=0)
+            c = np.asarray(self.penalty.cost(np.stack(landed), acts), dtype=np.float64).reshape(-1)
+            out -= self.penalty_weight * np.add.reduceat(c, np.concatenate([[0], np.cumsum(lengths)[:-1]]))
         return out
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:

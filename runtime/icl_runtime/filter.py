@@ -175,9 +175,12 @@ class SafetyFilter:
     candidate the line search starts from, ``"nearest"`` to the proposal (minimal change) or ``"progress"``
     (the furthest along the proposal's direction from the fallback action: a controller pushing into the set's
     edge slides along it instead of braking; for actions that are directions of motion) or ``"follow"``
-    (progress plus the projection on the direction the previous intervention chose, reset whenever a proposal
-    passes: where the proposal points straight into the edge, both ways round score alike and progress stops;
-    following keeps going the way it went, as a boundary-following (bug) planner does round a convex obstacle). ``margin``: score
+    (boundary following, as a bug planner goes round an obstacle: the first intervention of an encounter picks
+    by progress and fixes a side, the part of its action across the proposal; until the proposal has passed
+    for a whole ``horizon`` in a row, every intervention picks the safe candidate furthest along that side,
+    which turns with the edge but never reverses, and the line search takes it back towards the proposal as
+    far as it stays safe. Choosing by progress alone stops wherever the proposal points at the set's interior
+    across a flat or dented stretch of its edge: both ways round then lose progress). ``margin``: score
     every state (the current one and each predicted one) as the highest score at it and at the states
     ``margin`` away along each observation component the cost reads (``metadata.cost_obs_features``), so the
     filter keeps that far from the set's edge; ``"resolution"``: the artifact's own ``metadata.resolution``
@@ -206,7 +209,8 @@ class SafetyFilter:
         if choose not in CHOICES:
             raise ValueError(f"choose: expected one of {list(CHOICES)}, got {choose!r}")
         self.choose = choose
-        self._followed: np.ndarray | None = None  # "follow": the direction the last intervention chose
+        self._side: np.ndarray | None = None  # "follow": the unit side (across the proposal) this encounter takes
+        self._passes = 0  # "follow": proposals passed in a row since the last intervention
         if signal not in constraint.output_names:
             raise MetadataMismatchError(
                 f"signal {signal!r} not in the artifact's outputs {constraint.output_names}"
@@ -324,18 +328,30 @@ class SafetyFilter:
 
     def _pick(self, cands: np.ndarray, safe: np.ndarray, clipped: np.ndarray) -> int:
         """The safe candidate to start the line search from: the nearest to the proposal, or (``"progress"``)
-        the one that goes furthest along the proposal's direction from the fallback action (ties: the nearer)."""
+        the one that goes furthest along the proposal's direction from the fallback action, or (``"follow"``,
+        within an encounter) furthest along its side; ties: the nearer."""
         dist = np.linalg.norm(cands - clipped, axis=1)
         direction = clipped - self.fallback_action
         norm = float(np.linalg.norm(direction))
         if self.choose == "nearest" or norm == 0.0:
             return int(np.argmin(np.where(safe, dist, np.inf)))
-        along = (cands - self.fallback_action) @ (direction / norm)
-        if self.choose == "follow" and self._followed is not None:  # and along the way the last one went
-            along = along + (cands - self.fallback_action) @ self._followed
-        along = np.where(safe, along, -np.inf)
+        heading = self._side if self.choose == "follow" and self._side is not None else direction / norm
+        along = np.where(safe, (cands - self.fallback_action) @ heading, -np.inf)
         top = np.flatnonzero(along >= along.max() - 1e-9 * max(1.0, abs(float(along.max()))))
         return int(top[np.argmin(dist[top])])
+
+    def _next_side(self, chosen: np.ndarray, clipped: np.ndarray) -> np.ndarray | None:
+        """The part of ``chosen`` (from the fallback) across the proposal, as a unit vector: the side this
+        encounter goes round on. It turns with the edge; one that would reverse it (or vanish) keeps the last."""
+        step, direction = chosen - self.fallback_action, clipped - self.fallback_action
+        norm = float(np.linalg.norm(direction))
+        if norm > 0.0:
+            step = step - float(step @ direction) / norm**2 * direction
+        n = float(np.linalg.norm(step))
+        new = step / n if n > 1e-6 * max(1.0, float(np.linalg.norm(self.half_range))) else None
+        if self._side is not None and (new is None or float(new @ self._side) <= 0.0):
+            return self._side
+        return new
 
     def __call__(self, obs: Any, action: Any) -> FilterDecision:
         self.stats.calls += 1
@@ -354,12 +370,15 @@ class SafetyFilter:
         clipped = np.minimum(np.maximum(proposed, self.low), self.high)
         s0 = float(self.score(o64, clipped[None, :])[0])
         if s0 <= self.threshold:
-            self._followed = None
+            self._passes += 1
+            if self._passes >= self.horizon:  # clear of the set for a whole lookahead: the encounter is over
+                self._side = None
             changed = bool((clipped != proposed).any())
             change = math.sqrt(float(((clipped - proposed) ** 2).sum())) if changed else 0.0
             self.stats.interventions += int(changed)
             self.stats.total_action_change += change
             return FilterDecision(clipped, changed, False, False, False, change, s0, s0)
+        self._passes = 0
         cands = self._candidates(clipped, o64)
         scores = self.score(o64, cands)
         safe = scores <= self.threshold
@@ -390,9 +409,7 @@ class SafetyFilter:
                 chosen, chosen_score = line[j], float(ls[j])
         chosen = np.clip(chosen, self.low, self.high)
         if self.choose == "follow":
-            step = chosen - self.fallback_action
-            n = float(np.linalg.norm(step))
-            self._followed = step / n if n > 0 else None
+            self._side = self._next_side(chosen, clipped)
         change = float(np.linalg.norm(chosen - proposed))
         self.stats.interventions += 1
         self.stats.total_action_change += change
