@@ -215,6 +215,10 @@ class SafetyFilterWrapper(_ConstraintWrapper):
             seed=seed,
         )
 
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self.filter.reset()  # a new episode: no encounter carried over
+        return super().reset(**kwargs)
+
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         d = self.filter(self._obs, action)
         obs, reward, term, trunc, info = self._env_step(d.action.astype(self.env.action_space.dtype))

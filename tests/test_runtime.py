@@ -442,6 +442,24 @@ def test_follow_keeps_its_side_until_the_proposal_passes_a_whole_horizon():
     assert f(below, push).action[1] < -0.3  # a new encounter: by progress, the side the plant is on
 
 
+def test_reset_ends_the_encounter_and_the_wrapper_resets_each_episode(artifact):
+    """``reset()`` forgets the side (a new episode starts a new encounter) and keeps the statistics;
+    ``SafetyFilterWrapper.reset`` calls it."""
+    f = SafetyFilter(_Disc(), predictor=_KinematicRollout(), horizon=3, n_candidates=256, choose="follow", seed=0)
+    f(np.array([-0.9, 0.04, 0.0, 0.0]), np.array([1.0, 0.0]))
+    assert f._side is not None and f.stats.calls == 1
+    f.reset()
+    assert f._side is None and f._passes == 0 and f.stats.calls == 1
+    import gymnasium as gym
+
+    from icl_gym.wrappers import SafetyFilterWrapper
+
+    env = SafetyFilterWrapper(gym.make("ICL/PointNavConstrained-v0"), artifact, lookahead="model", choose="follow")
+    env.filter._side = np.array([0.0, 1.0])
+    env.reset(seed=0)
+    assert env.filter._side is None
+
+
 def test_follow_side_turns_but_never_reverses():
     """The side is the chosen action's part across the proposal; a later choice that leans the other way (or
     straight along the proposal) keeps the earlier side, one that turns it keeps turning it."""

@@ -353,6 +353,11 @@ class SafetyFilter:
             return self._side
         return new
 
+    def reset(self) -> None:
+        """Forget what the filter carries between decisions (``"follow"``'s side and its count of passing
+        proposals): call it when the plant starts a new episode. The statistics are kept."""
+        self._side, self._passes = None, 0
+
     def __call__(self, obs: Any, action: Any) -> FilterDecision:
         self.stats.calls += 1
         try:
