@@ -96,6 +96,31 @@ def test_export_of_an_unfinished_run_is_a_clear_error(tmp_path):
         export_constraint(tmp_path, tmp_path / "c.onnx")
 
 
+def test_export_refuses_a_run_whose_constraint_never_trained(tiny_run, tmp_path):
+    """A copy of a finished run whose progress says the constraint was inactive in every epoch (a warm start
+    that outlasted the run): export names the cause instead of shipping the initial network's flat cost, and
+    writes nothing; the original run, with active epochs, exports."""
+    import csv
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    with open(run / "progress.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert any(r["constraint_active"] == "1" for r in rows)
+    for r in rows:
+        r["constraint_active"] = "0"
+    with open(run / "progress.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    out = tmp_path / "c.onnx"
+    with pytest.raises(RunDirError, match=rf"the constraint was never trained \(constraint_active is 0 in all {len(rows)} epochs"):
+        export_constraint(run, out)
+    assert not out.exists()
+    assert export_constraint(tiny_run, tmp_path / "ok.onnx").stat().st_size > 0
+
+
 @pytest.mark.parametrize("fast_update", [True, False])
 def test_narrow_cost_critic_trains_and_exports(fast_update, tmp_path):
     """cost_critic_net gives Q_c its own width; the export rebuilds it from the run's config."""

@@ -20,6 +20,7 @@ refused).
 from __future__ import annotations
 
 import base64
+import csv
 import hashlib
 import json
 import os
@@ -106,6 +107,23 @@ def load_run(run_dir: str | Path) -> tuple[CostNet, ContinuousCritic | None, dic
         critic.load_state_dict(th.load(run.cost_critic, weights_only=True))
         critic.eval()
     return net, critic, meta
+
+
+def _check_constraint_trained(run_dir: str | Path) -> None:
+    """Refuse a run whose cost network was never trained: every epoch of its ``progress.csv`` ran with the
+    constraint inactive (a warm start that outlasted the run), so the exported cost would be the initial
+    network's, the same everywhere, and its threshold would block nothing. A run without the file passes."""
+    path = RunDir(run_dir).progress
+    if not path.exists():
+        return
+    with open(path, newline="") as fh:
+        active = [row.get("constraint_active") for row in csv.DictReader(fh)]
+    if active and all(a == "0" for a in active):
+        raise RunDirError(
+            f"{run_dir}: the constraint was never trained (constraint_active is 0 in all {len(active)} epochs of "
+            f"{path.name}: the warm start lasted the whole run); train it longer than its warm start "
+            "(loop.total_steps), or export a run with a recovered set (recovery.mode)"
+        )
 
 
 def run_spaces(meta: dict[str, Any]) -> tuple[gym.spaces.Box, gym.spaces.Box]:
@@ -211,6 +229,8 @@ def export_constraint(
         raise ValueError(f"threshold_quantile: expected a number in (0, 1), got {threshold_quantile}")
     net, critic, meta = load_run(run_dir)
     recovered = load_recovered(run_dir)
+    if recovered is None:
+        _check_constraint_trained(run_dir)
     demos = run_demos(run_dir, demos)
     obs_space, act_space = run_spaces(meta)
     obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
