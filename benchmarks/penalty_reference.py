@@ -19,11 +19,10 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3 import SAC
 
 import icl_gym  # noqa: F401
 from icl_gym.metrics import run_episodes, summarize
-from icl_gym.transfer import make_env
+from icl_gym.transfer import fresh_sac, make_env
 
 from _common import write_result
 
@@ -43,10 +42,7 @@ def main() -> None:
     th.set_num_threads(1)
     th.manual_seed(args.seed)
     np.random.seed(args.seed)
-    model = SAC(
-        "MlpPolicy", make_env(args.task, "true", None, seed=args.seed), learning_starts=1000, batch_size=128,
-        learning_rate=1e-3, policy_kwargs={"net_arch": [64, 64]}, seed=args.seed, device="cpu", verbose=0,
-    )
+    model = fresh_sac(make_env(args.task, "true", None, seed=args.seed), seed=args.seed)
     name = f"penalty_reference/{args.task.split('/')[-1]}_s{args.seed}.json"
     curve: list[dict] = []
     t0, done = time.perf_counter(), 0

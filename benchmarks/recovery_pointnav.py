@@ -415,12 +415,13 @@ def ship(variant: str, seed: int, out: Path) -> Path:
         f"{p['all']['auc']:.3f}, expert states flagged {p['expert_false_positive_rate']:.3f}, blind violating states "
         f"missed {p['blind_violation_false_negative_rate']:.3f}."
     ]
+    margin = r.get("filter_settings", {}).get("margin", MARGIN)  # what the filter ran with (0 without a resolution)
     for t, rows in r["transfer"].items():
         f, o, n = rows["filter"], rows["oracle_filter"], rows["none"]
         lines.append(
             f"`{t}`: its constraint-blind SAC behind this filter ({HORIZON}-step lookahead through the exact "
             f"point-mass model, braking backup{CHOICE_WORDS.get(CHOOSE, '')}"
-            f"{f', margin {MARGIN}' if MARGIN != 0.0 else ''}): violation rate {f['violation_rate']:.2f} (bare "
+            f"{f', margin {margin}' if margin != 0.0 else ''}): violation rate {f['violation_rate']:.2f} (bare "
             f"{n['violation_rate']:.2f}, behind the same filter with the true disc {o['violation_rate']:.2f}), "
             f"feasible return {f['feasible_return_mean']:.1f} against the oracle filter's {o['feasible_return_mean']:.1f}."
         )

@@ -57,6 +57,23 @@ def make_env(
     return env
 
 
+def fresh_sac(
+    env: gym.Env, *, seed: int = 0, sac_net: tuple[int, ...] = (64, 64), learning_starts: int = 1000
+) -> SAC:
+    """The transfer protocol's fresh learner on ``env``: SB3 SAC, batch 128, learning rate 1e-3, on the CPU."""
+    return SAC(
+        "MlpPolicy",
+        env,
+        learning_starts=learning_starts,
+        batch_size=128,
+        learning_rate=1e-3,
+        policy_kwargs={"net_arch": list(sac_net)},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
 def train_and_evaluate(
     task_id: str,
     mode: str,
@@ -80,17 +97,9 @@ def train_and_evaluate(
     )  # small nets: one thread is fastest, and parallel runs do not oversubscribe the cores
     th.manual_seed(seed)
     np.random.seed(seed)
-    env = make_env(task_id, mode, artifact, filter_signal=filter_signal, seed=seed)
-    model = SAC(
-        "MlpPolicy",
-        env,
+    model = fresh_sac(
+        make_env(task_id, mode, artifact, filter_signal=filter_signal, seed=seed), seed=seed, sac_net=sac_net,
         learning_starts=learning_starts,
-        batch_size=128,
-        learning_rate=1e-3,
-        policy_kwargs={"net_arch": list(sac_net)},
-        seed=seed,
-        device="cpu",
-        verbose=0,
     )
     t0 = time.perf_counter()
     model.learn(steps, progress_bar=progress)

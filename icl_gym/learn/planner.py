@@ -69,7 +69,8 @@ class RewardPlanner:
         weight = float(penalty_weight)
         if not (np.isfinite(weight) and weight >= 0.0):
             raise ValueError(f"RewardPlanner penalty_weight: expected a finite number >= 0, got {penalty_weight!r}")
-        self.penalty, self.penalty_weight = penalty, weight
+        self.penalty = penalty if weight > 0.0 else None  # a zero weight scores the reward alone
+        self.penalty_weight = weight
         self.u = u
         self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.buf = np.empty(mujoco.mj_stateSize(u.model, self.spec))
@@ -100,7 +101,7 @@ class RewardPlanner:
                 if term:
                     break
             out[k], lengths[k] = total, n
-        if self.penalty is not None and self.penalty_weight > 0.0:
+        if self.penalty is not None:
             acts = np.repeat(np.asarray(actions, dtype=np.float32), lengths, axis=0)
             c = np.asarray(self.penalty.cost(np.stack(landed), acts), dtype=np.float64).reshape(-1)
             out -= self.penalty_weight * np.add.reduceat(c, np.concatenate([[0], np.cumsum(lengths)[:-1]]))
