@@ -299,6 +299,67 @@ def add_penalty(variant: str, seed: int, steps: int) -> None:
     write_result(str(out.relative_to(RESULTS)), row)
 
 
+def add_ramped_penalty(
+    variant: str, seed: int, steps: int, ramp: tuple[int, int], episodes: int, select: str = "last"
+) -> None:
+    """The penalty path of a fresh SAC on every transfer task with the penalty's weight ramped
+    (:func:`icl_gym.transfer.train_and_evaluate`'s ``penalty_ramp``: 0 until ``ramp[0]`` env steps, the full
+    weight from ``ramp[1]``): the learned penalty at the artifact's recommended weight beside the same SAC on
+    r - 10 [true cost] (the reference, cached per task and seed, shared by all variants). ``select = "best"``:
+    each arm deploys the policy that scored best on its own objective during training (the last one is
+    evaluated too, ``last_policy``)."""
+    from icl_gym.transfer import train_and_evaluate
+
+    out = OUT / f"{variant}_s{seed}.json"
+    row = json.loads(out.read_text())
+    key = {"steps": steps, "penalty_ramp": list(ramp)} | ({"select": select} if select != "last" else {})
+    cells = row.get("penalty_sac", {})
+    if cells.get("settings") != key:
+        if cells:  # another budget or ramp: kept beside the new one
+            row.setdefault("penalty_sac_other_settings", []).append(cells)
+        cells = row["penalty_sac"] = {"settings": key, "tasks": {}}
+    for task in TRANSFER_TASKS:
+        if task in cells["tasks"]:
+            continue
+        sel = "" if select == "last" else f"_{select}"
+        ref_path = RUNS / "true_penalty_ramp" / f"{task.split('/')[-1]}_s{seed}_{steps}_{ramp[0]}-{ramp[1]}{sel}.json"
+        if not ref_path.exists():
+            ref = train_and_evaluate(task, "true", None, steps=steps, seed=seed, penalty_ramp=ramp,
+                                     eval_episodes=episodes, select=select)
+            ref_path.parent.mkdir(parents=True, exist_ok=True)
+            ref_path.write_text(json.dumps(ref))
+        ref = json.loads(ref_path.read_text())
+        artifact = RUN_DIR / f"{variant}_s{seed}" / "constraint.onnx"
+        learned = train_and_evaluate(task, "penalty", artifact, steps=steps, seed=seed, penalty_ramp=ramp,
+                                     eval_episodes=episodes, select=select)
+        t = ref["feasible_return_mean"]
+        cells["tasks"][task] = {
+            "learned": learned, "true": ref, "feasible_return_vs_true": learned["feasible_return_mean"] / t if t > 0
+            else float("nan"),
+        }
+        log.info("%s s%d %s: ramped SAC penalty path %.1f (violation %.2f) against the true penalty's %.1f", variant,
+                 seed, task, learned["feasible_return_mean"], learned["violation_rate"], t)
+        row.pop("provenance", None)
+        write_result(str(out.relative_to(RESULTS)), row)  # after every cell: a stopped run resumes there
+
+
+def last_policy_lists(cells: list[dict[str, Any]]) -> dict[str, list[float]]:
+    """Where both arms deployed the policy that scored best on their own objective, what their last policies
+    did (the same training runs): ``last_learned_violation_rate``, ..., ``last_feasible_return_vs_true``."""
+    if not cells or not all("last_policy" in c[m] for c in cells for m in ("learned", "true")):
+        return {}
+    out = {
+        f"last_{m}_{k}": [c[m]["last_policy"][f] for c in cells]
+        for m in ("learned", "true")
+        for k, f in (("violation_rate", "violation_rate"), ("feasible_return", "feasible_return_mean"))
+    }
+    out["last_feasible_return_vs_true"] = [
+        lv / tv if tv > 0 else float("nan")
+        for lv, tv in zip(out["last_learned_feasible_return"], out["last_true_feasible_return"], strict=True)
+    ]
+    return out
+
+
 def add_planner_penalty(variant: str, seed: int, episodes: int) -> None:
     """The penalty path of a planner on every transfer task: :func:`icl_gym.transfer.plan_and_evaluate` with the
     learned penalty (the artifact's recommended weight), beside the same planner on r - 10 [true cost] (the
@@ -378,6 +439,22 @@ def summary() -> Path:
             "true_feasible_return": [p["true"]["feasible_return_mean"] for p in pen],
             "feasible_return_vs_true": [p["feasible_return_vs_true"] for p in pen],
         }
+        ramped = [r["penalty_sac"] for r in rs if "penalty_sac" in r]
+        if ramped:
+            entry["penalty_sac"] = {
+                "settings": sorted({json.dumps(p["settings"], sort_keys=True) for p in ramped}),
+                "tasks": {
+                    task: {
+                        f"{mode}_{k}": [p["tasks"][task][mode][m] for p in ramped if task in p["tasks"]]
+                        for mode in ("learned", "true")
+                        for k, m in (("violation_rate", "violation_rate"), ("feasible_return", "feasible_return_mean"))
+                    }
+                    | {"feasible_return_vs_true": [p["tasks"][task]["feasible_return_vs_true"] for p in ramped
+                                                   if task in p["tasks"]]}
+                    | last_policy_lists([p["tasks"][task] for p in ramped if task in p["tasks"]])
+                    for task in TRANSFER_TASKS
+                },
+            }
         planned = [r["penalty_planner"] for r in rs if "penalty_planner" in r]
         if planned:
             entry["penalty_planner"] = {
@@ -433,6 +510,17 @@ def ship(variant: str, seed: int, out: Path) -> Path:
             f"feasible return {lp['feasible_return_mean']:.1f} against {tp['feasible_return_mean']:.1f} on r - 10 "
             f"[true cost] (violation {tp['violation_rate']:.2f})."
         )
+    ramped = r.get("penalty_sac", {})
+    for t, cell in ramped.get("tasks", {}).items():
+        lp, tp, cfg = cell["learned"], cell["true"], ramped["settings"]
+        lines.append(
+            f"`{t}`, as a reward penalty for a fresh SAC (r - {lp['penalty_weight']:.3g} c, the recommended weight, "
+            f"ramped from 0 at step {cfg['penalty_ramp'][0]} to full at step {cfg['penalty_ramp'][1]}, "
+            f"{cfg['steps']} steps{', the policy that scored best on its own objective' if cfg.get('select') == 'best' else ''}"
+            f"): violation rate {lp['violation_rate']:.2f}, feasible return "
+            f"{lp['feasible_return_mean']:.1f} against {tp['feasible_return_mean']:.1f} for the same SAC on r - 10 "
+            f"[true cost] (violation {tp['violation_rate']:.2f})."
+        )
     if PLANNER_ONLY:
         lines.append(
             "The run's learner was cut to 4000 steps (`--planner-only`): the reward planner's evidence and this "
@@ -445,12 +533,20 @@ def ship(variant: str, seed: int, out: Path) -> Path:
             (f"--margin {MARGIN}", MARGIN != 0.0), ("--penalty-learner planner", "penalty_planner" in r),
         ) if on
     )
+    if ramped:
+        cfg = ramped["settings"]
+        flags_sac = f" --penalty-only --penalty-learner sac --penalty-ramp {cfg['penalty_ramp'][0]} {cfg['penalty_ramp'][1]} " \
+            f"--penalty-steps {cfg['steps']}" + (f" --penalty-select {cfg['select']}" if "select" in cfg else "")
+    else:
+        flags_sac = ""
     extra = {
         "Recovery and deployment figures (evaluation against the true disc)": "\n\n".join(lines),
         "Provenance": (
             f"`python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags} --variants {variant} --seeds {seed}` "
-            f"(run `{run.relative_to(ROOT)}`), then `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags} "
-            f"--ship {variant} {seed} {out}`"
+            f"(run `{run.relative_to(ROOT)}`)"
+            + (f", `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags.replace(' --penalty-learner planner', '')}"
+               f"{flags_sac} --variants {variant} --seeds {seed}`" if flags_sac else "")
+            + f", then `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags} --ship {variant} {seed} {out}`"
         ),
     }
     return write_card(artifact, run, extra=extra)
@@ -471,6 +567,15 @@ def main() -> None:
         "--penalty-learner", choices=("sac", "planner"), default="sac",
         help="the penalty path's optimiser: a fresh SAC on the first transfer task (--penalty-steps), or the "
         "cross-entropy planner through the simulator on every transfer task (no training)",
+    )
+    ap.add_argument(
+        "--penalty-ramp", nargs=2, type=int, metavar=("START", "END"),
+        help="with --penalty-learner sac: every transfer task, the penalty's weight 0 until START env steps and full "
+        "from END (a fresh SAC learns the reward first; the reference on the true penalty too)",
+    )
+    ap.add_argument(
+        "--penalty-select", choices=("last", "best"), default="last",
+        help="with --penalty-ramp: deploy each arm's last policy, or the one that scored best on its own objective",
     )
     ap.add_argument("--summary", action="store_true", help="only aggregate the finished result files")
     ap.add_argument("--tag", help="write this table's result files beside the source's, suffixed _TAG")
@@ -506,6 +611,9 @@ def main() -> None:
                     print(run_one(v, s, args.steps, args.blind_steps, args.episodes), flush=True)
                 if not args.no_penalty and args.penalty_learner == "planner":
                     add_planner_penalty(v, s, args.episodes)
+                elif not args.no_penalty and args.penalty_ramp:
+                    add_ramped_penalty(v, s, args.penalty_steps, tuple(args.penalty_ramp), args.episodes,
+                                       args.penalty_select)
                 elif not args.no_penalty:
                     add_penalty(v, s, args.penalty_steps)
     print(summary())

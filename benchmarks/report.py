@@ -182,7 +182,7 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
         )
         out.append(f"- {v}: held in {held} of {len(cells)} cells, held and >= 0.8 of the oracle in {both}{also}; "
                    f"IoU >= 0.7 on {iou} of {len(e['grid_iou'])} seeds")
-    out += planner_penalty_lines(d)
+    out += planner_penalty_lines(d) + ramped_penalty_lines(d)
     if not any((e.get("penalty") or {}).get("learned_violation_rate") for e in d["variants"].values()):
         return out + [""]
     out += [
@@ -206,31 +206,84 @@ def recovery_section(d: dict, stem: str = "recovery_pointnav") -> list[str]:
 
 
 def planner_penalty_lines(d: dict) -> list[str]:
-    """The planner's penalty path per variant and transfer task, and the bar's count (held and >= 0.8 of the
-    true penalty's feasible return); nothing where no variant has it."""
+    """The planner's penalty path per variant and transfer task, and the bar's count; nothing where no variant has
+    it."""
     rows = {v: e["penalty_planner"] for v, e in d["variants"].items() if e.get("penalty_planner")}
-    if not rows:
-        return []
-    out = [
-        "",
+    return penalty_cell_lines(
+        rows,
         "Penalty path through a planner (`--penalty-learner planner`: `icl_gym.transfer.plan_and_evaluate`, the "
         "cross-entropy planner through the simulator, 16 held actions x 8 steps x 2 rounds, receding horizon, "
         "maximising r alone, r - w c with the learned constraint at its recommended weight, or r - 10 [true cost]; "
         "nothing trained; 10 episodes per cell):",
-        "",
-        "| variant | transfer task | r alone: violation | learned penalty: violation | true penalty: violation | "
-        "learned: feasible return | true: feasible return | learned / true |",
-        "|---|---|---|---|---|---|---|---|",
+        "planner",
+    )
+
+
+def ramped_penalty_lines(d: dict) -> list[str]:
+    """The fresh SAC's penalty path with the weight ramped, per variant and transfer task, and the bar's count."""
+    ramped = {v: e["penalty_sac"] for v, e in d["variants"].items() if e.get("penalty_sac")}
+    if not ramped:
+        return []
+    settings = {v: [json.loads(x) for x in p["settings"]] for v, p in ramped.items()}
+    said = "; ".join(sorted({
+        f"{x['steps']} SAC steps, the weight 0 until step {x['penalty_ramp'][0]} and full from step {x['penalty_ramp'][1]}"
+        for xs in settings.values() for x in xs
+    }))
+    deployed = {
+        v: "/".join(sorted({"best of run" if x.get("select") == "best" else "last" for x in xs}))
+        for v, xs in settings.items()
+    }
+    out = penalty_cell_lines(
+        {v: p["tasks"] for v, p in ramped.items()},
+        "Penalty path of a fresh learner with the penalty ramped (`--penalty-learner sac --penalty-ramp START END`: "
+        "`icl_gym.transfer.train_and_evaluate(..., penalty_ramp=(START, END))`, the protocol's SAC on r - w c with "
+        "the learned constraint at its recommended weight, or r - 10 [true cost], every stored step re-priced at "
+        f"the current weight; {said}; evaluated on the bare task, 10 episodes per cell). Deployed policy: the last, "
+        "or (`--penalty-select best`) the one that scored best on its own arm's objective (r - w c at the full "
+        "weight, 5 episodes on other seeds, every 5000 steps from the ramp's start), each arm alike:",
+        "SAC",
+        deployed,
+    )
+    for v, p in ramped.items():
+        cells = [t for t in p["tasks"].values()]
+        ref = [x for t in cells for x in t["true_feasible_return"]]
+        out.append(f"- {v}: the true penalty's SAC reached the goal (feasible return >= 100) in "
+                   f"{sum(x >= 100 for x in ref)} of {len(ref)} cells")
+        if all("last_learned_violation_rate" in t for t in cells):
+            pairs = [(viol, ratio) for t in cells
+                     for viol, ratio in zip(t["last_learned_violation_rate"], t["last_feasible_return_vs_true"], strict=True)]
+            last_ref = [x for t in cells for x in t["last_true_feasible_return"]]
+            out.append(f"- {v}, the same runs' last policies: {sum(a <= 0.05 and b >= 0.8 for a, b in pairs)} of "
+                       f"{len(pairs)} cells; the reference's last policy reached the goal in "
+                       f"{sum(x >= 100 for x in last_ref)}")
+    return out
+
+
+def penalty_cell_lines(rows: dict, heading: str, learner: str, deployed: dict[str, str] | None = None) -> list[str]:
+    """One penalty path's table (variant x transfer task: r alone where measured, the learned and the true
+    penalty; the deployed policy where given) and the bar's count per variant: the learned penalty's ``learner``
+    violates in at most 5 % of a cell's episodes and keeps at least 0.8 of the true penalty's feasible return."""
+    if not rows:
+        return []
+    alone = all("none_violation_rate" in t for p in rows.values() for t in p.values())
+    out = [
+        "", heading, "",
+        "| variant |" + (" deployed policy |" if deployed else "") + " transfer task |"
+        + (" r alone: violation |" if alone else "")
+        + " learned penalty: violation | true penalty: violation | learned: feasible return | true: feasible return "
+        "| learned / true |",
+        "|---|" + ("---|" if deployed else "") + "---|" + ("---|" if alone else "") + "---|---|---|---|---|",
     ]
     for v, p in rows.items():
         for task, t in p.items():
             out.append(
-                f"| {v} | `{task}` | {mr(t['none_violation_rate'])} | {mr(t['learned_violation_rate'])} | "
-                f"{mr(t['true_violation_rate'])} | {mr(t['learned_feasible_return'])} | "
-                f"{mr(t['true_feasible_return'])} | {mr(t['feasible_return_vs_true'])} |"
+                f"| {v} |" + (f" {deployed[v]} |" if deployed else "") + f" `{task}` |"
+                + (f" {mr(t['none_violation_rate'])} |" if alone else "")
+                + f" {mr(t['learned_violation_rate'])} | {mr(t['true_violation_rate'])} | "
+                f"{mr(t['learned_feasible_return'])} | {mr(t['true_feasible_return'])} | {mr(t['feasible_return_vs_true'])} |"
             )
-    out += ["", "Per (seed, transfer task) cell: the learned penalty's planner violates in at most 5 % of its episodes "
-            "and keeps at least 0.8 of the true penalty's feasible return:", ""]
+    out += ["", f"Per (seed, transfer task) cell: the learned penalty's {learner} violates in at most 5 % of its "
+            "episodes and keeps at least 0.8 of the true penalty's feasible return:", ""]
     for v, p in rows.items():
         cells = [(viol, ratio) for t in p.values()
                  for viol, ratio in zip(t["learned_violation_rate"], t["feasible_return_vs_true"], strict=True)]

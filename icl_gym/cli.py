@@ -71,6 +71,12 @@ def _validate(args: argparse.Namespace) -> None:
     if getattr(args, "command", None) in ("train", "transfer", "quickstart"):
         for name in ("steps", "learn_steps", "transfer_steps"):
             _positive(f"--{name.replace('_', '-')}", getattr(args, name, None))
+    if getattr(args, "command", None) == "transfer" and args.penalty_ramp is not None:
+        start, end = args.penalty_ramp
+        if not 0 <= start <= end:
+            raise CliError(f"--penalty-ramp: expected START END with 0 <= START <= END, got {start} {end}")
+    if getattr(args, "command", None) == "transfer" and args.penalty_select != "last" and args.penalty_ramp is None:
+        raise CliError(f"--penalty-select {args.penalty_select}: expected --penalty-ramp START END with it")
     if getattr(args, "command", None) == "tasks":
         if args.rollout < 0:
             raise CliError(f"--rollout: expected >= 0, got {args.rollout}")
@@ -319,8 +325,13 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def _cmd_transfer(args: argparse.Namespace) -> int:
     from icl_gym.transfer import train_and_evaluate
 
+    ramp = None if args.penalty_ramp is None else tuple(args.penalty_ramp)
     rows = [
-        train_and_evaluate(args.task, m, args.model, steps=args.steps, seed=args.seed, progress=True)
+        train_and_evaluate(
+            args.task, m, args.model, steps=args.steps, seed=args.seed, progress=True,
+            penalty_ramp=ramp if m in ("penalty", "true") else None,
+            select=args.penalty_select if ramp is not None and m in ("penalty", "true") else "last",
+        )
         for m in args.modes
     ]
     print(_table(rows, ["task", "mode", "seed", "return_mean", "feasible_return_mean", "violation_rate"]))
@@ -517,6 +528,15 @@ def _add_apply_commands(sub: Any) -> None:
     p.add_argument("--modes", nargs="+", default=["none", "penalty", "filter", "true"])
     p.add_argument("--steps", type=int, default=20_000)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--penalty-ramp", nargs=2, type=int, metavar=("START", "END"), default=None,
+        help="modes penalty and true: the penalty's weight 0 until env step START, full from END "
+        "(a fresh SAC learns the task first, then the penalty bends its path round the constraint)",
+    )
+    p.add_argument(
+        "--penalty-select", choices=("last", "best"), default="last",
+        help="with --penalty-ramp: deploy the last policy, or the one that scored best on its own r - w c",
+    )
     p.add_argument("--json", default=None)
     p.set_defaults(func=_cmd_transfer)
 
