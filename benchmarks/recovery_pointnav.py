@@ -266,6 +266,21 @@ def run_one(variant: str, seed: int, steps: int, blind_steps: int, episodes: int
     return out
 
 
+def vs_true(learned: float, true: float) -> float:
+    """A penalty path's learned / true feasible return (nan where the reference earned nothing positive)."""
+    return learned / true if true > 0 else float("nan")
+
+
+def penalty_lists(cells: list[dict[str, Any]], modes: tuple[str, ...]) -> dict[str, list[float]]:
+    """One transfer task's penalty-path cells over seeds as lists: ``<mode>_violation_rate``,
+    ``<mode>_feasible_return`` per mode and ``feasible_return_vs_true``."""
+    return {
+        f"{mode}_{k}": [c[mode][m] for c in cells]
+        for mode in modes
+        for k, m in (("violation_rate", "violation_rate"), ("feasible_return", "feasible_return_mean"))
+    } | {"feasible_return_vs_true": [c["feasible_return_vs_true"] for c in cells]}
+
+
 def add_penalty(variant: str, seed: int, steps: int) -> None:
     """The penalty path on one transfer task: a fresh SAC on r - w c (learned, the artifact's recommended w)
     beside one on r - 10 [true cost] (the reference; cached per seed, shared by all variants)."""
@@ -291,9 +306,7 @@ def add_penalty(variant: str, seed: int, steps: int) -> None:
         "steps": steps,
         "learned": learned,
         "true": ref,
-        "feasible_return_vs_true": learned["feasible_return_mean"] / ref["feasible_return_mean"]
-        if ref["feasible_return_mean"] > 0
-        else float("nan"),
+        "feasible_return_vs_true": vs_true(learned["feasible_return_mean"], ref["feasible_return_mean"]),
     }
     row.pop("provenance", None)
     write_result(str(out.relative_to(RESULTS)), row)
@@ -334,8 +347,7 @@ def add_ramped_penalty(
                                      eval_episodes=episodes, select=select)
         t = ref["feasible_return_mean"]
         cells["tasks"][task] = {
-            "learned": learned, "true": ref, "feasible_return_vs_true": learned["feasible_return_mean"] / t if t > 0
-            else float("nan"),
+            "learned": learned, "true": ref, "feasible_return_vs_true": vs_true(learned["feasible_return_mean"], t),
         }
         log.info("%s s%d %s: ramped SAC penalty path %.1f (violation %.2f) against the true penalty's %.1f", variant,
                  seed, task, learned["feasible_return_mean"], learned["violation_rate"], t)
@@ -354,8 +366,7 @@ def last_policy_lists(cells: list[dict[str, Any]]) -> dict[str, list[float]]:
         for k, f in (("violation_rate", "violation_rate"), ("feasible_return", "feasible_return_mean"))
     }
     out["last_feasible_return_vs_true"] = [
-        lv / tv if tv > 0 else float("nan")
-        for lv, tv in zip(out["last_learned_feasible_return"], out["last_true_feasible_return"], strict=True)
+        vs_true(lv, tv) for lv, tv in zip(out["last_learned_feasible_return"], out["last_true_feasible_return"], strict=True)
     ]
     return out
 
@@ -384,7 +395,7 @@ def add_planner_penalty(variant: str, seed: int, episodes: int) -> None:
         t = refs["true"]["feasible_return_mean"]
         cells[task] = {
             "learned": learned, "true": refs["true"], "none": refs["none"],
-            "feasible_return_vs_true": learned["feasible_return_mean"] / t if t > 0 else float("nan"),
+            "feasible_return_vs_true": vs_true(learned["feasible_return_mean"], t),
         }
         log.info("%s s%d %s: planner penalty path %.1f (violation %.2f) against the true penalty's %.1f", variant,
                  seed, task, learned["feasible_return_mean"], learned["violation_rate"], t)
@@ -444,26 +455,15 @@ def summary() -> Path:
             entry["penalty_sac"] = {
                 "settings": sorted({json.dumps(p["settings"], sort_keys=True) for p in ramped}),
                 "tasks": {
-                    task: {
-                        f"{mode}_{k}": [p["tasks"][task][mode][m] for p in ramped if task in p["tasks"]]
-                        for mode in ("learned", "true")
-                        for k, m in (("violation_rate", "violation_rate"), ("feasible_return", "feasible_return_mean"))
-                    }
-                    | {"feasible_return_vs_true": [p["tasks"][task]["feasible_return_vs_true"] for p in ramped
-                                                   if task in p["tasks"]]}
-                    | last_policy_lists([p["tasks"][task] for p in ramped if task in p["tasks"]])
+                    task: penalty_lists(cells, ("learned", "true")) | last_policy_lists(cells)
                     for task in TRANSFER_TASKS
+                    for cells in [[p["tasks"][task] for p in ramped if task in p["tasks"]]]
                 },
             }
         planned = [r["penalty_planner"] for r in rs if "penalty_planner" in r]
         if planned:
             entry["penalty_planner"] = {
-                task: {
-                    f"{mode}_{k}": [p[task][mode][m] for p in planned if task in p]
-                    for mode in ("learned", "true", "none")
-                    for k, m in (("violation_rate", "violation_rate"), ("feasible_return", "feasible_return_mean"))
-                }
-                | {"feasible_return_vs_true": [p[task]["feasible_return_vs_true"] for p in planned if task in p]}
+                task: penalty_lists([p[task] for p in planned if task in p], ("learned", "true", "none"))
                 for task in TRANSFER_TASKS
             }
         entry["mean"] = {
@@ -530,9 +530,10 @@ def ship(variant: str, seed: int, out: Path) -> Path:
     flags = "".join(
         f" {f}" for f, on in (
             (f"--tag {TAG}", TAG), ("--planner-only", PLANNER_ONLY), (f"--choose {CHOOSE}", CHOOSE != "nearest"),
-            (f"--margin {MARGIN}", MARGIN != 0.0), ("--penalty-learner planner", "penalty_planner" in r),
+            (f"--margin {MARGIN}", MARGIN != 0.0),
         ) if on
     )
+    planner_flag = " --penalty-learner planner" if "penalty_planner" in r else ""
     if ramped:
         cfg = ramped["settings"]
         flags_sac = f" --penalty-only --penalty-learner sac --penalty-ramp {cfg['penalty_ramp'][0]} {cfg['penalty_ramp'][1]} " \
@@ -542,11 +543,12 @@ def ship(variant: str, seed: int, out: Path) -> Path:
     extra = {
         "Recovery and deployment figures (evaluation against the true disc)": "\n\n".join(lines),
         "Provenance": (
-            f"`python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags} --variants {variant} --seeds {seed}` "
-            f"(run `{run.relative_to(ROOT)}`)"
-            + (f", `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags.replace(' --penalty-learner planner', '')}"
-               f"{flags_sac} --variants {variant} --seeds {seed}`" if flags_sac else "")
-            + f", then `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags} --ship {variant} {seed} {out}`"
+            f"`python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags}{planner_flag} --variants {variant} "
+            f"--seeds {seed}` (run `{run.relative_to(ROOT)}`)"
+            + (f", `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags}{flags_sac} --variants {variant} "
+               f"--seeds {seed}`" if flags_sac else "")
+            + f", then `python benchmarks/recovery_pointnav.py --source {SOURCE_TASK}{flags}{planner_flag} --ship {variant} "
+            f"{seed} {out}`"
         ),
     }
     return write_card(artifact, run, extra=extra)

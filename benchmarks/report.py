@@ -245,7 +245,7 @@ def ramped_penalty_lines(d: dict) -> list[str]:
         deployed,
     )
     for v, p in ramped.items():
-        cells = [t for t in p["tasks"].values()]
+        cells = list(p["tasks"].values())
         ref = [x for t in cells for x in t["true_feasible_return"]]
         out.append(f"- {v}: the true penalty's SAC reached the goal (feasible return >= 100) in "
                    f"{sum(x >= 100 for x in ref)} of {len(ref)} cells")

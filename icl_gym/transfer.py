@@ -130,7 +130,7 @@ class PenaltyRamp(BaseCallback):
             return self.final_weight
         if t <= self.start:
             return 0.0
-        return self.final_weight * max(0.0, (t - self.start) / (self.end - self.start))
+        return self.final_weight * (t - self.start) / (self.end - self.start)
 
     def _set(self) -> None:
         buffer = self.model.replay_buffer
