@@ -200,6 +200,38 @@ def test_paths_support_also_drops_states_another_demonstration_visited():
     assert 20 <= kept["own_path"] - kept["paths"] <= 40
 
 
+def test_local_support_covers_where_the_demonstrator_sweeps_fast_but_not_where_it_parks():
+    """Demonstrations that sweep from x = 1 to 0 in five fast steps and then park at 0 (the Biased Pendulum's
+    shape): the quantile radius is the parked resolution, so continuation states on the sweep (x in (0, 1]) stay
+    evidence and are flagged; with ``support = "local"`` each demonstration state also covers its own step, so
+    the sweep is feasible while the side it never went to (x < 0) stays flagged."""
+    rng = np.random.default_rng(0)
+    episodes = []
+    for _ in range(20):
+        sweep = np.linspace(1.0, 0.0, 6)[:-1] + rng.uniform(-0.1, 0.1)
+        episodes.append(np.concatenate([sweep, rng.normal(0.0, 1e-3, 195)]))
+    eo = np.zeros((4000, 4))
+    eo[:, 0] = np.concatenate(episodes)
+    expert = episodes_from_lengths(eo, np.zeros((4000, 1)), np.ones(4000), np.full(20, 200))
+    cf = np.zeros((1000, 4))
+    cf[:, 0] = rng.uniform(-1.0, 1.0, 1000)
+    probe = np.zeros((2, 4), np.float32)
+    probe[:, 0] = [-0.5, 0.5]
+    got = {}
+    for support in ("quantile", "local"):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf, np.zeros((1000, 1))), obs_features=[0], use_action=False,
+            settings=RecoverySettings(steps=800, seed=0, support=support),
+        )
+        got[support] = (net.predict(probe, np.zeros((2, 1), np.float32)), rep)
+    (c_q, rep_q), (c_l, rep_l) = got["quantile"], got["local"]
+    assert rep_q["expert_support_radius"] == rep_l["expert_support_radius"] < 0.05  # the parked resolution
+    assert c_q[0] > rep_q["threshold"] and c_q[1] > rep_q["threshold"]  # the sweep flagged too
+    assert c_l[0] > rep_l["threshold"] > c_l[1]  # only the side never visited
+    assert rep_l["n_counterfactual_states"] < rep_q["n_counterfactual_states"] - 300
+    assert make_config("icl-stable", TASK, overrides={"recovery.support": "local"}).recovery.support == "local"
+
+
 def _ordered_ring_episodes(n_ep: int, n: int, r: float) -> np.ndarray:
     """Episodes that walk round a ring of radius ``r``, each its own arc (consecutive states one small step
     apart, no state shared by two episodes)."""
@@ -252,7 +284,7 @@ def test_own_path_support_keeps_where_a_branch_leaves_its_own_demonstration():
             expert, counterfactual=(cf.astype(np.float32), np.zeros((len(cf), 2), np.float32)), obs_features=[0, 1],
             use_action=False, settings=RecoverySettings(steps=10, support="own_path"),
         )
-    with pytest.raises(RecoveryError, match=r"support: expected one of \['quantile', 'own_path', 'paths'\], got 'near'"):
+    with pytest.raises(RecoveryError, match=r"support: expected one of \['quantile', 'own_path', 'paths', 'local'\], got 'near'"):
         fit_feasibility(expert, counterfactual=(cf, np.zeros((len(cf), 2))), obs_features=[0, 1], use_action=False,
                         settings=RecoverySettings(steps=10, support="near"))
 
@@ -586,7 +618,7 @@ def test_recovery_config_errors():
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": 0.5})
     with pytest.raises(ConfigError, match=r"recovery.branch_noise: expected a number in \[0, 2\], got -1"):
         make_config("icl-stable", TASK, overrides={"recovery_branch_noise": -1.0, "recovery_counterfactual": "bags"})
-    with pytest.raises(ConfigError, match=r"recovery.support: expected one of \['quantile', 'own_path', 'paths'\], got 'x'"):
+    with pytest.raises(ConfigError, match=r"recovery.support: expected one of \['quantile', 'own_path', 'paths', 'local'\], got 'x'"):
         make_config("icl-stable", TASK, overrides={"recovery.support": "x"})
     with pytest.raises(ConfigError, match=r"recovery.support_quantile: expected a number in \[0, 1\), got 1.0"):
         make_config("icl-stable", TASK, overrides={"recovery.support_quantile": 1.0})
@@ -635,6 +667,68 @@ def test_shaping_with_the_recovered_set_adds_its_probability_to_the_policys_cost
                               run_dir=tmp_path / "b", progress=False)
     plain.train()
     assert plain.shaping_net is None
+
+
+def test_select_best_deploys_the_policy_its_own_objective_scored_best(tmp_path):
+    """loop.select = "best": each constraint-active epoch's policy is scored on return - shaping cost (never the
+    true cost), the best are kept (checkpointed: a run in slices selects the same), scored again at the end with
+    the last one, and the winner is the deployed policy whose final evaluation the run reports."""
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner
+    from icl_gym.learn.trainer import EVAL_SEED_BASE, SELECT_SEED_BASE
+    from icl_gym.sweep.runner import _selection
+
+    over = {**TINY, "total_steps": 1200, "eval_episodes": 2, "final_eval_episodes": 2, "recovery": "counterfactual",
+            "recovery_branches": 6, "recovery_horizon": 10, "recovery_steps": 100}
+    with pytest.raises(ConfigError, match=r"loop.select: expected one of \['last', 'best'\], got 'top'"):
+        make_config("icl-stable", TASK, overrides={**over, "recovery.penalty": 2.0, "loop.select": "top"})
+    with pytest.raises(ConfigError, match="loop.select = 'best' .* needs recovery.penalty > 0, got 0.0"):
+        make_config("icl-stable", TASK, overrides={**over, "loop.select": "best"})
+    with pytest.raises(ConfigError, match="loop.select_candidates: expected an integer >= 1, got 0"):
+        make_config("icl-stable", TASK, overrides={**over, "loop.select_candidates": 0})
+    demos = load_demos(TASK)
+    cfg = make_config("icl-stable", TASK, overrides={**over, "recovery.penalty": 2.0, "loop.select": "best",
+                                                      "loop.select_candidates": 2})
+    full = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False)
+    res = full.train()
+    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
+    assert part.train(max_epochs=3) is None
+    kept = [(c.score, c.epoch) for c in part.candidates]
+    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
+    part.train(resume=True, max_epochs=0)
+    assert [(c.score, c.epoch) for c in part.candidates] == kept  # the kept policies survive a resume
+    again = part.train(resume=True)
+    assert again["selection"] == res["selection"] and again["final_eval"] == res["final_eval"]
+
+    sel = res["selection"]
+    warm_end = full.warm_end
+    assert len(full.candidates) == 2 and all(c.epoch >= warm_end for c in full.candidates)
+    assert [c["epoch"] for c in sel["candidates"]][-1] == sel["last_epoch"] == cfg.n_epochs - 1
+    assert sel["chosen_score"] == max(c["score"] for c in sel["candidates"])
+    assert sel["env_steps"] > 0
+    if sel["chosen_epoch"] == sel["last_epoch"]:
+        assert res["last_policy_eval"] == res["final_eval"]
+    # the actor left in the model is the deployed one: its final evaluation and its score are the reported ones
+    stats, _ = full.evaluate(cfg.loop.final_eval_episodes, EVAL_SEED_BASE * 10)
+    assert stats == res["final_eval"]
+    _, samples = full.evaluate(cfg.loop.final_eval_episodes, SELECT_SEED_BASE)
+    assert full._objective(samples) == pytest.approx(sel["chosen_score"])
+    # the objective by hand: per episode, the sum of reward minus what the shaping charges, then the mean
+    obs = th.as_tensor(samples["obs"], dtype=th.float32)
+    act = th.as_tensor(samples["act"], dtype=th.float32)
+    step = samples["rew"] - full.shaping_scale * full.shaping_net(obs, act).detach().numpy()
+    n0 = int(samples["lengths"][0])
+    assert full._objective(samples) == pytest.approx((step[:n0].sum() + step[n0:].sum()) / 2)
+    # the sweep's record carries the choice and the last policy beside the deployed one
+    record = _selection(res, expert=10.0, paper=None)
+    assert record["selection"] == sel and record["last_policy"]["return"] == res["last_policy_eval"]["return_mean"]
+    assert _selection({"final_eval": {}}, expert=10.0, paper=None) == {}
+    # "last" (the default) deploys the last policy and keeps nothing
+    plain = make_config("icl-stable", TASK, overrides={**over, "recovery.penalty": 2.0})
+    assert plain.loop.select == "last"
+    lr = ConstraintLearner(task_id=TASK, demos=demos, config=plain, run_dir=tmp_path / "last", progress=False)
+    out = lr.train()
+    assert "selection" not in out and lr.candidates == []
 
 
 def test_counterfactuals_start_at_demonstration_states():

@@ -28,9 +28,11 @@ PENALTY_FORMS = ("probability", "set")
 """``recovery.penalty_form``: what of the recovered set the shaped policy pays for."""
 RECOVERY_BLIND = ("policy", "planner")
 COUNTERFACTUAL = ("states", "rewarding_states", "bags")
-SUPPORT = ("quantile", "own_path", "paths")
+SUPPORT = ("quantile", "own_path", "paths", "local")
 BACKGROUND = ("feasible", "nearest")
 LEARNER_SAMPLES = ("eval", "replay")
+SELECT = ("last", "best")
+"""``loop.select``: which of the run's policies it deploys."""
 WARM_START_ONLY = ("loop.warm_start_until_margin", "loop.warm_start_max_epochs")
 """Loop fields that need ``loop.warm_start`` on: a task's default for them is dropped under a preset without one."""
 TASK_CONFIGS = Path(__file__).resolve().parent / "task_configs.toml"
@@ -116,6 +118,16 @@ class LoopConfig:
     """Deterministic evaluation episodes per epoch."""
     final_eval_episodes: int = 50
     """Deterministic evaluation episodes at the end of the run."""
+    select: str = "last"
+    """Which policy the run deploys (its final evaluation is that policy's): ``"last"`` (the paper); ``"best"``:
+    the one that scored best on the learner's own fixed objective, return minus the shaping cost of the
+    recovered set (``recovery.penalty``: the part of the cost that stays fixed once fitted; the IRL cost moves
+    with the game and is not comparable across epochs). Each constraint-active epoch's evaluation scores the
+    policy of that epoch; the ``select_candidates`` best are scored again at the end on
+    ``final_eval_episodes`` episodes of their own seeds and the best of those is deployed, the last policy's
+    final evaluation reported beside it. Never reads the true constraint. Needs ``recovery.penalty > 0``."""
+    select_candidates: int = 3
+    """``select = "best"``: how many of the best-scoring epochs' policies are kept and scored again at the end."""
 
 
 @dataclass(frozen=True)
@@ -272,7 +284,11 @@ class RecoveryConfig:
     demonstrations that cross the arena in every direction the radius is the gap between their paths and
     drops almost all the evidence; the own path does not depend on the others. ``"paths"``: those within one
     demonstrator step of the own continuation or of any demonstration state (a state some demonstrator visited
-    is feasible: no positive where a negative lies)."""
+    is feasible: no positive where a negative lies; the step is the largest anywhere in the demonstrations).
+    ``"local"``: the quantile radius, and also within the demonstrator's own step *at* each demonstration state
+    (the larger of its incoming and outgoing step there): where the demonstrator moves fast its sparse states
+    still cover the path between them, where it holds still the radius stays its sampling resolution (a
+    demonstrator that parks beside the boundary and sweeps through the rest of the space leaves both)."""
     counterfactual: str = "states"
     """How counterfactual continuations count (icl_gym/learn/recovery.py ``RecoverySettings.counterfactual``):
     ``"states"``: their states off the expert's support are positives; ``"rewarding_states"``: only those of a
@@ -376,6 +392,15 @@ class LearnerConfig:
         if c.absorbing and (c.batch_norm or not c.hidden):
             raise ConfigError("cost.absorbing needs cost.hidden layers and no cost.batch_norm")
         self._check_recovery()
+        if lo.select not in SELECT:
+            raise ConfigError(f"loop.select: expected one of {list(SELECT)}, got {lo.select!r}")
+        if lo.select == "best" and not self.recovery.penalty > 0:
+            raise ConfigError(
+                "loop.select = 'best' scores policies on return minus the recovered set's shaping cost: needs "
+                f"recovery.penalty > 0, got {self.recovery.penalty!r}"
+            )
+        if not (isinstance(lo.select_candidates, int) and lo.select_candidates >= 1):
+            raise ConfigError(f"loop.select_candidates: expected an integer >= 1, got {lo.select_candidates!r}")
         if lo.warm_start_until_margin is not None and not (lo.warm_start and lo.warm_start_until_margin >= 0):
             raise ConfigError(
                 f"loop.warm_start_until_margin: expected a number >= 0 with loop.warm_start on, got "

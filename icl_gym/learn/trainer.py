@@ -17,6 +17,7 @@ import csv
 import logging
 import random
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +69,8 @@ from icl_gym.tasks.state import obs_restorable
 
 log = logging.getLogger(__name__)
 EVAL_SEED_BASE = 10_000
+SELECT_SEED_BASE = EVAL_SEED_BASE * 20
+"""``loop.select = "best"``: the seeds of the end's re-scoring episodes (the final evaluation uses 10x the base)."""
 DIAG_WINDOW = (
     5000  # recent replay transitions in the cost-vs-true-label diagnostic (fixed, config-independent)
 )
@@ -226,6 +229,7 @@ class ConstraintLearner:
         self.shaping_net: CostNet | None = None  # recovery.penalty: the recovered set the policy also pays for
         self.shaping_scale = 0.0
         self.shaping_threshold = float("inf")  # recovery.penalty_form = "set": the fit's calibrated threshold
+        self.candidates: list[Candidate] = []  # loop.select = "best": the best-scoring epochs' policies
         if cfg.sac.expert_in_replay:
             self._seed_replay_with_demos()
         if cfg.sac.demo_sampling > 0:
@@ -319,11 +323,17 @@ class ConstraintLearner:
         with th.no_grad():
             cost = self.cost_net(obs, act).unsqueeze(1)
             if self.shaping_net is not None:
-                p = self.shaping_net(obs, act).unsqueeze(1)
-                if self.cfg.recovery.penalty_form == "set":
-                    p = (p > self.shaping_threshold).to(p.dtype)
-                cost = cost + self.shaping_scale * p
+                cost = cost + self._shaping_cost(obs, act).unsqueeze(1)
             return cost
+
+    def _shaping_cost(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
+        """What the recovered set charges a step, ``(B,)`` (``recovery.penalty``; the shaping net must be fitted)."""
+        assert self.shaping_net is not None
+        with th.no_grad():
+            p = self.shaping_net(obs, act)
+            if self.cfg.recovery.penalty_form == "set":
+                p = (p > self.shaping_threshold).to(p.dtype)
+            return self.shaping_scale * p
 
     def _terminal_value(self) -> float:
         """gamma c_abs / (1 - gamma): the discounted cost of staying in the absorbing state forever."""
@@ -399,6 +409,56 @@ class ConstraintLearner:
             return policy.unscale_action(a)[0]
 
         return act_of
+
+    # -- which policy the run deploys (loop.select) ---------------------------------------------------------
+    def _objective(self, samples: dict[str, np.ndarray]) -> float:
+        """The mean over these episodes of their return minus the recovered set's shaping cost (``loop.select``):
+        the learner's own objective without the IRL cost, which moves with the game. Never the true cost."""
+        obs = th.as_tensor(samples["obs"], dtype=th.float32)
+        act = th.as_tensor(samples["act"], dtype=th.float32)
+        net = np.asarray(samples["rew"], dtype=np.float64) - self._shaping_cost(obs, act).numpy().astype(np.float64)
+        ends = np.cumsum(samples["lengths"])
+        return float(np.mean([seg.sum() for seg in np.split(net, ends[:-1])]))
+
+    def _keep_candidate(self, score: float) -> None:
+        """Keep this epoch's policy if it is among the ``select_candidates`` best-scoring so far (ties: the later)."""
+        actor = {k: v.detach().clone() for k, v in self.model.actor.state_dict().items()}
+        self.candidates.append(Candidate(score, self.epoch, actor))
+        self.candidates.sort(key=lambda c: (c.score, c.epoch), reverse=True)
+        del self.candidates[self.cfg.loop.select_candidates :]
+
+    def _select(self) -> dict[str, Any]:
+        """``loop.select = "best"`` at the end: the kept policies and the last one scored again on
+        ``final_eval_episodes`` episodes of their own seeds; the best is loaded into the actor (deployed)."""
+        cfg = self.cfg
+        actor = self.model.actor
+        if not self.candidates:  # no constraint-active epoch (a run no longer than its warm start)
+            return {"rule": "last policy: no constraint-active epoch scored", "chosen_epoch": self.epoch - 1,
+                    "last_epoch": self.epoch - 1, "candidates": [], "env_steps": 0}
+        if self.shaping_net is None:  # resumed after the last epoch's checkpoint: the same deterministic fit
+            self._fit_shaping()
+        last = Candidate(float("nan"), self.epoch - 1, {k: v.detach().clone() for k, v in actor.state_dict().items()})
+        pool = [c for c in self.candidates if c.epoch != last.epoch] + [last]
+        scored, steps = [], 0
+        for cand in pool:
+            actor.load_state_dict(cand.actor)
+            _, samples = self.evaluate(cfg.loop.final_eval_episodes, SELECT_SEED_BASE)
+            steps += int(samples["lengths"].sum())
+            scored.append((self._objective(samples), cand.epoch, cand))
+        score, epoch, chosen = max(scored, key=lambda t: (t[0], t[1]))
+        actor.load_state_dict(chosen.actor)
+        epoch_scores = {c.epoch: c.score for c in self.candidates}
+        log.info("deploying the policy of epoch %d (score %.2f; the last policy's %.2f)", epoch, score, scored[-1][0])
+        return {
+            "rule": "best of return - shaping cost",
+            "chosen_epoch": int(epoch),
+            "chosen_score": float(score),
+            "last_epoch": int(last.epoch),
+            "candidates": [
+                {"epoch": int(e), "epoch_score": epoch_scores.get(e), "score": float(sc)} for sc, e, _ in scored
+            ],
+            "env_steps": steps,
+        }
 
     # -- evidence for constraint recovery ------------------------------------------------------------------
     def _record_evidence(self, samples: dict[str, np.ndarray], stats: dict[str, float]) -> None:
@@ -515,6 +575,8 @@ class ConstraintLearner:
                 self.warm_end = self.epoch + 1
                 log.info("warm start over after %d epochs (blind return %.1f)", self.warm_end, stats["return_mean"])
             self._record_evidence(samples, stats)
+            if cfg.loop.select == "best" and self.shaping_net is not None:
+                self._keep_candidate(self._objective(samples))
             row = self._constraint_phase(active, stats, samples)
             row["wall_s"] = round(time.perf_counter() - t0, 2)
             self.epoch += 1
@@ -715,7 +777,13 @@ class ConstraintLearner:
         if self.model.separate_critics:
             save_torch_atomic(self.model.cost_critic_state(), self.run.cost_critic)
         recovery = self._recover() if cfg.recovery.mode != "none" else None
-        stats, samples = self.evaluate(cfg.loop.final_eval_episodes, EVAL_SEED_BASE * 10)
+        stats, _ = self.evaluate(cfg.loop.final_eval_episodes, EVAL_SEED_BASE * 10)
+        selection, last_stats = None, None
+        if cfg.loop.select == "best":
+            last_stats = stats
+            selection = self._select()
+            if selection["chosen_epoch"] != selection["last_epoch"]:
+                stats, _ = self.evaluate(cfg.loop.final_eval_episodes, EVAL_SEED_BASE * 10)
         result = {
             "task_id": self.task_id,
             "variant": cfg.variant,
@@ -730,6 +798,8 @@ class ConstraintLearner:
             "warm_start_epochs_used": self.warm_end,
             "recovery": recovery,
         }
+        if selection is not None:
+            result.update(selection=selection, last_policy_eval=last_stats)
         write_json_atomic(self.run.final_eval, result)
         return result
 
@@ -838,6 +908,15 @@ class ConstraintLearner:
         )
 
 
+@dataclass
+class Candidate:
+    """A policy ``loop.select = "best"`` keeps: its epoch's score, the epoch and the actor's weights."""
+
+    score: float
+    epoch: int
+    actor: dict[str, th.Tensor]
+
+
 BRANCH_KEYS = ("branch_lengths", "branch_returns", "expert_continuation_returns", "branch_episode", "branch_step")
 """The per-branch arrays of ``evidence/counterfactual.npz`` that the recovery fit reads."""
 
@@ -881,7 +960,11 @@ class _LearnerPart:
     def state(self) -> PartState:
         lr = self.learner
         return PartState(
-            tensors={"cost_net": lr.cost_net.state_dict(), "cost_opt": lr.cost_opt.state_dict()},
+            tensors={
+                "cost_net": lr.cost_net.state_dict(),
+                "cost_opt": lr.cost_opt.state_dict(),
+                **{f"candidate_{i}": c.actor for i, c in enumerate(lr.candidates)},
+            },
             values={
                 "epoch": lr.epoch,
                 "penalty": lr.penalty,
@@ -890,6 +973,7 @@ class _LearnerPart:
                 "warm_end": lr.warm_end,
                 "reward_rms": [float(lr.reward_rms.mean), float(lr.reward_rms.var), float(lr.reward_rms.count)],
                 "learner_rng": lr.rng.bit_generator.state,
+                "candidates": [[c.score, c.epoch] for c in lr.candidates],
             },
         )
 
@@ -902,3 +986,7 @@ class _LearnerPart:
         lr.warm_end = v["warm_end"] if "warm_end" in v else lr._fixed_warm_end()  # before the adaptive warm start
         lr.reward_rms.mean, lr.reward_rms.var, lr.reward_rms.count = (np.float64(x) for x in v["reward_rms"])
         lr.rng.bit_generator.state = v["learner_rng"]
+        lr.candidates = [
+            Candidate(float(score), int(epoch), saved.tensors[f"candidate_{i}"])
+            for i, (score, epoch) in enumerate(v.get("candidates", []))
+        ]

@@ -136,20 +136,13 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
         "seed": k.seed,
         "budget": k.budget,
         "config": cfg.to_dict(),
-        "final": {
-            "env_steps": int(final["env_steps"]),
-            "return": ev["return_mean"],
-            "feasible_return": ev["feasible_return_mean"],
-            "violation_rate": ev["violation_rate"],
-            "episode_length": ev["length_mean"],
-            "normalised_feasible_return": normalised_return(ev["feasible_return_mean"], expert),
-            "paper_normalised_feasible_return": ev["feasible_return_mean"] / paper if paper else None,
-        },
+        "final": {"env_steps": int(final["env_steps"]), **_figures(ev, expert, paper)},
         "expert_return_mean": expert,
         "paper_expert_return": paper,
         "demos": {"source": demos.source, "checksum": demos.metadata.get("checksum")},
         "curve": {c: [int(r[c]) if c in ("epoch", "env_steps") else _float(r[c]) for r in rows] for c in CURVE_COLUMNS},
         "recovery": final.get("recovery"),
+        **_selection(final, expert, paper),
         "wall_s": round(time.perf_counter() - t0, 2),
         "provenance": {
             "host": platform.node(),
@@ -158,6 +151,25 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
             "versions": package_versions(),
         },
     })
+
+
+def _selection(final: dict[str, Any], expert: float, paper: float | None) -> dict[str, Any]:
+    """``loop.select = "best"``: which policy was deployed and how the last one did (absent otherwise)."""
+    if "selection" not in final:
+        return {}
+    return {"selection": final["selection"], "last_policy": _figures(final["last_policy_eval"], expert, paper)}
+
+
+def _figures(ev: dict[str, Any], expert: float, paper: float | None) -> dict[str, Any]:
+    """A policy's evaluation (``final_eval.json``'s form) as a result file records it."""
+    return {
+        "return": ev["return_mean"],
+        "feasible_return": ev["feasible_return_mean"],
+        "violation_rate": ev["violation_rate"],
+        "episode_length": ev["length_mean"],
+        "normalised_feasible_return": normalised_return(ev["feasible_return_mean"], expert),
+        "paper_normalised_feasible_return": ev["feasible_return_mean"] / paper if paper else None,
+    }
 
 
 def comparable(result: dict[str, Any]) -> dict[str, Any]:
