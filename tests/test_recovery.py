@@ -203,8 +203,9 @@ def test_paths_support_also_drops_states_another_demonstration_visited():
 def test_local_support_covers_where_the_demonstrator_sweeps_fast_but_not_where_it_parks():
     """Demonstrations that sweep from x = 1 to 0 in five fast steps and then park at 0 (the Biased Pendulum's
     shape): the quantile radius is the parked resolution, so continuation states on the sweep (x in (0, 1]) stay
-    evidence and are flagged; with ``support = "local"`` each demonstration state also covers its own step, so
-    the sweep is feasible while the side it never went to (x < 0) stays flagged."""
+    evidence and are flagged; with ``support = "local"`` the radius is measured from the demonstrations' paths
+    (the segments between consecutive states), so the sweep is feasible while the side it never went to (x < 0)
+    stays flagged."""
     rng = np.random.default_rng(0)
     episodes = []
     for _ in range(20):
@@ -228,8 +229,15 @@ def test_local_support_covers_where_the_demonstrator_sweeps_fast_but_not_where_i
     assert rep_q["expert_support_radius"] == rep_l["expert_support_radius"] < 0.05  # the parked resolution
     assert c_q[0] > rep_q["threshold"] and c_q[1] > rep_q["threshold"]  # the sweep flagged too
     assert c_l[0] > rep_l["threshold"] > c_l[1]  # only the side never visited
-    assert rep_l["n_counterfactual_states"] < rep_q["n_counterfactual_states"] - 300
+    assert rep_l["n_counterfactual_states"] < rep_q["n_counterfactual_states"] - 200
     assert make_config("icl-stable", TASK, overrides={"recovery.support": "local"}).recovery.support == "local"
+    # the distance to a path by hand: to the segment's inside, to an end, to a zero-length segment (a parked step)
+    from icl_gym.learn.recovery import _segment_distance
+
+    a, d = np.array([[0.0, 0.0], [5.0, 5.0]]), np.array([[2.0, 0.0], [0.0, 0.0]])
+    got = _segment_distance(np.array([[1.0, 1.0], [3.0, 0.0], [5.0, 6.0], [-1.0, 0.0]]), a, d)
+    assert got == pytest.approx([1.0, 1.0, 1.0, 1.0])
+    assert _segment_distance(np.array([[4.0, 5.0]]), a, d) == pytest.approx([1.0])
 
 
 def _ordered_ring_episodes(n_ep: int, n: int, r: float) -> np.ndarray:

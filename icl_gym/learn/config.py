@@ -285,10 +285,11 @@ class RecoveryConfig:
     drops almost all the evidence; the own path does not depend on the others. ``"paths"``: those within one
     demonstrator step of the own continuation or of any demonstration state (a state some demonstrator visited
     is feasible: no positive where a negative lies; the step is the largest anywhere in the demonstrations).
-    ``"local"``: the quantile radius, and also within the demonstrator's own step *at* each demonstration state
-    (the larger of its incoming and outgoing step there): where the demonstrator moves fast its sparse states
-    still cover the path between them, where it holds still the radius stays its sampling resolution (a
-    demonstrator that parks beside the boundary and sweeps through the rest of the space leaves both)."""
+    ``"local"``: those within the quantile radius of a demonstration's *path*, the segment between two
+    consecutive demonstration states, not only of its states: where the demonstrator moves fast its few
+    states still cover the stretch it passed through, where it holds still the radius stays its sampling
+    resolution, and past where it stopped nothing is covered (a demonstrator that sweeps through the space and
+    parks beside the boundary leaves both)."""
     counterfactual: str = "states"
     """How counterfactual continuations count (icl_gym/learn/recovery.py ``RecoverySettings.counterfactual``):
     ``"states"``: their states off the expert's support are positives; ``"rewarding_states"``: only those of a

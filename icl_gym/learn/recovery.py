@@ -261,7 +261,7 @@ def fit_feasibility(
             (eo, ea) if s.support == "paths" else None, s.min_branches, s.min_share, s.min_region_branches, regions,
         )
     elif len(ev.cf_obs) and len(ho) and s.support_quantile > 0:
-        local = _local_steps(expert, fit_eps, obs_features, use_action) if s.support == "local" else None
+        local = _demo_segments(expert, fit_eps, obs_features, use_action) if s.support == "local" else None
         support_radius = _drop_expert_supported(
             ev, eo, ea, ho, ha, obs_features, use_action, s.support_quantile,
             counterfactual_branches if ev.branches is None else ev.branches, s.min_share, local,
@@ -440,8 +440,8 @@ def _drop_expert_supported(
 ) -> float:
     """A counterfactual state the expert itself visits is no evidence: drop (from ``ev``) those within the
     expert's own sampling resolution (the ``quantile`` of held-out demonstration states' distance to the fitted
-    ones, in the classifier's standardised inputs), and given ``local`` (per fitted demonstration state, its own
-    step: :func:`_local_steps`) also those within that step of it, and with ``min_share`` > 0 those shared by
+    ones, in the classifier's standardised inputs), given ``local`` (the fitted demonstrations' segments between
+    consecutive states: :func:`_demo_segments`) those within it of their *path* instead, and with ``min_share`` > 0 those shared by
     less than that share of their own continuation's best-shared state (:func:`_shared_enough`, continuations
     counted within the same radius; needs the continuations' ``branches``); returns that radius."""
     x_e = _select(eo, ea, obs_features, use_action)
@@ -451,9 +451,8 @@ def _drop_expert_supported(
     x_c = _select(ev.cf_obs, ev.cf_act, obs_features, use_action) / scale
     if local is None:
         far = _nn_distance(x_c, x_e / scale) > radius
-    else:  # supported where within max(radius, the demonstrator's own step there) of some demonstration state
-        steps = np.maximum(np.linalg.norm(local[0] / scale, axis=1), np.linalg.norm(local[1] / scale, axis=1))
-        far = _nn_distance(x_c, x_e / scale, np.maximum(steps, radius), chunk=256) > 0
+    else:  # supported where within the radius of the line between two consecutive demonstration states
+        far = _segment_distance(x_c, local[0] / scale, local[1] / scale) > radius
     if min_share > 0 and far.any():
         lengths = np.asarray((branches or {}).get("branch_lengths", []), dtype=np.int64)
         if int(lengths.sum()) != len(ev.cf_obs):
@@ -752,39 +751,48 @@ def _nearest_background(
     return th.as_tensor(pts, dtype=th.float32), th.as_tensor(label)
 
 
-def _nn_distance(x: np.ndarray, ref: np.ndarray, radii: np.ndarray | None = None, chunk: int = 2048) -> np.ndarray:
-    """Euclidean distance from each row of ``x`` to its nearest row of ``ref`` (chunked, numpy only); with ``radii``
-    (one per row of ``ref``), the least distance to a row minus its radius instead: <= 0 where some ball covers it."""
+def _nn_distance(x: np.ndarray, ref: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """Euclidean distance from each row of ``x`` to its nearest row of ``ref`` (chunked, numpy only)."""
     ref = np.asarray(ref, dtype=np.float64)
     ref_sq = (ref**2).sum(axis=1)
     out = np.empty(len(x))
     for i in range(0, len(x), chunk):
         xi = np.asarray(x[i : i + chunk], dtype=np.float64)
         d2 = (xi**2).sum(axis=1)[:, None] - 2.0 * xi @ ref.T + ref_sq[None, :]
-        if radii is None:
-            out[i : i + chunk] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
-        else:
-            out[i : i + chunk] = (np.sqrt(np.maximum(d2, 0.0)) - radii[None, :]).min(axis=1)
+        out[i : i + chunk] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
     return out
 
 
-def _local_steps(
+def _demo_segments(
     expert: Trajectories, episodes: np.ndarray, obs_features: Any, use_action: bool
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``support = "local"``: per state of these demonstration episodes (in :func:`_gather`'s order), its
-    outgoing and its incoming step in the classifier's inputs (raw units; zero at an episode's end and start):
-    the demonstrator's own resolution where it is, wide where it moves fast, narrow where it holds still."""
-    outgoing, incoming = [], []
+    """``support = "local"``: the segments between consecutive states of these demonstration episodes, in the
+    classifier's inputs (raw units): their start points and their steps, one row per segment."""
+    starts, steps = [], []
     for i in episodes:
         ep = expert.episode(int(i))
-        x = _select(expert.obs[ep], expert.act[ep], obs_features, use_action)
-        d = np.diff(np.asarray(x, dtype=np.float64), axis=0)
-        pad = np.zeros((1, d.shape[1]))
-        outgoing.append(np.concatenate([d, pad]))
-        incoming.append(np.concatenate([pad, d]))
-    if not outgoing:
+        x = np.asarray(_select(expert.obs[ep], expert.act[ep], obs_features, use_action), dtype=np.float64)
+        starts.append(x[:-1])
+        steps.append(np.diff(x, axis=0))
+    if not starts:
         return np.zeros((0, 0)), np.zeros((0, 0))
-    return np.concatenate(outgoing), np.concatenate(incoming)
+    return np.concatenate(starts), np.concatenate(steps)
+
+
+def _segment_distance(x: np.ndarray, a: np.ndarray, d: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """Euclidean distance from each row of ``x`` to the nearest segment ``[a_j, a_j + d_j]`` (chunked)."""
+    a, d = np.asarray(a, dtype=np.float64), np.asarray(d, dtype=np.float64)
+    dd = (d**2).sum(axis=1)
+    ad, aa = (a * d).sum(axis=1), (a**2).sum(axis=1)
+    inv = np.divide(1.0, dd, out=np.zeros_like(dd), where=dd > 0)
+    out = np.empty(len(x))
+    for i in range(0, len(x), chunk):
+        xi = np.asarray(x[i : i + chunk], dtype=np.float64)
+        xa, xd = xi @ a.T, xi @ d.T
+        t = np.clip((xd - ad[None, :]) * inv[None, :], 0.0, 1.0)  # the nearest point a + t d
+        d2 = (xi**2).sum(axis=1)[:, None] - 2.0 * (xa + t * xd) + aa[None, :] + 2.0 * t * ad[None, :] + t**2 * dd[None, :]
+        out[i : i + chunk] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+    return out
 
 
 def _select(obs: np.ndarray, act: np.ndarray, obs_features: list[int] | None, use_action: bool) -> np.ndarray:
