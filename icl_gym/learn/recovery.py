@@ -768,15 +768,13 @@ def _demo_segments(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``support = "local"``: the segments between consecutive states of these demonstration episodes, in the
     classifier's inputs (raw units): their start points and their steps, one row per segment."""
-    starts, steps = [], []
-    for i in episodes:
-        ep = expert.episode(int(i))
-        x = np.asarray(_select(expert.obs[ep], expert.act[ep], obs_features, use_action), dtype=np.float64)
-        starts.append(x[:-1])
-        steps.append(np.diff(x, axis=0))
-    if not starts:
-        return np.zeros((0, 0)), np.zeros((0, 0))
-    return np.concatenate(starts), np.concatenate(steps)
+    x = np.asarray(_select(expert.obs, expert.act, obs_features, use_action), dtype=np.float64)
+    eps = np.asarray(episodes, dtype=np.int64)
+    fitted = Trajectories(expert.obs, expert.act, expert.starts[eps], expert.ends[eps], expert.returns[eps])
+    if not len(fitted):
+        return np.zeros((0, x.shape[1])), np.zeros((0, x.shape[1]))
+    starts = np.concatenate([x[fitted.episode(i)][:-1] for i in range(len(fitted))])
+    return starts, _demo_steps(fitted, x)
 
 
 def _segment_distance(x: np.ndarray, a: np.ndarray, d: np.ndarray, chunk: int = 256) -> np.ndarray:

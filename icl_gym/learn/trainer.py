@@ -422,10 +422,13 @@ class ConstraintLearner:
 
     def _keep_candidate(self, score: float) -> None:
         """Keep this epoch's policy if it is among the ``select_candidates`` best-scoring so far (ties: the later)."""
-        actor = {k: v.detach().clone() for k, v in self.model.actor.state_dict().items()}
-        self.candidates.append(Candidate(score, self.epoch, actor))
+        self.candidates.append(Candidate(score, self.epoch, self._actor_snapshot()))
         self.candidates.sort(key=lambda c: (c.score, c.epoch), reverse=True)
         del self.candidates[self.cfg.loop.select_candidates :]
+
+    def _actor_snapshot(self) -> dict[str, th.Tensor]:
+        """A copy of the actor's weights as they stand (what a candidate keeps)."""
+        return {k: v.detach().clone() for k, v in self.model.actor.state_dict().items()}
 
     def _select(self) -> dict[str, Any]:
         """``loop.select = "best"`` at the end: the kept policies and the last one scored again on
@@ -437,7 +440,7 @@ class ConstraintLearner:
                     "last_epoch": self.epoch - 1, "candidates": [], "env_steps": 0}
         if self.shaping_net is None:  # resumed after the last epoch's checkpoint: the same deterministic fit
             self._fit_shaping()
-        last = Candidate(float("nan"), self.epoch - 1, {k: v.detach().clone() for k, v in actor.state_dict().items()})
+        last = Candidate(float("nan"), self.epoch - 1, self._actor_snapshot())
         pool = [c for c in self.candidates if c.epoch != last.epoch] + [last]
         scored, steps = [], 0
         for cand in pool:
