@@ -240,6 +240,65 @@ def test_local_support_covers_where_the_demonstrator_sweeps_fast_but_not_where_i
     assert _segment_distance(np.array([[4.0, 5.0]]), a, d) == pytest.approx([1.0])
 
 
+def test_path_points_count_where_a_fast_continuation_passed():
+    """Demonstrations parked at x = 0, and continuations that leave them in one step to x <= -1 (the Biased
+    Pendulum's blind policy on some seeds): with the states alone no evidence lies in the gap (-1, 0), and the
+    classifier leaves it feasible; with ``path_points`` the points along each continuation's first segment are
+    evidence too, so the set reaches back towards where the continuations left the demonstrations. The points by
+    hand (path order, the actions along, the branch lengths), and the typed errors."""
+    from icl_gym.learn.recovery import _along_paths, _Evidence
+
+    rng = np.random.default_rng(0)
+    eo = np.zeros((2000, 4))
+    eo[:, 0] = rng.normal(0.0, 1e-3, 2000)
+    expert = episodes_from_lengths(eo, np.zeros((2000, 1)), np.ones(2000), np.full(20, 100))
+    parts = []
+    for _ in range(40):
+        far = np.zeros((10, 4))
+        far[:, 0] = -1.0 - 0.05 * np.arange(10)
+        parts.append(np.concatenate([eo[int(rng.integers(2000))][None], far]))  # from a demonstration state
+    cf = np.concatenate(parts)
+    branches = {"branch_lengths": np.full(40, 11), "branch_returns": np.zeros(40), "expert_continuation_returns": np.zeros(40)}
+    probe = np.zeros((4, 4), np.float32)
+    probe[:, 0] = [-0.7, -0.5, -0.3, -0.1]
+    got = {}
+    for k in (0, 8):
+        net, rep = fit_feasibility(
+            expert, counterfactual=(cf, np.zeros((len(cf), 1))), counterfactual_branches=branches,
+            obs_features=[0], use_action=False, settings=RecoverySettings(steps=800, seed=0, path_points=k),
+        )
+        got[k] = (net.predict(probe, np.zeros((4, 1), np.float32)), rep)
+    (c0, rep0), (c8, rep8) = got[0], got[8]
+    assert c0.max() < rep0["threshold"]  # the gap: no evidence, feasible
+    assert c8[0] > rep8["threshold"] and c8[1] > rep8["threshold"]  # the paths passed there
+    assert rep0["n_counterfactual_path_points"] == 0 and rep8["n_counterfactual_path_points"] == 40 * 10 * 8
+    assert rep8["n_counterfactual_states_rolled"] == rep0["n_counterfactual_states_rolled"] == len(cf)
+    assert rep8["n_counterfactual_states"] > rep0["n_counterfactual_states"] + 40 * 8  # the first segments' points
+    # by hand: two continuations (3 states, 1 state) and an empty one, two points a segment
+    obs = np.array([[0.0], [3.0], [6.0], [9.0]])
+    act = np.array([[0.0], [-3.0], [0.0], [1.0]])
+    ev = _Evidence(obs, act, None, np.zeros(0, np.int64), None, 0)
+    _along_paths(ev, {"branch_lengths": np.array([3, 0, 1]), "branch_returns": np.zeros(3)}, 2)
+    assert ev.cf_obs[:, 0].tolist() == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 9.0]
+    assert ev.cf_act[:, 0].tolist() == [0.0, -1.0, -2.0, -3.0, -2.0, -1.0, 0.0, 1.0]
+    assert ev.branches is not None and ev.branches["branch_lengths"].tolist() == [7, 0, 1]
+    assert ev.branches["branch_returns"].tolist() == [0.0, 0.0, 0.0]
+    with pytest.raises(RecoveryError, match=r"path_points: expected the continuation states of 1 branches \(3 states\), got 4"):
+        _along_paths(_Evidence(obs, act, None, np.zeros(0, np.int64), None, 0), {"branch_lengths": np.array([3])}, 2)
+    with pytest.raises(RecoveryError, match=r"path_points > 0: expected support 'quantile' or 'local', got 'own_path'"):
+        fit_feasibility(
+            expert, counterfactual=(cf, np.zeros((len(cf), 1))), counterfactual_branches=branches, obs_features=[0],
+            use_action=False, settings=RecoverySettings(steps=10, path_points=2, support="own_path"),
+        )
+    assert make_config("icl-stable", TASK, overrides={"recovery.path_points": 8}).recovery.path_points == 8
+    for bad in (-1, 65, 2.5, True):
+        with pytest.raises(ConfigError, match=rf"recovery.path_points: expected an integer in \[0, 64\], got {bad!r}"):
+            make_config("icl-stable", TASK, overrides={"recovery.path_points": bad})
+    for over in ({"recovery.support": "paths"}, {"recovery.counterfactual": "bags"}):
+        with pytest.raises(ConfigError, match=r"recovery.path_points > 0 adds points along the continuations' paths"):
+            make_config("icl-stable", TASK, overrides={"recovery.path_points": 4, **over})
+
+
 def _ordered_ring_episodes(n_ep: int, n: int, r: float) -> np.ndarray:
     """Episodes that walk round a ring of radius ``r``, each its own arc (consecutive states one small step
     apart, no state shared by two episodes)."""

@@ -295,6 +295,14 @@ class RecoveryConfig:
     ``"states"``: their states off the expert's support are positives; ``"rewarding_states"``: only those of a
     continuation that out-earned the demonstrator's own continuation from the same state; ``"bags"``: such a
     continuation is a multiple-instance bag (at least one of its states infeasible)."""
+    path_points: int = 0
+    """The continuations' *paths* are evidence, not only their states (0: the states alone): this many points
+    evenly spaced on each segment between two consecutive states of a continuation, from the demonstration
+    state it started at, count as its states do (``recovery.py::_along_paths``; then the support filter drops
+    those on the demonstrations' support). A blind policy that leaves the demonstrations fast leaves few
+    states near where it left them, so the recovered set's edge falls wherever the classifier's smoothness
+    puts it in that gap, possibly past the true boundary; its path still passed there. Needs ``support``
+    'quantile' or 'local' and ``counterfactual`` other than 'bags' (whose continuations are bags, not states)."""
     branch_noise: float = 0.0
     """Perturb two thirds of the counterfactual continuations (``counterfactual_rollouts``' ``noise``, in
     action half-ranges): more diverse out-earning continuations, so evidence beyond the blind policy's own
@@ -454,6 +462,14 @@ class LearnerConfig:
             raise ConfigError(
                 "recovery.branch_noise > 0 needs recovery.counterfactual 'rewarding_states' or 'bags': with "
                 "'states' every perturbed continuation off the expert's support would count as infeasible"
+            )
+        if not (isinstance(r.path_points, int) and not isinstance(r.path_points, bool) and 0 <= r.path_points <= 64):
+            raise ConfigError(f"recovery.path_points: expected an integer in [0, 64], got {r.path_points!r}")
+        if r.path_points and (r.support not in ("quantile", "local") or r.counterfactual == "bags"):
+            raise ConfigError(
+                "recovery.path_points > 0 adds points along the continuations' paths as evidence states: expected "
+                f"recovery.support 'quantile' or 'local' and recovery.counterfactual 'states' or 'rewarding_states', "
+                f"got support {r.support!r}, counterfactual {r.counterfactual!r}"
             )
         if r.counterfactual not in COUNTERFACTUAL:
             raise ConfigError(

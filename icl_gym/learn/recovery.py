@@ -200,6 +200,12 @@ class RecoverySettings:
     ``"bags"``: such a continuation that earned more than the demonstrator's own continuation
     from the same state (by the margin, scaled to its length) is a multiple-instance bag (at least one of its
     states is infeasible), like the too-rewarding learner episodes; one that did not is no evidence."""
+    path_points: int = 0
+    """The continuations' *paths* count, not only their states: this many points evenly spaced on each segment
+    between two consecutive states of a continuation (from the demonstration state it started at) join the
+    evidence as its states do, before the support filter (0: the states alone; :func:`_along_paths`). A blind
+    policy that leaves the demonstrations fast has few states near where it left them; its path still passed
+    there. Needs the continuations' branch lengths and the ``quantile`` or ``local`` support."""
     seed: int = 0
 
 
@@ -249,6 +255,11 @@ def fit_feasibility(
     eo, ea = _gather(expert, fit_eps)
     ho, ha = _gather(expert, hold_eps)
     n_rolled = len(ev.cf_obs)
+    if s.path_points and len(ev.cf_obs):
+        if s.support not in ("quantile", "local"):
+            raise RecoveryError(f"path_points > 0: expected support 'quantile' or 'local', got {s.support!r}")
+        _along_paths(ev, counterfactual_branches if ev.branches is None else ev.branches, s.path_points)
+    n_path = len(ev.cf_obs) - n_rolled  # before the support filter, like n_rolled
     support_radius = float("nan")
     regions: dict[str, Any] = {}
     if s.background not in BACKGROUND_RULES:
@@ -281,6 +292,7 @@ def fit_feasibility(
         n_counterfactual_states=int(len(ev.cf_obs)),
         n_counterfactual_bags=ev.n_cf_bags,
         n_counterfactual_states_rolled=int(n_rolled),
+        n_counterfactual_path_points=int(n_path),
         **regions,
         expert_support_radius=support_radius,
         n_learner_episodes=0 if ev.learner is None else len(ev.learner),  # with "bags": continuations too
@@ -431,6 +443,35 @@ def _on_own_path(
     lengths = np.asarray(branches["branch_lengths"], dtype=np.int64)
     off, _, _ = _off_own_path(expert, cf_obs, cf_act, branches, obs_features, use_action)
     return np.array([not off[e - n : e].any() for n, e in zip(lengths, np.cumsum(lengths), strict=True)], dtype=bool)
+
+
+def _along_paths(ev: _Evidence, branches: dict[str, np.ndarray] | None, k: int) -> None:
+    """In place: ``k`` points evenly spaced on each segment between two consecutive states of a continuation
+    (observations and actions alike) inserted after the segment's first state, so each continuation's rows stay
+    in path order; ``ev.branches`` gets the new branch lengths (the other per-branch records unchanged)."""
+    lengths = np.asarray((branches or {}).get("branch_lengths", []), dtype=np.int64)
+    n = len(ev.cf_obs)
+    if int(lengths.sum()) != n or (lengths < 0).any():
+        raise RecoveryError(
+            f"path_points: expected the continuation states of {len(lengths)} branches ({int(lengths.sum())} "
+            f"states), got {n} (re-run the warm start's evidence)"
+        )
+    has_next = np.ones(n, dtype=bool)
+    has_next[np.cumsum(lengths)[lengths > 0] - 1] = False  # a continuation's last state starts no segment
+    t = (np.arange(1, k + 1, dtype=np.float64) / (k + 1))[None, :, None]
+
+    def along(x: np.ndarray) -> np.ndarray:
+        x64 = np.asarray(x, dtype=np.float64)
+        rows = np.repeat(x64[:, None, :], k + 1, axis=1)
+        seg = np.nonzero(has_next)[0]
+        rows[seg, 1:] = x64[seg, None, :] + t * (x64[seg + 1] - x64[seg])[:, None, :]
+        keep = np.zeros((n, k + 1), dtype=bool)
+        keep[:, 0] = True
+        keep[seg, 1:] = True
+        return rows[keep].astype(x.dtype)
+
+    ev.cf_obs, ev.cf_act = along(ev.cf_obs), along(ev.cf_act)
+    ev.branches = {**(branches or {}), "branch_lengths": lengths + k * np.maximum(lengths - 1, 0)}
 
 
 def _drop_expert_supported(

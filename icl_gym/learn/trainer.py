@@ -873,6 +873,7 @@ class ConstraintLearner:
             support=cfg.recovery.support,
             counterfactual=cfg.recovery.counterfactual,
             input_noise=cfg.recovery.input_noise,
+            path_points=cfg.recovery.path_points,
             seed=cfg.seed,
         )
         feats = cfg.cost.obs_features if cfg.recovery.obs_features is None else cfg.recovery.obs_features
