@@ -236,6 +236,31 @@ def test_resume_gives_the_same_next_epoch(variant, extra, demos, tmp_path):
     assert all(th.equal(a[k], b[k]) for k in a)
 
 
+def test_a_run_in_slices_records_its_wall_time_over_all_of_them(demos, tmp_path):
+    """``wall_s`` in progress.csv counts from the run's start, not the slice's (it is checkpointed), and
+    final_eval.json's ``wall_s`` adds the final phase to ``train_wall_s``; a checkpoint from before the learner
+    kept it reads the slices off progress.csv, where the column restarted from 0 in each slice."""
+    from icl_gym.learn.trainer import _slices_wall
+
+    cfg = make_config("irl-plus", TASK, overrides=TINY)
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train(max_epochs=2)
+    with open(tmp_path / "r" / "progress.csv") as fh:
+        first = [float(r["wall_s"]) for r in csv.DictReader(fh)]
+    time.sleep(0.3)  # a gap between the slices is not the run's time
+    final = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train(
+        resume=True
+    )
+    with open(tmp_path / "r" / "progress.csv") as fh:
+        walls = [float(r["wall_s"]) for r in csv.DictReader(fh)]
+    assert walls[:2] == first and len(walls) > 2
+    assert all(b > a for a, b in zip(walls, walls[1:], strict=False))  # no restart at the resume
+    assert final["train_wall_s"] == walls[-1] < final["wall_s"]
+    csv_path = tmp_path / "old.csv"
+    csv_path.write_text("epoch,wall_s\n0,10\n1,20\n2,5\n3,15\n4,3\n5,9\n")
+    assert _slices_wall(csv_path, 5) == pytest.approx(20 + 15 + 3)  # epoch 5's row is past the checkpoint
+    assert _slices_wall(csv_path, 0) == 0.0 and _slices_wall(tmp_path / "missing.csv", 3) == 0.0
+
+
 def test_kill_9_then_resume_loses_and_duplicates_no_epoch(tmp_path):
     over = json.dumps({**TINY, "total_steps": 1400})
     code = (

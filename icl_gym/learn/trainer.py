@@ -229,6 +229,7 @@ class ConstraintLearner:
         self.shaping_net: CostNet | None = None  # recovery.penalty: the recovered set the policy also pays for
         self.shaping_scale = 0.0
         self.shaping_threshold = float("inf")  # recovery.penalty_form = "set": the fit's calibrated threshold
+        self.wall_s = 0.0  # training wall time over every slice of the run, to the last epoch (checkpointed)
         self.candidates: list[Candidate] = []  # loop.select = "best": the best-scoring epochs' policies
         if cfg.sac.expert_in_replay:
             self._seed_replay_with_demos()
@@ -565,7 +566,7 @@ class ConstraintLearner:
             desc=f"{cfg.variant} {self.task_id}",
             disable=not self.show_progress,
         )
-        t0 = time.perf_counter()
+        t0, wall_before = time.perf_counter(), self.wall_s
         while self.epoch < stop_at:
             active = self.warm_end is not None and self.epoch >= self.warm_end
             if active and cfg.recovery.penalty > 0 and self.shaping_net is None:
@@ -581,7 +582,7 @@ class ConstraintLearner:
             if cfg.loop.select == "best" and self.shaping_net is not None:
                 self._keep_candidate(self._objective(samples))
             row = self._constraint_phase(active, stats, samples)
-            row["wall_s"] = round(time.perf_counter() - t0, 2)
+            self.wall_s = row["wall_s"] = round(wall_before + time.perf_counter() - t0, 2)
             self.epoch += 1
             self._log_row(row, tb)
             self.save_checkpoint()
@@ -759,6 +760,7 @@ class ConstraintLearner:
     # -- the end ---------------------------------------------------------------------------------------------
     def _finish(self) -> dict[str, Any]:
         cfg = self.cfg
+        t_finish = time.perf_counter()
         save_torch_atomic(self.cost_net.state_dict(), self.run.cost_net)
         write_json_atomic(
             self.run.cost_net_meta,
@@ -800,6 +802,8 @@ class ConstraintLearner:
             "evidence_env_steps": self.evidence_steps,
             "warm_start_epochs_used": self.warm_end,
             "recovery": recovery,
+            "train_wall_s": self.wall_s,
+            "wall_s": round(self.wall_s + time.perf_counter() - t_finish, 2),
         }
         if selection is not None:
             result.update(selection=selection, last_policy_eval=last_stats)
@@ -954,6 +958,18 @@ def _tensorboard(path: Path, purge_step: int) -> Any:
     return SummaryWriter(str(path), purge_step=purge_step or None)
 
 
+def _slices_wall(progress: Path, epoch: int) -> float:
+    """A checkpoint from before the learner kept its wall time: the training wall time to ``epoch`` read off
+    ``progress.csv``, whose ``wall_s`` then restarted from 0 in each slice of the run (the sum of each slice's
+    last value; a slice is where the column drops; the part of an epoch a killed slice lost is not counted)."""
+    if not progress.exists():
+        return 0.0
+    with open(progress, newline="") as fh:
+        walls = [float(r["wall_s"]) for r in csv.DictReader(fh) if int(r["epoch"]) < epoch]
+    ends = [w for w, nxt in zip(walls, walls[1:], strict=False) if nxt < w]
+    return float(sum(ends) + (walls[-1] if walls else 0.0))
+
+
 class _LearnerPart:
     """The learner's own state: the constraint network and its optimiser, the epoch, lambda (fixed or the
     three-level baseline's multiplier), the evidence count, the reward normaliser and the learner's RNG."""
@@ -978,6 +994,7 @@ class _LearnerPart:
                 "reward_rms": [float(lr.reward_rms.mean), float(lr.reward_rms.var), float(lr.reward_rms.count)],
                 "learner_rng": lr.rng.bit_generator.state,
                 "candidates": [[c.score, c.epoch] for c in lr.candidates],
+                "wall_s": lr.wall_s,
             },
         )
 
@@ -990,6 +1007,7 @@ class _LearnerPart:
         lr.warm_end = v["warm_end"] if "warm_end" in v else lr._fixed_warm_end()  # before the adaptive warm start
         lr.reward_rms.mean, lr.reward_rms.var, lr.reward_rms.count = (np.float64(x) for x in v["reward_rms"])
         lr.rng.bit_generator.state = v["learner_rng"]
+        lr.wall_s = float(v["wall_s"]) if "wall_s" in v else _slices_wall(lr.run.progress, lr.epoch)
         lr.candidates = [
             Candidate(float(score), int(epoch), saved.tensors[f"candidate_{i}"])
             for i, (score, epoch) in enumerate(v.get("candidates", []))

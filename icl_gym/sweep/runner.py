@@ -24,7 +24,9 @@ Result schema (``schema_version`` 1): ``schema``, ``schema_version``, ``sweep``,
 paper's expert return or null), ``expert_return_mean``, ``paper_expert_return``, ``demos`` (``source`` and
 ``checksum`` of the demonstrations the run learned from), ``curve`` (per epoch:
 ``epoch``, ``env_steps``, ``eval_return``, ``eval_feasible_return``, ``eval_violation_rate``,
-``cost_auc_vs_true``), ``recovery`` (the learner's recovered-constraint report or null), ``wall_s`` and
+``cost_auc_vs_true``), ``recovery`` (the learner's recovered-constraint report or null), ``wall_s`` (the run's
+wall time over all its slices, training and the final phase, as the learner recorded it; a run finished before
+the learner recorded it: the time of the call that made the record) and
 ``provenance`` (package version and commit, host, engine, library versions, date). Everything but ``wall_s``
 and ``provenance`` is a deterministic function of the spec and the seed.
 """
@@ -143,7 +145,7 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
         "curve": {c: [int(r[c]) if c in ("epoch", "env_steps") else _float(r[c]) for r in rows] for c in CURVE_COLUMNS},
         "recovery": final.get("recovery"),
         **_selection(final, expert, paper),
-        "wall_s": round(time.perf_counter() - t0, 2),
+        "wall_s": float(final["wall_s"]) if "wall_s" in final else round(time.perf_counter() - t0, 2),
         "provenance": {
             "host": platform.node(),
             "pid": os.getpid(),
