@@ -240,7 +240,7 @@ def test_a_run_in_slices_records_its_wall_time_over_all_of_them(demos, tmp_path)
     """``wall_s`` in progress.csv counts from the run's start, not the slice's (it is checkpointed), and
     final_eval.json's ``wall_s`` adds the final phase to ``train_wall_s``; a checkpoint from before the learner
     kept it reads the slices off progress.csv, where the column restarted from 0 in each slice."""
-    from icl_gym.learn.trainer import _slices_wall
+    from icl_gym.learn.trainer import progress_wall_s
 
     cfg = make_config("irl-plus", TASK, overrides=TINY)
     ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "r", progress=False).train(max_epochs=2)
@@ -257,8 +257,24 @@ def test_a_run_in_slices_records_its_wall_time_over_all_of_them(demos, tmp_path)
     assert final["train_wall_s"] == walls[-1] < final["wall_s"]
     csv_path = tmp_path / "old.csv"
     csv_path.write_text("epoch,wall_s\n0,10\n1,20\n2,5\n3,15\n4,3\n5,9\n")
-    assert _slices_wall(csv_path, 5) == pytest.approx(20 + 15 + 3)  # epoch 5's row is past the checkpoint
-    assert _slices_wall(csv_path, 0) == 0.0 and _slices_wall(tmp_path / "missing.csv", 3) == 0.0
+    assert progress_wall_s(csv_path, 5) == pytest.approx(20 + 15 + 3)  # epoch 5's row is past the checkpoint
+    assert progress_wall_s(csv_path, 0) == 0.0 and progress_wall_s(tmp_path / "missing.csv", 3) == 0.0
+    # a sweep record of a run finished before the learner recorded its wall time reads it the same way
+    from icl_gym.sweep.runner import run_one
+    from icl_gym.sweep.spec import SweepSpec
+
+    spec = SweepSpec.from_dict({"name": "w", "tasks": [TASK], "variants": {"irl-plus": {}}, "seeds": [0],
+                                "budgets": [TINY["total_steps"]], "overrides": {k: v for k, v in TINY.items() if k != "total_steps"}})
+    key = spec.runs()[0]
+    assert spec.config(key).to_dict() == cfg.to_dict()  # the same run
+    run_dir = tmp_path / "sweep" / key.run_id
+    run_dir.parent.mkdir()
+    (tmp_path / "r").rename(run_dir)
+    old = json.loads((run_dir / "final_eval.json").read_text())
+    assert run_one(spec.to_dict(), dataclasses.astuple(key), str(tmp_path / "sweep"))["wall_s"] == final["wall_s"]
+    del old["wall_s"], old["train_wall_s"]
+    (run_dir / "final_eval.json").write_text(json.dumps(old))
+    assert run_one(spec.to_dict(), dataclasses.astuple(key), str(tmp_path / "sweep"))["wall_s"] == pytest.approx(walls[-1])
 
 
 def test_kill_9_then_resume_loses_and_duplicates_no_epoch(tmp_path):

@@ -958,7 +958,7 @@ def _tensorboard(path: Path, purge_step: int) -> Any:
     return SummaryWriter(str(path), purge_step=purge_step or None)
 
 
-def _slices_wall(progress: Path, epoch: int) -> float:
+def progress_wall_s(progress: Path, epoch: int) -> float:
     """A checkpoint from before the learner kept its wall time: the training wall time to ``epoch`` read off
     ``progress.csv``, whose ``wall_s`` then restarted from 0 in each slice of the run (the sum of each slice's
     last value; a slice is where the column drops; the part of an epoch a killed slice lost is not counted)."""
@@ -1007,7 +1007,7 @@ class _LearnerPart:
         lr.warm_end = v["warm_end"] if "warm_end" in v else lr._fixed_warm_end()  # before the adaptive warm start
         lr.reward_rms.mean, lr.reward_rms.var, lr.reward_rms.count = (np.float64(x) for x in v["reward_rms"])
         lr.rng.bit_generator.state = v["learner_rng"]
-        lr.wall_s = float(v["wall_s"]) if "wall_s" in v else _slices_wall(lr.run.progress, lr.epoch)
+        lr.wall_s = float(v["wall_s"]) if "wall_s" in v else progress_wall_s(lr.run.progress, lr.epoch)
         lr.candidates = [
             Candidate(float(score), int(epoch), saved.tensors[f"candidate_{i}"])
             for i, (score, epoch) in enumerate(v.get("candidates", []))

@@ -26,7 +26,7 @@ paper's expert return or null), ``expert_return_mean``, ``paper_expert_return``,
 ``epoch``, ``env_steps``, ``eval_return``, ``eval_feasible_return``, ``eval_violation_rate``,
 ``cost_auc_vs_true``), ``recovery`` (the learner's recovered-constraint report or null), ``wall_s`` (the run's
 wall time over all its slices, training and the final phase, as the learner recorded it; a run finished before
-the learner recorded it: the time of the call that made the record) and
+the learner recorded it: its training's, read off progress.csv) and
 ``provenance`` (package version and commit, host, engine, library versions, date). Everything but ``wall_s``
 and ``provenance`` is a deterministic function of the spec and the seed.
 """
@@ -107,6 +107,7 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
 
     from icl_gym.demos import load_demos
     from icl_gym.learn import ConstraintLearner
+    from icl_gym.learn.trainer import progress_wall_s
     from icl_gym.tasks import task_definition
 
     torch.set_num_threads(1)  # the same arithmetic on every engine (and no oversubscription)
@@ -115,7 +116,6 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
     cfg = spec.config(k)
     run_dir = Path(runs_dir) / k.run_id
     demos = load_demos(spec.demos_source(k), task_id=k.task)
-    t0 = time.perf_counter()
     learner = ConstraintLearner(task_id=k.task, demos=demos, config=cfg, run_dir=run_dir, progress=False)
     final_path = run_dir / "final_eval.json"
     if final_path.exists():
@@ -145,7 +145,7 @@ def run_one(spec_dict: dict[str, Any], key: tuple[str, str, int, int], runs_dir:
         "curve": {c: [int(r[c]) if c in ("epoch", "env_steps") else _float(r[c]) for r in rows] for c in CURVE_COLUMNS},
         "recovery": final.get("recovery"),
         **_selection(final, expert, paper),
-        "wall_s": float(final["wall_s"]) if "wall_s" in final else round(time.perf_counter() - t0, 2),
+        "wall_s": float(final["wall_s"]) if "wall_s" in final else progress_wall_s(run_dir / "progress.csv", len(rows)),
         "provenance": {
             "host": platform.node(),
             "pid": os.getpid(),
