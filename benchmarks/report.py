@@ -82,10 +82,10 @@ def learner_section(name: str, d: dict) -> list[str]:
     return out + [""]
 
 
-def mr(xs: list[float]) -> str:
+def mr(xs: list[float], fmt: str = "{:.2f}") -> str:
     """Mean [min, max] over seeds, NaN left out (a ratio whose reference is <= 0)."""
     xs = [x for x in xs if x == x]
-    return f"{sum(xs) / len(xs):.2f} [{min(xs):.2f}, {max(xs):.2f}]" if xs else "–"
+    return f"{fmt.format(sum(xs) / len(xs))} [{fmt.format(min(xs))}, {fmt.format(max(xs))}]" if xs else "–"
 
 
 PLANNER_ONLY_STEM = "recovery_pointnav_goals_planner_only"
@@ -475,24 +475,28 @@ def curve_table(results: list[dict], budget: int, paper: dict) -> list[str]:
         return []
     points = [p for p in CURVE_POINTS if p <= budget]
     cells: dict[tuple[str, str], dict[int, list[float]]] = {}
+    walls: dict[tuple[str, str], list[float]] = {}
     for r in runs:
         scale = (paper.get(r["task"]) or {}).get("expert_return")
         if not scale:
             continue
         for p, v in curve_points(r, tuple(points)).items():
             cells.setdefault((r["task"], r["variant"]), {}).setdefault(p, []).append(v / scale)
+        walls.setdefault((r["task"], r["variant"]), []).append(r["wall_s"] / 60)
     if not cells:
         return []
     out = [
         "Learning curve of the finished runs: the evaluation episodes' feasible return at each point (the last "
-        "per-epoch evaluation at or before it), on the paper's scale, mean [min, max] over seeds:",
+        "per-epoch evaluation at or before it), on the paper's scale, mean [min, max] over seeds, and each run's "
+        "wall time on this 2-core machine (one core a run, often beside another run; a resumed run recorded "
+        "before 2026-12-21 counts its last slice only):",
         "",
-        "| task | variant | " + " | ".join(f"{p // 1000}k steps" for p in points) + " |",
-        "|---|---|" + "---|" * len(points),
+        "| task | variant | " + " | ".join(f"{p // 1000}k steps" for p in points) + " | wall time per run, min |",
+        "|---|---|" + "---|" * (len(points) + 1),
     ]
     for (task, v), by in sorted(cells.items()):
         row = " | ".join(mr(by[p]) + f" ({len(by[p])})" if p in by else "–" for p in points)
-        out.append(f"| `{task.split('/')[-1]}` | {v} | {row} |")
+        out.append(f"| `{task.split('/')[-1]}` | {v} | {row} | {mr(walls[task, v], '{:.0f}')} |")
     return out + [""]
 
 
