@@ -52,7 +52,7 @@ def test_docs_results_md_is_current():
 def test_learning_curve_points_read_the_last_evaluation_at_or_before_each_point():
     report = _report()
     steps = list(range(2000, 200_001, 2000))
-    run = {"budget": 200_000, "task": "ICL/T-v0", "variant": "v",
+    run = {"budget": 200_000, "task": "ICL/T-v0", "variant": "v", "wall_s": 1800.0,
            "curve": {"env_steps": steps, "eval_feasible_return": [float(s) for s in steps]}}
     assert report.curve_points(run) == {50_000: 50_000.0, 100_000: 100_000.0, 200_000: 200_000.0}
     run["curve"]["eval_feasible_return"][steps.index(50_000)] = None  # a missing evaluation: the one before
@@ -60,6 +60,8 @@ def test_learning_curve_points_read_the_last_evaluation_at_or_before_each_point(
     short = {**run, "budget": 100_000}
     assert set(report.curve_points(short)) == {50_000, 100_000}
     table = report.curve_table([run], 200_000, {"ICL/T-v0": {"expert_return": 1000.0}})
-    assert table[2] == "| task | variant | 50k steps | 100k steps | 200k steps |"
-    assert table[4] == "| `T-v0` | v | 48.00 [48.00, 48.00] (1) | 100.00 [100.00, 100.00] (1) | 200.00 [200.00, 200.00] (1) |"
+    assert table[2] == "| task | variant | 50k steps | 100k steps | 200k steps | wall time per run, min |"
+    assert table[4] == (
+        "| `T-v0` | v | 48.00 [48.00, 48.00] (1) | 100.00 [100.00, 100.00] (1) | 200.00 [200.00, 200.00] (1) | 30 [30, 30] |"
+    )
     assert report.curve_table([run], 30_000, {}) == []  # short budgets: the per-epoch curves plot only
