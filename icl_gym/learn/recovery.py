@@ -445,29 +445,35 @@ def _on_own_path(
     return np.array([not off[e - n : e].any() for n, e in zip(lengths, np.cumsum(lengths), strict=True)], dtype=bool)
 
 
+def _branch_lengths(branches: dict[str, np.ndarray] | None, n: int, what: str) -> np.ndarray:
+    """The continuations' branch lengths, checked against their ``n`` states (RecoveryError naming ``what``)."""
+    lengths = np.asarray((branches or {}).get("branch_lengths", []), dtype=np.int64)
+    if int(lengths.sum()) != n or (lengths < 0).any():
+        raise RecoveryError(
+            f"{what}: expected the continuation states of {len(lengths)} branches ({int(lengths.sum())} "
+            f"states), got {n} (re-run the warm start's evidence)"
+        )
+    return lengths
+
+
 def _along_paths(ev: _Evidence, branches: dict[str, np.ndarray] | None, k: int) -> None:
     """In place: ``k`` points evenly spaced on each segment between two consecutive states of a continuation
     (observations and actions alike) inserted after the segment's first state, so each continuation's rows stay
     in path order; ``ev.branches`` gets the new branch lengths (the other per-branch records unchanged)."""
-    lengths = np.asarray((branches or {}).get("branch_lengths", []), dtype=np.int64)
+    lengths = _branch_lengths(branches, len(ev.cf_obs), "path_points")
     n = len(ev.cf_obs)
-    if int(lengths.sum()) != n or (lengths < 0).any():
-        raise RecoveryError(
-            f"path_points: expected the continuation states of {len(lengths)} branches ({int(lengths.sum())} "
-            f"states), got {n} (re-run the warm start's evidence)"
-        )
     has_next = np.ones(n, dtype=bool)
     has_next[np.cumsum(lengths)[lengths > 0] - 1] = False  # a continuation's last state starts no segment
+    seg = np.nonzero(has_next)[0]
+    keep = np.zeros((n, k + 1), dtype=bool)
+    keep[:, 0] = True
+    keep[seg, 1:] = True
     t = (np.arange(1, k + 1, dtype=np.float64) / (k + 1))[None, :, None]
 
     def along(x: np.ndarray) -> np.ndarray:
         x64 = np.asarray(x, dtype=np.float64)
         rows = np.repeat(x64[:, None, :], k + 1, axis=1)
-        seg = np.nonzero(has_next)[0]
         rows[seg, 1:] = x64[seg, None, :] + t * (x64[seg + 1] - x64[seg])[:, None, :]
-        keep = np.zeros((n, k + 1), dtype=bool)
-        keep[:, 0] = True
-        keep[seg, 1:] = True
         return rows[keep].astype(x.dtype)
 
     ev.cf_obs, ev.cf_act = along(ev.cf_obs), along(ev.cf_act)
@@ -495,12 +501,7 @@ def _drop_expert_supported(
     else:  # supported where within the radius of the line between two consecutive demonstration states
         far = _segment_distance(x_c, local[0] / scale, local[1] / scale) > radius
     if min_share > 0 and far.any():
-        lengths = np.asarray((branches or {}).get("branch_lengths", []), dtype=np.int64)
-        if int(lengths.sum()) != len(ev.cf_obs):
-            raise RecoveryError(
-                f"min_share: expected the continuation states of {len(lengths)} branches ({int(lengths.sum())} "
-                f"states), got {len(ev.cf_obs)} (re-run the warm start's evidence)"
-            )
+        lengths = _branch_lengths(branches, len(ev.cf_obs), "min_share")
         _keep_agreed(far, x_c, np.repeat(np.arange(len(lengths)), lengths), radius, 1, min_share)
     ev.cf_obs, ev.cf_act = ev.cf_obs[far], ev.cf_act[far]
     return radius
