@@ -766,6 +766,17 @@ def render() -> str:
                "compilation from its on-disk cache)." if "torch_compile_s" in d else ""),
             "",
         ]
+        if "default_update" in d:
+            u = d["default_update"]
+            out += [
+                f"The whole gradient step ({u['setup']}), eager and through `torch.compile` (losses, their backward "
+                f"pass and the Adam steps; compiling took {u['torch_compile_s']:.1f} s before the timed calls):",
+                "",
+                "| step | ms per gradient step | ratio to eager |",
+                "|---|---|---|",
+                *(f"| {k.replace('_', ' ')} | {v:.2f} | {v / u['ms_median']['eager']:.2f} |" for k, v in u["ms_median"].items()),
+                "",
+            ]
     d = load("runtime_latency.json")
     if d:
         out += [
