@@ -11,7 +11,9 @@ as the reward critic, as in the paper's code), ``default`` (the learner's defaul
 [64, 64] cost critic, ``sac.cost_critic_net``), ``shared`` (Q_c a second output of the reward critic's
 twins, full width: ``sac.shared_cost_critic``), ``delay2+qc1`` (a full-width cost critic of its own, one Q_c
 network instead of twins, ``sac.cost_critics = 1``, and TD3's delayed actor and temperature steps,
-``sac.policy_delay = 2``; ``qc1`` and ``delay2`` each alone) and ``shared+delay2``. Interleaved repeats; medians, the ratios to plain SAC and the matrix work per gradient step (FlopCounterMode) go to
+``sac.policy_delay = 2``; ``qc1`` and ``delay2`` each alone), ``shared+delay2`` and ``default+bf16`` (the
+default with the update's forward passes under CPU autocast to bfloat16, ``sac.precision``; plain SAC stays SB3's
+float32). ``--settings`` picks some of them. Interleaved repeats; medians, the ratios to plain SAC and the matrix work per gradient step (FlopCounterMode) go to
 ``results/throughput.json``; a cProfile of one ``default`` learner run goes to ``results/throughput_profile.txt``.
 """
 
@@ -88,6 +90,7 @@ SETTINGS: dict[str, dict] = {
     "delay2": {"sac.policy_delay": 2},
     "delay2+qc1": {"sac.policy_delay": 2, "sac.cost_critics": 1},
     "shared+delay2": {"sac.shared_cost_critic": True, "sac.policy_delay": 2},
+    "default+bf16": {"sac.precision": "bfloat16"},
 }
 
 
@@ -141,17 +144,19 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--warmup", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--settings", nargs="+", choices=list(SETTINGS), default=list(SETTINGS))
     args = ap.parse_args()
+    settings = {k: SETTINGS[k] for k in args.settings}
     th.set_num_threads(1)
     rows = []
     for task in args.tasks:
         demos = demos_for(task)
-        sps: dict[str, list[float]] = {"sac": [], **{k: [] for k in SETTINGS}}
+        sps: dict[str, list[float]] = {"sac": [], **{k: [] for k in settings}}
         flops: dict[str, float] = {}
         for rep in range(args.repeats):  # interleaved, so drifts in machine load hit every setting alike
             count = rep == 0  # the work per update is counted once, on the first repeat
             measured = {"sac": plain_sac(task, args.steps, args.warmup, count)}
-            for name, setting in SETTINGS.items():
+            for name, setting in settings.items():
                 measured[name] = learner(task, args.steps, args.warmup, demos, setting, count_flops=count)
             for name, (speed, work) in measured.items():
                 sps[name].append(speed)
@@ -163,11 +168,11 @@ def main() -> None:
                 "steps_per_s": {k: statistics.median(v) for k, v in sps.items()},
                 "ratio_over_plain_sac": {
                     k: statistics.median(o / s for o, s in zip(sps[k], sps["sac"], strict=True))
-                    for k in SETTINGS
+                    for k in settings
                 },
                 "samples": sps,
                 "update_flops": flops,
-                "flops_over_plain_sac": {k: flops[k] / flops["sac"] for k in SETTINGS},
+                "flops_over_plain_sac": {k: flops[k] / flops["sac"] for k in settings},
             }
         )
         print(rows[-1])

@@ -719,6 +719,59 @@ def test_the_delay_and_the_cost_critic_count_are_checked_and_default_to_the_pape
     ]
 
 
+def test_the_bfloat16_update_keeps_float32_state_and_resumes_exactly(demos, tmp_path):
+    """sac.precision = "bfloat16": the update's forward passes run under CPU autocast (the critics' outputs differ
+    from float32 by bfloat16 rounding, not more), their outputs, the losses, the gradients and every parameter
+    stay float32, each network moves, and a run resumed mid-way gives the same rows as one straight through."""
+    cfg = make_config("irl-plus", TASK, overrides={**TINY, "precision": "bfloat16", "learning_starts": 101})
+    learner = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "a", progress=False)
+    m = learner.model
+    assert m.precision == "bfloat16"
+    m.learn(150)
+    m.penalty_weight = 1.0
+    data = m.replay_buffer.sample(64)
+    with th.no_grad():
+        low = m._q(m.critic, data.observations, data.actions)
+        full = m.critic(data.observations, data.actions)
+        a, logp = m._pi(data.observations)
+    assert all(q.dtype == th.float32 for q in (*low, a, logp)) and logp.shape == (64, 1)
+    for q_low, q_full in zip(low, full, strict=True):
+        assert not th.equal(q_low, q_full)  # autocast is on ...
+        np.testing.assert_allclose(q_low.numpy(), q_full.numpy(), rtol=0.05, atol=0.02)  # ... and only rounds
+    nets = (m.actor, m.critic, m.cost_critic)
+    before = [[p.detach().clone() for p in net.parameters()] for net in nets]
+    m.train(2, 32)
+    for b, net in zip(before, nets, strict=True):
+        params = list(net.parameters())
+        assert all(p.dtype == th.float32 and th.isfinite(p).all() for p in params)
+        assert any(not th.equal(x, p) for x, p in zip(b, params, strict=True))
+    assert all(p.grad is None or p.grad.dtype == th.float32 for net in nets for p in net.parameters())
+
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False).train()
+    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
+    assert part.train(max_epochs=2) is None
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False).train(resume=True)
+    assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
+
+
+def test_the_update_precision_is_checked_and_defaults_to_float32():
+    """float32 by default (and for a record made before the field existed); anything but the two names is a
+    ConfigError naming the field, the choices and the value; a different precision is a difference between runs."""
+    from icl_gym.learn.config import config_diff, from_record
+    from icl_gym.learn.sac import ICLSAC
+
+    d = make_config("irl-plus", TASK).to_dict()
+    assert d["sac"]["precision"] == "float32"
+    assert from_record({**d, "sac": {k: v for k, v in d["sac"].items() if k != "precision"}}).sac.precision == "float32"
+    with pytest.raises(ConfigError, match=r"sac.precision: expected one of \['float32', 'bfloat16'\], got 'float16'"):
+        make_config("irl-plus", TASK, overrides={"precision": "float16"})
+    with pytest.raises(ValueError, match="precision: expected 'float32' or 'bfloat16', got 'half'"):
+        ICLSAC("MlpPolicy", gym.make(TASK), precision="half")
+    assert config_diff(d, make_config("irl-plus", TASK, overrides={"sac.precision": "bfloat16"}).to_dict()) == [
+        "sac.precision"
+    ]
+
+
 def test_the_recommended_preset_is_the_five_task_sweeps_shaped_learner():
     """``icl-shaped`` is IRL-Plus plus the two switches the five-task sweep measured as ``irl-plus-demos-shaped``:
     on every benchmark task the preset gives that variant's config field for field (so its committed results

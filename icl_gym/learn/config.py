@@ -32,6 +32,7 @@ SUPPORT = ("quantile", "own_path", "paths", "local")
 BACKGROUND = ("feasible", "nearest")
 LEARNER_SAMPLES = ("eval", "replay")
 SELECT = ("last", "best")
+PRECISIONS = ("float32", "bfloat16")
 """``loop.select``: which of the run's policies it deploys."""
 WARM_START_ONLY = ("loop.warm_start_until_margin", "loop.warm_start_max_epochs")
 """Loop fields that need ``loop.warm_start`` on: a task's default for them is dropped under a preset without one."""
@@ -162,6 +163,12 @@ class ForwardConfig:
     """The actor and the entropy temperature take a step every this many gradient steps; the critics and
     the targets every step (TD3's delayed policy updates, Fujimoto et al. 2018). 1: every step (SAC, the
     paper); 2 halves the actor's share of an update."""
+    precision: str = "float32"
+    """The networks' forward passes in SAC's update (actor, critics, their targets): ``"float32"`` (SB3, the
+    paper) or ``"bfloat16"``: the matrix products under CPU autocast to bfloat16 (float32 accumulation), the
+    outputs cast back, so the losses, the gradients' targets, the learned cost and the parameters stay float32.
+    About 0.65x the update's time on a CPU with native bfloat16 (AVX512-BF16 or AMX), slower on one without;
+    ``benchmarks/throughput.py`` measures it (``default+bf16``). The env-step actions and evaluations are float32."""
     cost_critic_entropy: bool = True
     """With separate critics: the entropy bootstrap enters Q_c's target too (the paper's code). Off, Q_c is the
     plain discounted learned cost, the cleaner long-horizon signal for the exported filter output cost_q."""
@@ -439,6 +446,8 @@ class LearnerConfig:
             )
         if s.policy_delay < 1:
             raise ConfigError(f"sac.policy_delay: expected an integer >= 1, got {s.policy_delay!r}")
+        if s.precision not in PRECISIONS:
+            raise ConfigError(f"sac.precision: expected one of {list(PRECISIONS)}, got {s.precision!r}")
         if r.mode != "none" and not (lo.warm_start and lo.warm_start_epochs >= 1):
             raise ConfigError(
                 f"recovery.mode {r.mode!r} needs a warm start (its blind policy makes the counterfactuals); "
@@ -571,6 +580,7 @@ LEGACY_NAMES: dict[str, tuple[str, str]] = {
     "shared_cost_critic": ("sac", "shared_cost_critic"),
     "cost_critics": ("sac", "cost_critics"),
     "policy_delay": ("sac", "policy_delay"),
+    "precision": ("sac", "precision"),
     "cost_critic_entropy": ("sac", "cost_critic_entropy"),
     "policy_reset": ("sac", "policy_reset"),
     "reward_norm": ("sac", "reward_norm"),

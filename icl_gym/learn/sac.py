@@ -16,6 +16,8 @@ temperature's gradient in closed form (its loss is linear in log alpha), and no 
 switches per env step (:class:`ModeCachedSACPolicy`). The result equals
 SB3's update up to float rounding (tested). ``cost_critic_arch`` lets Q_c be narrower than Q_r: it
 approximates the discounted sum of a small network's output, so it need not be as wide as the reward critic.
+``precision="bfloat16"`` runs the update's network forward passes (actor, critics, targets) under CPU autocast
+to bfloat16 and casts their outputs back, so losses, targets, the learned cost and the parameters stay float32.
 """
 
 from __future__ import annotations
@@ -142,6 +144,7 @@ class ICLSAC(SAC):
         shared_cost_critic: bool = False,
         cost_critics: int = 2,
         policy_delay: int = 1,
+        precision: str = "float32",
         **kwargs: Any,
     ) -> None:
         if shared_cost_critic and (not separate_critics or cost_critic_arch is not None or cost_critics != 2):
@@ -150,6 +153,9 @@ class ICLSAC(SAC):
             )
         if cost_critics not in (1, 2) or policy_delay < 1:
             raise ValueError(f"cost_critics: expected 1 or 2, policy_delay >= 1; got {cost_critics}, {policy_delay}")
+        if precision not in ("float32", "bfloat16"):
+            raise ValueError(f"precision: expected 'float32' or 'bfloat16', got {precision!r}")
+        self.precision = precision
         self.cost_critics = cost_critics
         self.policy_delay = policy_delay
         self.shared_cost_critic = shared_cost_critic
@@ -240,6 +246,25 @@ class ICLSAC(SAC):
         else:
             polyak_update(params, targets, self.tau)
 
+    def _q(self, critic: ContinuousCritic, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, ...]:
+        """A critic's twins on (s, a); with ``precision = "bfloat16"`` their products under CPU autocast and the
+        outputs cast back to float32 (in float32 this is the plain call, no cast)."""
+        if self.precision == "float32":
+            return critic(obs, actions)
+        with th.autocast("cpu", dtype=th.bfloat16):
+            out = critic(obs, actions)
+        return tuple(q.float() for q in out)
+
+    def _pi(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """a ~ pi(s) and log pi(a|s) as (B, A), (B, 1), in the update's precision (outputs float32)."""
+        if self.precision == "float32":
+            actions, log_prob = self.actor.action_log_prob(obs)
+        else:
+            with th.autocast("cpu", dtype=th.bfloat16):
+                actions, log_prob = self.actor.action_log_prob(obs)
+            actions, log_prob = actions.float(), log_prob.float()
+        return actions, log_prob.reshape(-1, 1)
+
     def _column(self, q: th.Tensor, column: int) -> th.Tensor:
         return q[:, column : column + 1] if self.shared_cost_critic else q
 
@@ -303,8 +328,7 @@ class ICLSAC(SAC):
     def _policy_samples(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor]:
         """a ~ pi(s) with its log-prob (a' ~ pi(s') is drawn later, in :meth:`_targets`, as SB3 does: one actor
         pass over s and s' together would double the actor's backward pass, whose s' half has zero gradient)."""
-        actions_pi, log_prob = self.actor.action_log_prob(data.observations)
-        return actions_pi, log_prob.reshape(-1, 1)
+        return self._pi(data.observations)
 
     def _entropy_step(self, log_prob: th.Tensor, logs: dict[str, list[float]]) -> th.Tensor:
         """The entropy coefficient alpha (one Adam step on it when it is learned)."""
@@ -333,9 +357,8 @@ class ICLSAC(SAC):
     ) -> tuple[th.Tensor, th.Tensor | None]:
         """Soft Bellman targets of Q_r (true reward) and, when a cost is in play, of Q_c (learned cost)."""
         discounts = data.discounts if data.discounts is not None else self.gamma
-        next_actions, next_log_prob = self.actor.action_log_prob(data.next_observations)
-        next_log_prob = next_log_prob.reshape(-1, 1)
-        next_all = self.critic_target(data.next_observations, next_actions)
+        next_actions, next_log_prob = self._pi(data.next_observations)
+        next_all = self._q(self.critic_target, data.next_observations, next_actions)
         next_q = self._twin_min(next_all, 0)
         target_q = data.rewards + (1 - data.dones) * discounts * (next_q - ent_coef * next_log_prob)
         if not use_qc:
@@ -347,7 +370,7 @@ class ICLSAC(SAC):
         if self.shared_cost_critic:
             next_qc = self._twin_min(next_all, 1)
         else:
-            next_qc = self._twin_min(self.cost_critic_target(data.next_observations, next_actions), 0)
+            next_qc = self._twin_min(self._q(self.cost_critic_target, data.next_observations, next_actions), 0)
         if self.cost_critic_entropy:  # as in the paper's code: the entropy bootstrap enters both
             next_qc = next_qc - ent_coef * next_log_prob
         return target_q, cost + (1 - data.dones) * discounts * next_qc
@@ -356,7 +379,7 @@ class ICLSAC(SAC):
         self, data: ReplayBufferSamples, target_q: th.Tensor, target_qc: th.Tensor | None, logs: dict[str, list[float]]
     ) -> None:
         """One Adam step of Q_r's twins (and Q_c's; on the fast path one backward pass for both losses)."""
-        out = self.critic(data.observations, data.actions)
+        out = self._q(self.critic, data.observations, data.actions)
         critic_loss = 0.5 * sum(F.mse_loss(self._column(q, 0), target_q) for q in out)
         assert isinstance(critic_loss, th.Tensor)
         logs["critic_loss"].append(critic_loss.item())
@@ -375,7 +398,7 @@ class ICLSAC(SAC):
             self.critic.optimizer.step()
         if target_qc is None:
             return
-        qc_loss = 0.5 * sum(F.mse_loss(q, target_qc) for q in self.cost_critic(data.observations, data.actions))
+        qc_loss = 0.5 * sum(F.mse_loss(q, target_qc) for q in self._q(self.cost_critic, data.observations, data.actions))
         assert isinstance(qc_loss, th.Tensor)
         logs["cost_critic_loss"].append(qc_loss.item())
         self.cost_critic.optimizer.zero_grad()
@@ -395,11 +418,11 @@ class ICLSAC(SAC):
     ) -> None:
         """One Adam step of the actor on alpha log pi - min Q_r (+ lambda min Q_c)."""
         self._hold_critic_weights(True)
-        out = self.critic(data.observations, actions_pi)
+        out = self._q(self.critic, data.observations, actions_pi)
         actor_loss = ent_coef * log_prob - self._twin_min(out, 0)
         if use_qc:
             qc = self._twin_min(out, 1) if self.shared_cost_critic else self._twin_min(
-                self.cost_critic(data.observations, actions_pi), 0
+                self._q(self.cost_critic, data.observations, actions_pi), 0
             )
             actor_loss = actor_loss + self.penalty_weight * qc
         actor_loss = actor_loss.mean()

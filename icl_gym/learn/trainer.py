@@ -277,6 +277,7 @@ class ConstraintLearner:
             shared_cost_critic=cfg.sac.separate_critics and cfg.sac.shared_cost_critic,
             cost_critics=cfg.sac.cost_critics,
             policy_delay=cfg.sac.policy_delay,
+            precision=cfg.sac.precision,
             ent_lr=cfg.sac.ent_lr,
         )
 
