@@ -460,8 +460,8 @@ def _along_paths(ev: _Evidence, branches: dict[str, np.ndarray] | None, k: int) 
     """In place: ``k`` points evenly spaced on each segment between two consecutive states of a continuation
     (observations and actions alike) inserted after the segment's first state, so each continuation's rows stay
     in path order; ``ev.branches`` gets the new branch lengths (the other per-branch records unchanged)."""
-    lengths = _branch_lengths(branches, len(ev.cf_obs), "path_points")
     n = len(ev.cf_obs)
+    lengths = _branch_lengths(branches, n, "path_points")
     has_next = np.ones(n, dtype=bool)
     has_next[np.cumsum(lengths)[lengths > 0] - 1] = False  # a continuation's last state starts no segment
     seg = np.nonzero(has_next)[0]

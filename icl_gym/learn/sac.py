@@ -34,6 +34,8 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import ContinuousCritic, SACPolicy
 from torch.nn import functional as F
 
+from icl_gym.learn.config import PRECISIONS
+
 CostFn = Callable[[th.Tensor, th.Tensor], th.Tensor]  # (obs, act) -> (B, 1) learned cost, no grad
 
 
@@ -153,8 +155,8 @@ class ICLSAC(SAC):
             )
         if cost_critics not in (1, 2) or policy_delay < 1:
             raise ValueError(f"cost_critics: expected 1 or 2, policy_delay >= 1; got {cost_critics}, {policy_delay}")
-        if precision not in ("float32", "bfloat16"):
-            raise ValueError(f"precision: expected 'float32' or 'bfloat16', got {precision!r}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision: expected {' or '.join(map(repr, PRECISIONS))}, got {precision!r}")
         self.precision = precision
         self.cost_critics = cost_critics
         self.policy_delay = policy_delay
