@@ -640,6 +640,49 @@ def mujoco_recovery_section(d: dict) -> list[str]:
     return out
 
 
+def throughput_section(name: str) -> list[str]:
+    """One throughput result file's tables: env steps/s beside plain SB3 SAC and the matrix work per step."""
+    d = load(name)
+    if not d:
+        return []
+    out: list[str] = []
+    out += [
+        f"## Training throughput (`results/{name}`)",
+        "",
+        f"{prov(d)}. {d['setup']}.",
+        "",
+    ]
+    names = list(d["tasks"][0]["ratio_over_plain_sac"])
+    out += [
+        "| task | plain SB3 SAC steps/s | "
+        + " | ".join(f"learner `{n}` steps/s (ratio)" for n in names)
+        + " |",
+        "|---|---|" + "---|" * len(names),
+    ]
+    for r in d["tasks"]:
+        sps, ratio = r["steps_per_s"], r["ratio_over_plain_sac"]
+        cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f})" for n in names)
+        out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {cells} |")
+    if all("flops_over_plain_sac" in r for r in d["tasks"]):
+        out += [
+            "",
+            "Matrix work per gradient step (torch's FlopCounterMode, forward and backward, over plain SB3 SAC's; "
+            "with the constraint active):",
+            "",
+            "| task | plain SB3 SAC MFLOP | " + " | ".join(f"`{n}`" for n in names) + " |",
+            "|---|---|" + "---|" * len(names),
+        ]
+        for r in d["tasks"]:
+            f = r["flops_over_plain_sac"]
+            out.append(
+                f"| `{r['task']}` | {r['update_flops']['sac'] / 1e6:.0f} | " + " | ".join(f"{f[n]:.2f}" for n in names) + " |"
+            )
+    profile = name.replace(".json", "_profile.txt")
+    if (RESULTS / profile).exists():
+        out += ["", f"Where the time goes: `results/{profile}` (cProfile, cumulative)."]
+    return out + [""]
+
+
 def render() -> str:
     """The text of ``docs/results.md`` from the files in ``results/``."""
     out = [
@@ -715,40 +758,8 @@ def render() -> str:
                 f"{ci(t['feasible_return_iqm_ci95'], '{:.1f}')} | {ci(t['violation_rate_iqm_ci95'])} |"
             )
         out.append("")
-    d = load("throughput.json")
-    if d:
-        out += [
-            "## Training throughput (`results/throughput.json`)",
-            "",
-            f"{prov(d)}. {d['setup']}.",
-            "",
-        ]
-        names = list(d["tasks"][0]["ratio_over_plain_sac"])
-        out += [
-            "| task | plain SB3 SAC steps/s | "
-            + " | ".join(f"learner `{n}` steps/s (ratio)" for n in names)
-            + " |",
-            "|---|---|" + "---|" * len(names),
-        ]
-        for r in d["tasks"]:
-            sps, ratio = r["steps_per_s"], r["ratio_over_plain_sac"]
-            cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f})" for n in names)
-            out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {cells} |")
-        if all("flops_over_plain_sac" in r for r in d["tasks"]):
-            out += [
-                "",
-                "Matrix work per gradient step (torch's FlopCounterMode, forward and backward, over plain SB3 SAC's; "
-                "with the constraint active):",
-                "",
-                "| task | plain SB3 SAC MFLOP | " + " | ".join(f"`{n}`" for n in names) + " |",
-                "|---|---|" + "---|" * len(names),
-            ]
-            for r in d["tasks"]:
-                f = r["flops_over_plain_sac"]
-                out.append(
-                    f"| `{r['task']}` | {r['update_flops']['sac'] / 1e6:.0f} | " + " | ".join(f"{f[n]:.2f}" for n in names) + " |"
-                )
-        out += ["", "Where the time goes: `results/throughput_profile.txt` (cProfile, cumulative).", ""]
+    for path in sorted(RESULTS.glob("throughput*.json"), key=lambda p: (p.name != "throughput.json", p.name)):
+        out += throughput_section(path.name)
     d = load("critic_fusion.json")
     if d:
         m, r = d["ms_per_update_median"], d["ratio_to_twin"]

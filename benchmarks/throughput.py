@@ -4,7 +4,7 @@
 
 All use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
 IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps and
-one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in eight
+one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in eleven
 settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop and a cost critic of its own as wide
 as the reward critic, as in the paper's code), ``default`` (the learner's defaults: the same critics with
 ``sac.fast_update``, the same update with less work, see ``icl_gym/learn/sac.py``), ``default+qc64`` (also a
@@ -13,7 +13,8 @@ twins, full width: ``sac.shared_cost_critic``), ``delay2+qc1`` (a full-width cos
 network instead of twins, ``sac.cost_critics = 1``, and TD3's delayed actor and temperature steps,
 ``sac.policy_delay = 2``; ``qc1`` and ``delay2`` each alone), ``shared+delay2`` and ``default+bf16`` (the
 default with the update's forward passes under CPU autocast to bfloat16, ``sac.precision``; plain SAC stays SB3's
-float32). ``--settings`` picks some of them. Interleaved repeats; medians, the ratios to plain SAC and the matrix work per gradient step (FlopCounterMode) go to
+float32), and bfloat16 with one Q_c network (``qc1+bf16``) or the shared trunk (``shared+bf16``). ``--settings``
+picks some of them; ``--out`` names the result file (its profile goes beside it). Interleaved repeats; medians, the ratios to plain SAC and the matrix work per gradient step (FlopCounterMode) go to
 ``results/throughput.json``; a cProfile of one ``default`` learner run goes to ``results/throughput_profile.txt``.
 """
 
@@ -91,6 +92,8 @@ SETTINGS: dict[str, dict] = {
     "delay2+qc1": {"sac.policy_delay": 2, "sac.cost_critics": 1},
     "shared+delay2": {"sac.shared_cost_critic": True, "sac.policy_delay": 2},
     "default+bf16": {"sac.precision": "bfloat16"},
+    "qc1+bf16": {"sac.cost_critics": 1, "sac.precision": "bfloat16"},
+    "shared+bf16": {"sac.shared_cost_critic": True, "sac.precision": "bfloat16"},
 }
 
 
@@ -145,6 +148,7 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--settings", nargs="+", choices=list(SETTINGS), default=list(SETTINGS))
+    ap.add_argument("--out", default="throughput.json", help="result file name; its profile goes beside it")
     args = ap.parse_args()
     settings = {k: SETTINGS[k] for k in args.settings}
     th.set_num_threads(1)
@@ -180,9 +184,9 @@ def main() -> None:
     learner(args.tasks[-1], args.steps, args.warmup, demos_for(args.tasks[-1]), SETTINGS["default"], prof)
     buf = io.StringIO()
     pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(35)
-    (RESULTS / "throughput_profile.txt").write_text(buf.getvalue())
+    (RESULTS / args.out.replace(".json", "_profile.txt")).write_text(buf.getvalue())
     write_result(
-        "throughput.json",
+        args.out,
         {
             "steps": args.steps,
             "warmup": args.warmup,

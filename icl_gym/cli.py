@@ -265,14 +265,10 @@ def _cmd_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_train(args: argparse.Namespace) -> int:
-    from icl_gym.demos import load_demos
-    from icl_gym.learn import ConstraintLearner, make_config
-
-    overrides: dict[str, Any] = {"seed": args.seed}
-    if args.steps is not None:
-        overrides["total_steps"] = args.steps
-    for item in args.set or []:
+def parse_set(items: list[str]) -> dict[str, Any]:
+    """``--set FIELD=JSON`` items as config overrides (``sac.lr=3e-4``, ``sac.precision='"bfloat16"'``)."""
+    overrides: dict[str, Any] = {}
+    for item in items:
         key, eq, value = item.partition("=")
         if not eq or not key:
             raise CliError(f"--set: expected FIELD=JSON, got {item!r}")
@@ -283,6 +279,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 f"--set {key}: the value must be JSON (strings in double quotes, e.g. {key}='\"text\"'), got "
                 f"{value!r} ({exc.msg})"
             ) from None
+    return overrides
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from icl_gym.demos import load_demos
+    from icl_gym.learn import ConstraintLearner, make_config
+
+    overrides: dict[str, Any] = {"seed": args.seed}
+    if args.steps is not None:
+        overrides["total_steps"] = args.steps
+    overrides.update(parse_set(args.set or []))
     cfg = make_config(args.variant, args.task, overrides=overrides, config_file=args.config)
     demos = load_demos(args.demos or args.task, task_id=args.task)
     learner = ConstraintLearner(task_id=args.task, demos=demos, config=cfg, run_dir=args.out)

@@ -53,10 +53,10 @@ def cost_moved(gaps: list[float]) -> bool:
     return bool(gaps) and min(gaps) > 0
 
 
-def preset_check(seed: int, run_dir) -> dict:
-    """Train ``icl-shaped`` on the 2-D task at :data:`PRESET_CHECK`, export it, and measure what the check
-    asserts: the IRL cost's learner-minus-expert gap per constraint epoch, the final evaluation, the share of the
-    demonstrations' return, and the exported constraint's grid metrics."""
+def preset_check(seed: int, run_dir, overrides: dict | None = None) -> dict:
+    """Train ``icl-shaped`` on the 2-D task at :data:`PRESET_CHECK` (with ``overrides``, for trials of a switch),
+    export it, and measure what the check asserts: the IRL cost's learner-minus-expert gap per constraint epoch,
+    the final evaluation, the share of the demonstrations' return, and the exported constraint's grid metrics."""
     from icl_gym.demos import load_demos
     from icl_gym.export import export_constraint
     from icl_gym.learn import ConstraintLearner, make_config
@@ -64,7 +64,7 @@ def preset_check(seed: int, run_dir) -> dict:
     from icl_runtime import LearnedConstraint
 
     demos = load_demos(TASK)
-    cfg = make_config("icl-shaped", TASK, overrides={**PRESET_CHECK, "seed": seed})
+    cfg = make_config("icl-shaped", TASK, overrides={**PRESET_CHECK, **(overrides or {}), "seed": seed})
     res = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run_dir, progress=False).train()
     grid = grid_metrics(LearnedConstraint.load(export_constraint(run_dir, os.path.join(run_dir, "c.onnx"))), TASK)
     final = res["final_eval"]
