@@ -640,6 +640,37 @@ def mujoco_recovery_section(d: dict) -> list[str]:
     return out
 
 
+def preset_check_section(name: str) -> list[str]:
+    """One trial file of CI's preset check: how many seeds passed, the worst seed, what is recorded beside it;
+    a file made with ``--set`` names the switches it changed."""
+    d = load(name)
+    if not d:
+        return []
+    t = d["trials"]
+    bar = d["bar"]
+    overrides = d.get("overrides") or {}
+    changed = (" with " + ", ".join(f"`{k} = {json.dumps(v)}`" for k, v in overrides.items())) if overrides else ""
+    switched = f", {', '.join(f'`{k}`' for k in overrides)} changed" if overrides else ""
+    out: list[str] = []
+    out += [
+        f"## CI's learning check of the recommended preset over seeds{switched} (`results/{name}`)",
+        "",
+        f"{prov(d)}. `{d['test']}` in its exact configuration{changed} (icl-shaped on the 2-D task, "
+        f"{d['budget']['total_steps']} env steps: the task's warm start and one constraint epoch): passed for "
+        f"{d['passed']} of {len(d['seeds'])} seeds (bar: the learner-minus-expert IRL cost > 0 in every "
+        f"constraint epoch and the exported constraint's grid ROC-AUC >= {bar['grid_auc']:g}). Worst seed: cost "
+        f"gap {min(min(r['learner_minus_expert_cost']) for r in t):.4f}, grid AUC "
+        f"{min(r['grid_auc'] for r in t):.3f} (grid IoU {min(r['grid_iou'] for r in t):.2f}-"
+        f"{max(r['grid_iou'] for r in t):.2f}). Recorded, not asserted: the final policy violates in "
+        f"{sum(r['violation_rate'] > 0 for r in t)} of {len(t)} seeds and earns "
+        f"{statistics.median(r['return_share'] for r in t):.2f} of the demonstrations' return (median; min "
+        f"{min(r['return_share'] for r in t):.2f}); {statistics.median(r['wall_s'] for r in t):.0f} s per seed "
+        "(median, on a loaded machine).",
+        "",
+    ]
+    return out
+
+
 def throughput_section(name: str) -> list[str]:
     """One throughput result file's tables: env steps/s beside plain SB3 SAC and the matrix work per step."""
     d = load(name)
@@ -721,26 +752,8 @@ def render() -> str:
             f"{len(d['seeds'])} seeds; smallest learner-minus-expert cost gap over all active epochs {worst:.4f}.",
             "",
         ]
-    d = load("preset_check_trials.json")
-    if d:
-        t = d["trials"]
-        bar = d["bar"]
-        out += [
-            "## CI's learning check of the recommended preset over seeds (`results/preset_check_trials.json`)",
-            "",
-            f"{prov(d)}. `{d['test']}` in its exact configuration (icl-shaped on the 2-D task, "
-            f"{d['budget']['total_steps']} env steps: the task's warm start and one constraint epoch): passed for "
-            f"{d['passed']} of {len(d['seeds'])} seeds (bar: the learner-minus-expert IRL cost > 0 in every "
-            f"constraint epoch and the exported constraint's grid ROC-AUC >= {bar['grid_auc']:g}). Worst seed: cost "
-            f"gap {min(min(r['learner_minus_expert_cost']) for r in t):.4f}, grid AUC "
-            f"{min(r['grid_auc'] for r in t):.3f} (grid IoU {min(r['grid_iou'] for r in t):.2f}-"
-            f"{max(r['grid_iou'] for r in t):.2f}). Recorded, not asserted: the final policy violates in "
-            f"{sum(r['violation_rate'] > 0 for r in t)} of {len(t)} seeds and earns "
-            f"{statistics.median(r['return_share'] for r in t):.2f} of the demonstrations' return (median; min "
-            f"{min(r['return_share'] for r in t):.2f}); {statistics.median(r['wall_s'] for r in t):.0f} s per seed "
-            "(median, on a loaded machine).",
-            "",
-        ]
+    for path in sorted(RESULTS.glob("preset_check_trials*.json"), key=lambda p: (p.name != "preset_check_trials.json", p.name)):
+        out += preset_check_section(path.name)
     d = load("transfer_pointnav.json")
     if d:
         out += [

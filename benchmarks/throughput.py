@@ -4,7 +4,7 @@
 
 All use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
 IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps and
-one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in eleven
+one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in twelve
 settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop and a cost critic of its own as wide
 as the reward critic, as in the paper's code), ``default`` (the learner's defaults: the same critics with
 ``sac.fast_update``, the same update with less work, see ``icl_gym/learn/sac.py``), ``default+qc64`` (also a
@@ -13,7 +13,9 @@ twins, full width: ``sac.shared_cost_critic``), ``delay2+qc1`` (a full-width cos
 network instead of twins, ``sac.cost_critics = 1``, and TD3's delayed actor and temperature steps,
 ``sac.policy_delay = 2``; ``qc1`` and ``delay2`` each alone), ``shared+delay2`` and ``default+bf16`` (the
 default with the update's forward passes under CPU autocast to bfloat16, ``sac.precision``; plain SAC stays SB3's
-float32), and bfloat16 with one Q_c network (``qc1+bf16``) or the shared trunk (``shared+bf16``). ``--settings``
+float32), bfloat16 with one Q_c network (``qc1+bf16``) or the shared trunk (``shared+bf16``), and
+``recommended`` (the recommended preset ``icl-shaped``'s SAC switches: its critics and half of every batch from
+the demonstrations). ``--settings``
 picks some of them; ``--out`` names the result file (its profile goes beside it). Interleaved repeats; medians, the ratios to plain SAC and the matrix work per gradient step (FlopCounterMode) go to
 ``results/throughput.json``; a cProfile of one ``default`` learner run goes to ``results/throughput_profile.txt``.
 """
@@ -38,6 +40,7 @@ import icl_gym
 from icl_gym.demos import DemoDataset, load_demos
 from icl_gym.demos.collect import collect_demos
 from icl_gym.learn import ConstraintLearner, make_config
+from icl_gym.learn.config import VARIANTS
 
 from _common import RESULTS, write_result
 
@@ -94,6 +97,9 @@ SETTINGS: dict[str, dict] = {
     "default+bf16": {"sac.precision": "bfloat16"},
     "qc1+bf16": {"sac.cost_critics": 1, "sac.precision": "bfloat16"},
     "shared+bf16": {"sac.shared_cost_critic": True, "sac.precision": "bfloat16"},
+    # the recommended preset's forward learner: IRL-Plus with icl-shaped's SAC table (its critics, demonstrations
+    # in the batch), so the row follows the preset
+    "recommended": {f"sac.{k}": v for k, v in VARIANTS["icl-shaped"]["sac"].items()},
 }
 
 
