@@ -772,6 +772,24 @@ def test_the_update_precision_is_checked_and_defaults_to_float32():
     ]
 
 
+def test_bfloat16_warns_where_the_cpu_would_emulate_it(monkeypatch):
+    """bfloat16 on a CPU without native support is slower than float32: the learner says so (and stays quiet
+    where the CPU has it, and in float32)."""
+    import warnings
+
+    from icl_gym.learn import sac
+
+    assert isinstance(sac.native_bfloat16(), bool)
+    monkeypatch.setattr(sac, "native_bfloat16", lambda: False)
+    with pytest.warns(RuntimeWarning, match="without native bfloat16 .* slower than in float32"):
+        sac.ICLSAC("MlpPolicy", gym.make(TASK), precision="bfloat16")
+    monkeypatch.setattr(sac, "native_bfloat16", lambda: True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        sac.ICLSAC("MlpPolicy", gym.make(TASK), precision="bfloat16")
+        sac.ICLSAC("MlpPolicy", gym.make(TASK))
+
+
 def test_the_recommended_preset_is_the_five_task_sweeps_shaped_learner():
     """``icl-shaped`` is IRL-Plus plus the two switches the five-task sweep measured as ``irl-plus-demos-shaped``:
     on every benchmark task the preset gives that variant's config field for field (so its committed results

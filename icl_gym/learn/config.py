@@ -169,8 +169,8 @@ class ForwardConfig:
     outputs cast back, so the losses, the gradients' targets, the learned cost and the parameters stay float32.
     On a CPU with native bfloat16 (AVX512-BF16) the critics' products took 0.56x their float32 time and the
     learner's env step 0.84x on Half-Cheetah (``results/critic_fusion.json``, ``results/throughput_bf16.json``;
-    ``benchmarks/throughput.py``'s ``default+bf16``); it is slower where bfloat16 is emulated. The env-step actions
-    and evaluations are float32."""
+    ``benchmarks/throughput.py``'s ``default+bf16``); it is slower where bfloat16 is emulated (the learner warns
+    there). The env-step actions and evaluations are float32."""
     cost_critic_entropy: bool = True
     """With separate critics: the entropy bootstrap enters Q_c's target too (the paper's code). Off, Q_c is the
     plain discounted learned cost, the cleaner long-horizon signal for the exported filter output cost_q."""

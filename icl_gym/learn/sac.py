@@ -22,6 +22,7 @@ to bfloat16 and casts their outputs back, so losses, targets, the learned cost a
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -37,6 +38,14 @@ from torch.nn import functional as F
 from icl_gym.learn.config import PRECISIONS
 
 CostFn = Callable[[th.Tensor, th.Tensor], th.Tensor]  # (obs, act) -> (B, 1) learned cost, no grad
+
+
+def native_bfloat16() -> bool:
+    """Whether this CPU multiplies bfloat16 natively (AVX512-BF16 or AMX); elsewhere oneDNN emulates it, slower
+    than float32. False where torch cannot tell."""
+    cpu = getattr(th, "cpu", None)
+    checks = [getattr(cpu, name, None) for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")]
+    return any(bool(check()) for check in checks if callable(check))
 
 
 class CorrectedReplayBuffer(ReplayBuffer):
@@ -157,6 +166,13 @@ class ICLSAC(SAC):
             raise ValueError(f"cost_critics: expected 1 or 2, policy_delay >= 1; got {cost_critics}, {policy_delay}")
         if precision not in PRECISIONS:
             raise ValueError(f"precision: expected {' or '.join(map(repr, PRECISIONS))}, got {precision!r}")
+        if precision == "bfloat16" and not native_bfloat16():
+            warnings.warn(
+                "sac.precision = 'bfloat16' on a CPU without native bfloat16 (no AVX512-BF16 or AMX): the products "
+                "are emulated and the update will be slower than in float32",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         self.precision = precision
         self.cost_critics = cost_critics
         self.policy_delay = policy_delay
