@@ -2,7 +2,7 @@
 
     python benchmarks/full_loop_trials.py --seeds 0 1 2 3 4 5 6 7 8 9
     python benchmarks/full_loop_trials.py --check preset --seeds 0 1 2 3 4 5 6 7 8 9
-    python benchmarks/full_loop_trials.py --check preset --set sac.precision='"bfloat16"' --out preset_check_trials_bf16.json
+    python benchmarks/full_loop_trials.py --check preset --set sac.shared_cost_critic=true --out preset_check_trials_shared.json
 
 ``full-loop`` runs exactly the configuration of ``tests/test_learn.py::test_full_loop_moves_the_cost_the_right_way``
 (icl-stable on the 2-D task, the tests' TINY budget, 1000 env steps) for each seed and records whether every
