@@ -640,6 +640,17 @@ def mujoco_recovery_section(d: dict) -> list[str]:
     return out
 
 
+def family(stem: str) -> list[str]:
+    """The result files ``<stem>.json`` and ``<stem>_*.json`` (the same benchmark with other settings), the
+    plain one first."""
+    return sorted((p.name for p in RESULTS.glob(f"{stem}*.json")), key=lambda n: (n != f"{stem}.json", n))
+
+
+def profile_of(name: str) -> str:
+    """The cProfile text ``benchmarks/throughput.py`` writes beside a result file."""
+    return f"{Path(name).stem}_profile.txt"
+
+
 def preset_check_section(name: str) -> list[str]:
     """One trial file of CI's preset check: how many seeds passed, the worst seed, what is recorded beside it;
     a file made with ``--set`` names the switches it changed."""
@@ -651,8 +662,7 @@ def preset_check_section(name: str) -> list[str]:
     overrides = d.get("overrides") or {}
     changed = (" with " + ", ".join(f"`{k} = {json.dumps(v)}`" for k, v in overrides.items())) if overrides else ""
     switched = f", {', '.join(f'`{k}`' for k in overrides)} changed" if overrides else ""
-    out: list[str] = []
-    out += [
+    return [
         f"## CI's learning check of the recommended preset over seeds{switched} (`results/{name}`)",
         "",
         f"{prov(d)}. `{d['test']}` in its exact configuration{changed} (icl-shaped on the 2-D task, "
@@ -668,7 +678,6 @@ def preset_check_section(name: str) -> list[str]:
         "(median, on a loaded machine).",
         "",
     ]
-    return out
 
 
 def throughput_section(name: str) -> list[str]:
@@ -676,8 +685,7 @@ def throughput_section(name: str) -> list[str]:
     d = load(name)
     if not d:
         return []
-    out: list[str] = []
-    out += [
+    out = [
         f"## Training throughput (`results/{name}`)",
         "",
         f"{prov(d)}. {d['setup']}.",
@@ -708,7 +716,7 @@ def throughput_section(name: str) -> list[str]:
             out.append(
                 f"| `{r['task']}` | {r['update_flops']['sac'] / 1e6:.0f} | " + " | ".join(f"{f[n]:.2f}" for n in names) + " |"
             )
-    profile = name.replace(".json", "_profile.txt")
+    profile = profile_of(name)
     if (RESULTS / profile).exists():
         out += ["", f"Where the time goes: `results/{profile}` (cProfile, cumulative)."]
     return out + [""]
@@ -752,8 +760,8 @@ def render() -> str:
             f"{len(d['seeds'])} seeds; smallest learner-minus-expert cost gap over all active epochs {worst:.4f}.",
             "",
         ]
-    for path in sorted(RESULTS.glob("preset_check_trials*.json"), key=lambda p: (p.name != "preset_check_trials.json", p.name)):
-        out += preset_check_section(path.name)
+    for name in family("preset_check_trials"):
+        out += preset_check_section(name)
     d = load("transfer_pointnav.json")
     if d:
         out += [
@@ -771,8 +779,8 @@ def render() -> str:
                 f"{ci(t['feasible_return_iqm_ci95'], '{:.1f}')} | {ci(t['violation_rate_iqm_ci95'])} |"
             )
         out.append("")
-    for path in sorted(RESULTS.glob("throughput*.json"), key=lambda p: (p.name != "throughput.json", p.name)):
-        out += throughput_section(path.name)
+    for name in family("throughput"):
+        out += throughput_section(name)
     d = load("critic_fusion.json")
     if d:
         m, r = d["ms_per_update_median"], d["ratio_to_twin"]

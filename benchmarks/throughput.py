@@ -15,9 +15,9 @@ network instead of twins, ``sac.cost_critics = 1``, and TD3's delayed actor and 
 default with the update's forward passes under CPU autocast to bfloat16, ``sac.precision``; plain SAC stays SB3's
 float32), bfloat16 with one Q_c network (``qc1+bf16``) or the shared trunk (``shared+bf16``), and
 ``recommended`` (the recommended preset ``icl-shaped``'s SAC switches: its critics and half of every batch from
-the demonstrations). ``--settings``
-picks some of them; ``--out`` names the result file (its profile goes beside it). Interleaved repeats; medians, the ratios to plain SAC and the matrix work per gradient step (FlopCounterMode) go to
-``results/throughput.json``; a cProfile of one ``default`` learner run goes to ``results/throughput_profile.txt``.
+the demonstrations). ``--settings`` picks some of them. Interleaved repeats; medians, the ratios to plain SAC and
+the matrix work per gradient step (FlopCounterMode) go to ``results/throughput.json`` (``--out`` names another);
+a cProfile of one ``default`` learner run goes beside it (``results/throughput_profile.txt``).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import shutil
 import statistics
 import tempfile
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import torch as th
@@ -190,7 +191,7 @@ def main() -> None:
     learner(args.tasks[-1], args.steps, args.warmup, demos_for(args.tasks[-1]), SETTINGS["default"], prof)
     buf = io.StringIO()
     pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(35)
-    (RESULTS / args.out.replace(".json", "_profile.txt")).write_text(buf.getvalue())
+    (RESULTS / f"{Path(args.out).stem}_profile.txt").write_text(buf.getvalue())  # report.py's profile_of
     write_result(
         args.out,
         {
