@@ -2,14 +2,17 @@
 the JSON / torch / npz writers built on it, and the JSON and TOML readers with typed errors. The bottom layer:
 every part of the package writes and reads its files through here.
 
-A process killed mid-write leaves the target as it was and, at worst, a ``.NAME.*.tmp`` file, which
-:func:`remove_stale_temps` (called on the next start of a run, and by every write to the same name) deletes.
+A process killed mid-write leaves the target as it was and, at worst, a ``.NAME.<pid>-*.tmp`` file, which
+:func:`remove_stale_temps` (called on the next start of a run, and by every write to the same name) deletes once
+the process that wrote it is gone: two processes may write the same file at once (the shards of a sweep writing
+its spec and summary), and a live writer's temp file is not stale.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Callable
@@ -26,9 +29,9 @@ def write_atomic(path: str | Path, write: Callable[[Path], Any], mode: int | Non
     """Call ``write(temp path)`` for a temp file beside ``path``, then rename it to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    for stale in path.parent.glob(f".{path.name}.*.tmp"):
-        stale.unlink(missing_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    for leftover in path.parent.glob(f".{path.name}.*.tmp"):
+        _remove_if_stale(leftover)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}-", suffix=".tmp")
     os.close(fd)
     try:
         write(Path(tmp))
@@ -42,11 +45,35 @@ def write_atomic(path: str | Path, write: Callable[[Path], Any], mode: int | Non
 
 
 def remove_stale_temps(folder: Path) -> None:
-    """Delete the temp files :func:`write_atomic` leaves when killed (``.NAME.*.tmp``)."""
+    """Delete the temp files :func:`write_atomic` leaves when killed (``.NAME.<pid>-*.tmp`` of a process that
+    is gone; one without a process id, from an older version, counts as stale)."""
     if folder.is_dir():
         for f in folder.glob(".*.tmp"):
             if f.is_file():
-                f.unlink(missing_ok=True)
+                _remove_if_stale(f)
+
+
+_TEMP_PID = re.compile(r"\.(\d+)-\w+\.tmp$")  # .NAME.<pid>-<mkstemp's random letters>.tmp
+
+
+def _remove_if_stale(tmp: Path) -> None:
+    """Unlink ``tmp`` unless the process whose id its name carries is still running (it may be writing it)."""
+    match = _TEMP_PID.search(tmp.name)
+    if match is not None and _process_alive(int(match.group(1))):
+        return
+    tmp.unlink(missing_ok=True)
+
+
+def _process_alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):  # another user's process (alive), or not a process id at all
+        return True
+    return True
 
 
 def _text(path: str | Path, error: type[Exception], what: str) -> str:

@@ -147,3 +147,28 @@ def test_export_can_sign_with_a_key_file(tiny_run, tmp_path, capsys):
     (tmp_path / "short").write_bytes(b"abc")
     rc, err = _err(capsys, ["export", str(tiny_run), "--out", str(out), "--sign-key-file", str(tmp_path / "short")])
     assert rc == EXIT_USER_ERROR and "at least 16 bytes, got 3" in err
+
+
+def test_a_live_writers_temp_file_is_not_removed_by_a_second_writer(tmp_path):
+    """Two processes writing the same file at once (sweep shards writing its spec): the second's clean-up
+    leaves the first's temp file alone while that process runs, and removes it once it is gone."""
+    from icl_gym.atomic import read_json, remove_stale_temps, write_json_atomic
+
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    try:
+        mine = tmp_path / f".spec.json.{live.pid}-ab_12cd.tmp"
+        gone = tmp_path / f".spec.json.{dead.pid}-ab_12cd.tmp"
+        for f in (mine, gone):
+            f.write_text("{")
+        write_json_atomic(tmp_path / "spec.json", {"a": 1})
+        assert mine.exists() and not gone.exists()
+        assert read_json(tmp_path / "spec.json", ValueError) == {"a": 1}
+        remove_stale_temps(tmp_path)
+        assert mine.exists()
+    finally:
+        live.kill()
+        live.wait()
+    remove_stale_temps(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["spec.json"]
