@@ -564,7 +564,8 @@ def _add_apply_commands(sub: Any) -> None:
         action="append",
         metavar="PATTERN",
         default=None,
-        help="only the runs whose id matches this shell pattern (repeatable), e.g. '*.irl-plus.s0.*'",
+        help="only the runs whose id matches this shell pattern (repeatable: started in the patterns' order), "
+        "e.g. '*.irl-plus.s0.*'",
     )
     p.add_argument("--list", action="store_true", help="list the runs and which are done; run nothing")
     p.add_argument("--summary-only", action="store_true", help="re-summarise and plot the result files; run nothing")

@@ -260,8 +260,8 @@ def test_cli_lists_runs_and_refuses_bad_input(pool_sweep, capsys):
 
 
 def test_only_runs_the_matching_runs_and_refuses_a_pattern_that_matches_none(tmp_path, capsys):
-    """``--only PATTERN`` (repeatable shell patterns on run ids): just those pending runs run, --list shows just
-    those, and a pattern that matches no run of the spec (a typo) is a typed error, not an empty sweep."""
+    """``--only PATTERN`` (repeatable shell patterns on run ids): just those pending runs run, in the patterns'
+    order, --list shows just those, and a pattern that matches no run of the spec (a typo) is a typed error, not an empty sweep."""
     from icl_gym.cli import EXIT_USER_ERROR, main
     from icl_gym.sweep.runner import select_runs
 
@@ -274,6 +274,8 @@ def test_only_runs_the_matching_runs_and_refuses_a_pattern_that_matches_none(tmp
     assert [k.run_id for k in select_runs(spec.runs(), ["*.s0.*"])] == [
         i for i in ids if ".s0." in i
     ]
+    late, early = [i for i in ids if i.startswith("PointNav")], [i for i in ids if i.startswith("Inverted")]
+    assert [k.run_id for k in select_runs(spec.runs(), ["Inverted*", "*"])] == early + late  # the patterns' order
     with pytest.raises(SweepError, match=r"--only 'PointNav\*\.s9\.\*': matches none of the spec's 4 run ids"):
         run_sweep(spec, tmp_path, workers=1, progress=False, only=["*.s0.*", "PointNav*.s9.*"])
     assert main(["sweep", str(SMOKE), "--out", str(tmp_path), "--list", "--only", "Inverted*"]) == 0

@@ -286,15 +286,18 @@ def _astuple(k: RunKey) -> tuple[str, str, int, int]:
 
 
 def select_runs(keys: list[RunKey], only: Sequence[str] | None) -> list[RunKey]:
-    """The runs whose id matches one of the shell patterns in ``only`` (all runs when it is None); a pattern that
-    matches no run of the spec is an error (a typo would otherwise run nothing, silently)."""
+    """The runs whose id matches one of the shell patterns in ``only`` (all runs when it is None), in the order
+    of the patterns (the runs of the first pattern that matches them first: the order they are started in), the
+    spec's order among the runs of one pattern; a pattern that matches no run of the spec is an error (a typo
+    would otherwise run nothing, silently)."""
     if only is None:
         return keys
     ids = [k.run_id for k in keys]
     for pattern in only:
         if not any(fnmatch.fnmatchcase(i, pattern) for i in ids):
             raise SweepError(f"--only {pattern!r}: matches none of the spec's {len(ids)} run ids (e.g. {ids[0]!r})")
-    return [k for k in keys if any(fnmatch.fnmatchcase(k.run_id, p) for p in only)]
+    rank = {k.run_id: next((n for n, p in enumerate(only) if fnmatch.fnmatchcase(k.run_id, p)), -1) for k in keys}
+    return sorted((k for k in keys if rank[k.run_id] >= 0), key=lambda k: rank[k.run_id])  # stable sort
 
 
 def run_sweep(
@@ -327,8 +330,8 @@ def run_sweep(
     if workers < 1:
         raise SweepError(f"workers: expected >= 1, got {workers}")
     write_json(out / "spec.json", spec.to_dict())
-    chosen = {k.run_id for k in select_runs(spec.runs(), only)}  # checks each pattern against the whole spec
-    todo = [k for k in pending_runs(spec, out) if k.run_id in chosen]
+    pending = {k.run_id for k in pending_runs(spec, out)}
+    todo = [k for k in select_runs(spec.runs(), only) if k.run_id in pending]  # checks each pattern, keeps their order
     engine = "local-pool" if address is None else f"ray:{address}"
     log.info("sweep %s: %d runs, %d to do, engine %s", spec.name, len(spec.runs()), len(todo), engine)
     submit = _local_engine(spec, runs, workers) if address is None else _ray_engine(spec, runs, address, workers)
