@@ -2,10 +2,10 @@
 
     python benchmarks/throughput.py --tasks ICL/PointNavConstrained-v0 ICL/HalfCheetahConstrained-v0 --steps 3000
 
-All use [256, 256] nets, batch 128, one gradient step per env step, one torch thread; the learner runs
+All use [256, 256] nets, batch 128, one gradient step per env step (``utd2``: two), one torch thread; the learner runs
 IRL-Plus with the constraint active from the first epoch (separate critics, relabelling, constraint steps and
-one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in twelve
-settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop and a cost critic of its own as wide
+one deterministic evaluation episode per epoch included; the final evaluation is cut to one episode), in
+fourteen settings, each a switch of ``LearnerConfig``: ``paper`` (SB3's update loop and a cost critic of its own as wide
 as the reward critic, as in the paper's code), ``default`` (the learner's defaults: the same critics with
 ``sac.fast_update``, the same update with less work, see ``icl_gym/learn/sac.py``), ``default+qc64`` (also a
 [64, 64] cost critic, ``sac.cost_critic_net``), ``shared`` (Q_c a second output of the reward critic's
@@ -13,7 +13,8 @@ twins, full width: ``sac.shared_cost_critic``), ``delay2+qc1`` (a full-width cos
 network instead of twins, ``sac.cost_critics = 1``, and TD3's delayed actor and temperature steps,
 ``sac.policy_delay = 2``; ``qc1`` and ``delay2`` each alone), ``shared+delay2`` and ``default+bf16`` (the
 default with the update's forward passes under CPU autocast to bfloat16, ``sac.precision``; plain SAC stays SB3's
-float32), bfloat16 with one Q_c network (``qc1+bf16``) or the shared trunk (``shared+bf16``), and
+float32), bfloat16 with one Q_c network (``qc1+bf16``) or the shared trunk (``shared+bf16``), RLPD's LayerNorm critics
+(``default+ln``, ``sac.critic_layer_norm``) and two gradient steps per env step (``utd2``, ``sac.utd``), and
 ``recommended`` (the recommended preset ``icl-shaped``'s SAC switches: its critics and half of every batch from
 the demonstrations). ``--settings`` picks some of them. Interleaved repeats; medians, the ratios to plain SAC and
 the matrix work per gradient step (FlopCounterMode) go to ``results/throughput.json`` (``--out`` names another);
@@ -98,6 +99,8 @@ SETTINGS: dict[str, dict] = {
     "default+bf16": {"sac.precision": "bfloat16"},
     "qc1+bf16": {"sac.cost_critics": 1, "sac.precision": "bfloat16"},
     "shared+bf16": {"sac.shared_cost_critic": True, "sac.precision": "bfloat16"},
+    "default+ln": {"sac.critic_layer_norm": True},
+    "utd2": {"sac.utd": 2},
     # the recommended preset's forward learner: IRL-Plus with icl-shaped's SAC table (its critics, demonstrations
     # in the batch), so the row follows the preset
     "recommended": {f"sac.{k}": v for k, v in VARIANTS["icl-shaped"]["sac"].items()},

@@ -807,3 +807,71 @@ def test_the_recommended_preset_is_the_five_task_sweeps_shaped_learner():
     shaped = make_config("icl-shaped", TASK)
     diff = config_diff(json.loads(json.dumps(plain.to_dict())), json.loads(json.dumps(shaped.to_dict())))
     assert diff == ["recovery.mode", "recovery.penalty", "sac.demo_sampling", "variant"]
+
+
+@pytest.mark.parametrize("shared", [False, True])
+def test_layer_norm_critics_and_more_updates_per_step_train_resume_and_export(shared, demos, tmp_path):
+    """sac.critic_layer_norm: every critic (Q_r's and Q_c's twins, their targets; with the shared trunk the one
+    network) has a LayerNorm after each hidden Linear and its output layer as before, its LayerNorms train, and
+    export ships Q_c with them (ONNX equal to the torch critic). sac.utd = 2: two gradient steps per env step.
+    A run resumed mid-way gives the same rows as one straight through."""
+    from icl_gym.export import export_constraint
+    from icl_runtime import LearnedConstraint
+
+    extra = {"sac.critic_layer_norm": True, "sac.utd": 2, "learning_starts": 101, "shared_cost_critic": shared}
+    cfg = make_config("irl-plus", TASK, overrides={**TINY, **extra})
+    m = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "a", progress=False).model
+    critics = [m.critic, m.critic_target] + ([] if shared else [m.cost_critic, m.cost_critic_target])
+    for critic in critics:
+        assert len(critic.q_networks) == 2
+        for idx, q in enumerate(critic.q_networks):
+            assert getattr(critic, f"qf{idx}") is q
+            kinds = [type(layer).__name__ for layer in q]
+            assert kinds == ["Linear", "LayerNorm", "ReLU", "Linear", "LayerNorm", "ReLU", "Linear"], kinds
+    norms = [p for q in m.critic.q_networks for layer in q if isinstance(layer, th.nn.LayerNorm) for p in layer.parameters()]
+    in_optimiser = {id(p) for group in m.critic.optimizer.param_groups for p in group["params"]}
+    assert norms and all(id(p) in in_optimiser for p in norms)
+    before = [p.detach().clone() for p in norms]
+    m.learn(150)
+    assert m._n_updates == 2 * (150 - 101)  # SB3 updates from the step after learning_starts on
+    assert any(not th.equal(b, p) for b, p in zip(before, norms, strict=True))
+
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False).train()
+    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
+    assert part.train(max_epochs=2) is None
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False).train(resume=True)
+    assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
+
+    c = LearnedConstraint.load(export_constraint(tmp_path / "full", tmp_path / "c.onnx"))
+    trained = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False)
+    trained.load_checkpoint(trained.run.latest_checkpoint())
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(16, 4)).astype(np.float32)
+    act = rng.uniform(-1, 1, size=(16, 2)).astype(np.float32)
+    with th.no_grad():
+        if shared:
+            out = trained.model.critic(th.as_tensor(obs), th.as_tensor(act))
+            want = th.min(th.cat([q[:, 1:2] for q in out], dim=1), dim=1)[0].numpy()
+        else:
+            out = trained.model.cost_critic(th.as_tensor(obs), th.as_tensor(act))
+            want = th.min(th.cat(out, dim=1), dim=1)[0].numpy()
+    np.testing.assert_allclose(c.evaluate(obs, act)["cost_q"], want, rtol=1e-5, atol=1e-5)
+
+
+def test_the_update_ratio_and_layer_norm_are_checked_and_default_to_the_paper():
+    """One gradient step per env step and SB3's critics by default (and for a record made before the fields
+    existed); a ratio that is not a whole number >= 1 is a ConfigError naming the field and the value; either
+    is a difference between runs."""
+    from icl_gym.learn.config import config_diff, from_record
+
+    d = make_config("irl-plus", TASK).to_dict()
+    assert (d["sac"]["utd"], d["sac"]["critic_layer_norm"]) == (1, False)
+    old = from_record({**d, "sac": {k: v for k, v in d["sac"].items() if k not in ("utd", "critic_layer_norm")}})
+    assert (old.sac.utd, old.sac.critic_layer_norm) == (1, False)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ConfigError, match=rf"sac.utd: expected an integer >= 1 .* got {bad!r}"):
+            make_config("irl-plus", TASK, overrides={"sac.utd": bad})
+    assert config_diff(d, make_config("irl-plus", TASK, overrides={"sac.utd": 2}).to_dict()) == ["sac.utd"]
+    assert config_diff(d, make_config("irl-plus", TASK, overrides={"sac.critic_layer_norm": True}).to_dict()) == [
+        "sac.critic_layer_norm"
+    ]

@@ -92,6 +92,7 @@ def load_run(run_dir: str | Path) -> tuple[CostNet, ContinuousCritic | None, dic
     critic = None
     if run.cost_critic.exists():
         from icl_gym.learn.config import from_record
+        from icl_gym.learn.sac import add_layer_norm
 
         recorded = from_record(meta["config"])
         obs_space, act_space = run_spaces(meta)
@@ -104,7 +105,12 @@ def load_run(run_dir: str | Path) -> tuple[CostNet, ContinuousCritic | None, dic
             n_critics=recorded.sac.cost_critics,
             share_features_extractor=False,
         )
-        critic.load_state_dict(th.load(run.cost_critic, weights_only=True))
+        if recorded.sac.critic_layer_norm:
+            add_layer_norm(critic)
+        try:
+            critic.load_state_dict(th.load(run.cost_critic, weights_only=True))
+        except (OSError, RuntimeError) as exc:
+            raise RunDirError(f"{run.cost_critic}: cannot load the cost critic ({exc})") from exc
         critic.eval()
     return net, critic, meta
 

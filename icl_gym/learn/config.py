@@ -171,6 +171,14 @@ class ForwardConfig:
     learner's env step 0.84x on Half-Cheetah (``results/critic_fusion.json``, ``results/throughput_bf16.json``;
     ``benchmarks/throughput.py``'s ``default+bf16``); it is slower where bfloat16 is emulated (the learner warns
     there). The env-step actions and evaluations are float32."""
+    utd: int = 1
+    """Gradient steps per env step (the update-to-data ratio). 1: SAC, the paper. RLPD (Ball et al. 2023) runs
+    20 with LayerNorm critics (``sac.critic_layer_norm``); each env step then costs ``utd`` updates of compute
+    (``benchmarks/throughput.py``'s ``utd2``), so on a CPU it trades wall time for env steps."""
+    critic_layer_norm: bool = False
+    """A LayerNorm after each hidden layer of every critic (Q_r and Q_c, their targets; RLPD's critics, Ball et
+    al. 2023: it bounds how far the critics extrapolate to actions outside the data, which demonstrations in the
+    batch and a high ``sac.utd`` provoke). Off: SB3's critics, the paper's. Export ships Q_c with its LayerNorms."""
     cost_critic_entropy: bool = True
     """With separate critics: the entropy bootstrap enters Q_c's target too (the paper's code). Off, Q_c is the
     plain discounted learned cost, the cleaner long-horizon signal for the exported filter output cost_q."""
@@ -448,6 +456,8 @@ class LearnerConfig:
             )
         if s.policy_delay < 1:
             raise ConfigError(f"sac.policy_delay: expected an integer >= 1, got {s.policy_delay!r}")
+        if not (isinstance(s.utd, int) and not isinstance(s.utd, bool) and s.utd >= 1):
+            raise ConfigError(f"sac.utd: expected an integer >= 1 (gradient steps per env step), got {s.utd!r}")
         if s.precision not in PRECISIONS:
             raise ConfigError(f"sac.precision: expected one of {list(PRECISIONS)}, got {s.precision!r}")
         if r.mode != "none" and not (lo.warm_start and lo.warm_start_epochs >= 1):

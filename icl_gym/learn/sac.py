@@ -16,7 +16,8 @@ temperature's gradient in closed form (its loss is linear in log alpha), and no 
 switches per env step (:class:`ModeCachedSACPolicy`). The result equals
 SB3's update up to float rounding (tested). ``cost_critic_arch`` lets Q_c be narrower than Q_r: it
 approximates the discounted sum of a small network's output, so it need not be as wide as the reward critic.
-``precision="bfloat16"`` runs the update's network forward passes (actor, critics, targets) under CPU autocast
+``critic_layer_norm=True`` puts RLPD's LayerNorm after each hidden layer of every critic (Q_r, Q_c, their
+targets). ``precision="bfloat16"`` runs the update's network forward passes (actor, critics, targets) under CPU autocast
 to bfloat16 and casts their outputs back, so losses, targets, the learned cost and the parameters stay float32.
 """
 
@@ -46,6 +47,23 @@ def native_bfloat16() -> bool:
     cpu = getattr(th, "cpu", None)
     checks = [getattr(cpu, name, None) for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")]
     return any(bool(check()) for check in checks if callable(check))
+
+
+def add_layer_norm(critic: ContinuousCritic) -> None:
+    """RLPD's critic (Ball et al., ICML 2023): a LayerNorm after each hidden layer's ``Linear``, before its
+    activation; the output layer as it was. In place, on every twin (``qf<i>`` and ``q_networks``); a LayerNorm
+    starts as the identity map's affine part (weight 1, bias 0) and draws no random numbers."""
+    for idx, q in enumerate(critic.q_networks):
+        assert isinstance(q, th.nn.Sequential)
+        layers = list(q)
+        rebuilt: list[th.nn.Module] = []
+        for pos, layer in enumerate(layers):
+            rebuilt.append(layer)
+            if isinstance(layer, th.nn.Linear) and pos < len(layers) - 1:
+                rebuilt.append(th.nn.LayerNorm(layer.out_features, device=layer.weight.device))
+        net = th.nn.Sequential(*rebuilt)
+        critic.add_module(f"qf{idx}", net)
+        critic.q_networks[idx] = net
 
 
 class CorrectedReplayBuffer(ReplayBuffer):
@@ -156,6 +174,7 @@ class ICLSAC(SAC):
         cost_critics: int = 2,
         policy_delay: int = 1,
         precision: str = "float32",
+        critic_layer_norm: bool = False,
         **kwargs: Any,
     ) -> None:
         if shared_cost_critic and (not separate_critics or cost_critic_arch is not None or cost_critics != 2):
@@ -174,6 +193,7 @@ class ICLSAC(SAC):
                 stacklevel=2,
             )
         self.precision = precision
+        self.critic_layer_norm = critic_layer_norm
         self.cost_critics = cost_critics
         self.policy_delay = policy_delay
         self.shared_cost_critic = shared_cost_critic
@@ -196,6 +216,8 @@ class ICLSAC(SAC):
         super()._setup_model()
         if self.ent_lr is not None and self.ent_coef_optimizer is not None:
             self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.ent_lr)
+        if self.critic_layer_norm:
+            self._layer_norm_critics()
         if self.shared_cost_critic:
             self._add_cost_heads()
         elif self.separate_critics:
@@ -216,6 +238,19 @@ class ICLSAC(SAC):
     def has_cost_critic_net(self) -> bool:
         """Q_c is a network of its own (``cost_critic``), not a head of the reward critic's twins."""
         return self.separate_critics and not self.shared_cost_critic
+
+    def _layer_norm_critics(self) -> None:
+        """``critic_layer_norm``: the reward critic's twins and their target with RLPD's LayerNorms (the cost
+        critic gets them where it is made); the optimiser is rebuilt over the new parameters."""
+        for critic in (self.critic, self.critic_target):
+            add_layer_norm(critic)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.set_training_mode(False)
+        if isinstance(self.policy, ModeCachedSACPolicy):
+            self.policy.forget_modules()
+        self.critic.optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
+            self.critic.parameters(), lr=self.lr_schedule(1), **self.policy.optimizer_kwargs
+        )
 
     def _add_cost_heads(self) -> None:
         """Shared trunk: each twin of the reward critic gets a second output, Q_c, on the same hidden layers
@@ -255,7 +290,10 @@ class ICLSAC(SAC):
             kwargs["net_arch"] = list(self.cost_critic_arch)
         kwargs["n_critics"] = self.cost_critics
         kwargs = self.policy._update_features_extractor(kwargs, None)
-        return ContinuousCritic(**kwargs).to(self.device)
+        critic = ContinuousCritic(**kwargs).to(self.device)
+        if self.critic_layer_norm:
+            add_layer_norm(critic)
+        return critic
 
     def _polyak(self, params: list[th.Tensor], targets: list[th.Tensor]) -> None:
         if self.fast_update:

@@ -264,7 +264,7 @@ class ConstraintLearner:
             tau=cfg.sac.tau,
             gamma=cfg.sac.gamma,
             train_freq=1,
-            gradient_steps=1,
+            gradient_steps=cfg.sac.utd,
             policy_kwargs={"net_arch": list(cfg.sac.net)},
             replay_buffer_class=CorrectedReplayBuffer,
             seed=cfg.seed,
@@ -278,6 +278,7 @@ class ConstraintLearner:
             cost_critics=cfg.sac.cost_critics,
             policy_delay=cfg.sac.policy_delay,
             precision=cfg.sac.precision,
+            critic_layer_norm=cfg.sac.critic_layer_norm,
             ent_lr=cfg.sac.ent_lr,
         )
 
