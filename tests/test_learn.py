@@ -200,6 +200,40 @@ def test_constraint_step_on_fixed_data_finds_the_zone():
     assert auc >= 0.9, auc
 
 
+def _resumes_exactly(cfg, demos, tmp_path) -> None:
+    """A run straight through (``tmp_path/full``) and one stopped after two epochs and resumed (``part``) give
+    the same rows."""
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False).train()
+    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
+    assert part.train(max_epochs=2) is None
+    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False).train(resume=True)
+    assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
+
+
+def _exported_cost_q_is_the_critics(run, cfg, demos, onnx_path, q_c) -> None:
+    """The artifact exported from ``run`` has a ``cost_q`` output equal to ``q_c(model, obs, act)`` (numpy,
+    (B,)) of the run's last checkpoint on random inputs."""
+    from icl_gym.export import export_constraint
+    from icl_runtime import LearnedConstraint
+
+    c = LearnedConstraint.load(export_constraint(run, onnx_path))
+    assert "cost_q" in c.output_names
+    trained = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run, progress=False)
+    trained.load_checkpoint(trained.run.latest_checkpoint())
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(16, 4)).astype(np.float32)
+    act = rng.uniform(-1, 1, size=(16, 2)).astype(np.float32)
+    with th.no_grad():
+        want = q_c(trained.model, th.as_tensor(obs), th.as_tensor(act))
+    np.testing.assert_allclose(c.evaluate(obs, act)["cost_q"], want, rtol=1e-5, atol=1e-5)
+
+
+def _twin_min(out, column=None) -> np.ndarray:
+    """min over a critic's twins of one value column (None: the whole single-column output), as (B,)."""
+    cols = [q if column is None else q[:, column : column + 1] for q in out]
+    return th.min(th.cat(cols, dim=1), dim=1)[0].numpy()
+
+
 def test_seeded_runs_are_identical(demos, tmp_path):
     cfg = make_config("irl-plus", TASK, overrides=TINY)
     for name in ("a", "b"):
@@ -541,9 +575,6 @@ def test_shared_cost_critic_trains_its_head_only_with_a_cost_and_exports_it(demo
     that row only (target synced); export ships the head with the trunk, equal to the critic's column 1."""
     import copy
 
-    from icl_gym.export import export_constraint
-    from icl_runtime import LearnedConstraint
-
     cfg = make_config("irl-plus", TASK, overrides={**TINY, "shared_cost_critic": True})
     learner = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "a", progress=False)
     m = learner.model
@@ -573,17 +604,7 @@ def test_shared_cost_critic_trains_its_head_only_with_a_cost_and_exports_it(demo
 
     run = tmp_path / "b"
     ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run, progress=False).train()
-    c = LearnedConstraint.load(export_constraint(run, tmp_path / "c.onnx"))
-    assert "cost_q" in c.output_names
-    trained = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=run, progress=False)
-    trained.load_checkpoint(trained.run.latest_checkpoint())
-    rng = np.random.default_rng(0)
-    obs = rng.normal(size=(16, 4)).astype(np.float32)
-    act = rng.uniform(-1, 1, size=(16, 2)).astype(np.float32)
-    with th.no_grad():
-        out = trained.model.critic(th.as_tensor(obs), th.as_tensor(act))
-        want = th.min(th.cat([q[:, 1:2] for q in out], dim=1), dim=1)[0].numpy()
-    np.testing.assert_allclose(c.evaluate(obs, act)["cost_q"], want, rtol=1e-5, atol=1e-5)
+    _exported_cost_q_is_the_critics(run, cfg, demos, tmp_path / "c.onnx", lambda m, o, a: _twin_min(m.critic(o, a), 1))
 
 
 def test_the_cost_critic_of_its_own_is_the_default_and_the_shared_one_is_checked():
@@ -650,9 +671,6 @@ def test_delayed_actor_and_one_cost_critic_train_resume_and_export(demos, tmp_pa
     """sac.policy_delay = 2: the actor and the temperature step on every second update only (counted over the
     run, so a run resumed at an odd update count keeps the phase: the same rows as one run straight through);
     the critics step every update. sac.cost_critics = 1: Q_c is one network, and export ships it as cost_q."""
-    from icl_gym.export import export_constraint
-    from icl_runtime import LearnedConstraint
-
     cfg = make_config(
         "irl-plus", TASK, overrides={**TINY, "policy_delay": 2, "cost_critics": 1, "learning_starts": 101}
     )
@@ -684,16 +702,9 @@ def test_delayed_actor_and_one_cost_critic_train_resume_and_export(demos, tmp_pa
     resumed = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
     resumed.train(resume=True)
     assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
-
-    c = LearnedConstraint.load(export_constraint(tmp_path / "full", tmp_path / "c.onnx"))
-    trained = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False)
-    trained.load_checkpoint(trained.run.latest_checkpoint())
-    rng = np.random.default_rng(0)
-    obs = rng.normal(size=(16, 4)).astype(np.float32)
-    act = rng.uniform(-1, 1, size=(16, 2)).astype(np.float32)
-    with th.no_grad():
-        (want,) = trained.model.cost_critic(th.as_tensor(obs), th.as_tensor(act))
-    np.testing.assert_allclose(c.evaluate(obs, act)["cost_q"], want.numpy().ravel(), rtol=1e-5, atol=1e-5)
+    _exported_cost_q_is_the_critics(
+        tmp_path / "full", cfg, demos, tmp_path / "c.onnx", lambda m, o, a: _twin_min(m.cost_critic(o, a))
+    )
 
 
 def test_the_delay_and_the_cost_critic_count_are_checked_and_default_to_the_paper():
@@ -746,12 +757,7 @@ def test_the_bfloat16_update_keeps_float32_state_and_resumes_exactly(demos, tmp_
         assert all(p.dtype == th.float32 and th.isfinite(p).all() for p in params)
         assert any(not th.equal(x, p) for x, p in zip(b, params, strict=True))
     assert all(p.grad is None or p.grad.dtype == th.float32 for net in nets for p in net.parameters())
-
-    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False).train()
-    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
-    assert part.train(max_epochs=2) is None
-    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False).train(resume=True)
-    assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
+    _resumes_exactly(cfg, demos, tmp_path)
 
 
 def test_the_update_precision_is_checked_and_defaults_to_float32():
@@ -815,9 +821,6 @@ def test_layer_norm_critics_and_more_updates_per_step_train_resume_and_export(sh
     network) has a LayerNorm after each hidden Linear and its output layer as before, its LayerNorms train, and
     export ships Q_c with them (ONNX equal to the torch critic). sac.utd = 2: two gradient steps per env step.
     A run resumed mid-way gives the same rows as one straight through."""
-    from icl_gym.export import export_constraint
-    from icl_runtime import LearnedConstraint
-
     extra = {"sac.critic_layer_norm": True, "sac.utd": 2, "learning_starts": 101, "shared_cost_critic": shared}
     cfg = make_config("irl-plus", TASK, overrides={**TINY, **extra})
     m = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "a", progress=False).model
@@ -835,27 +838,11 @@ def test_layer_norm_critics_and_more_updates_per_step_train_resume_and_export(sh
     m.learn(150)
     assert m._n_updates == 2 * (150 - 101)  # SB3 updates from the step after learning_starts on
     assert any(not th.equal(b, p) for b, p in zip(before, norms, strict=True))
-
-    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False).train()
-    part = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False)
-    assert part.train(max_epochs=2) is None
-    ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "part", progress=False).train(resume=True)
-    assert _rows(tmp_path / "full") == _rows(tmp_path / "part")
-
-    c = LearnedConstraint.load(export_constraint(tmp_path / "full", tmp_path / "c.onnx"))
-    trained = ConstraintLearner(task_id=TASK, demos=demos, config=cfg, run_dir=tmp_path / "full", progress=False)
-    trained.load_checkpoint(trained.run.latest_checkpoint())
-    rng = np.random.default_rng(0)
-    obs = rng.normal(size=(16, 4)).astype(np.float32)
-    act = rng.uniform(-1, 1, size=(16, 2)).astype(np.float32)
-    with th.no_grad():
-        if shared:
-            out = trained.model.critic(th.as_tensor(obs), th.as_tensor(act))
-            want = th.min(th.cat([q[:, 1:2] for q in out], dim=1), dim=1)[0].numpy()
-        else:
-            out = trained.model.cost_critic(th.as_tensor(obs), th.as_tensor(act))
-            want = th.min(th.cat(out, dim=1), dim=1)[0].numpy()
-    np.testing.assert_allclose(c.evaluate(obs, act)["cost_q"], want, rtol=1e-5, atol=1e-5)
+    _resumes_exactly(cfg, demos, tmp_path)
+    _exported_cost_q_is_the_critics(
+        tmp_path / "full", cfg, demos, tmp_path / "c.onnx",
+        (lambda m, o, a: _twin_min(m.critic(o, a), 1)) if shared else (lambda m, o, a: _twin_min(m.cost_critic(o, a))),
+    )
 
 
 def test_the_update_ratio_and_layer_norm_are_checked_and_default_to_the_paper():
