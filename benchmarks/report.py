@@ -706,7 +706,8 @@ def throughput_section(name: str) -> list[str]:
         out += [
             "",
             "Matrix work per gradient step (torch's FlopCounterMode, forward and backward, over plain SB3 SAC's; "
-            "with the constraint active):",
+            "with the constraint active" + ("; `utd2` takes two gradient steps per env step" if "utd2" in names else "")
+            + "):",
             "",
             "| task | plain SB3 SAC MFLOP | " + " | ".join(f"`{n}`" for n in names) + " |",
             "|---|---|" + "---|" * len(names),
