@@ -692,16 +692,30 @@ def throughput_section(name: str) -> list[str]:
         "",
     ]
     names = list(d["tasks"][0]["ratio_over_plain_sac"])
+    onednn = all("ratio_over_plain_sac_onednn" in r for r in d["tasks"])
+    if onednn:
+        out += [
+            "Plain SB3 SAC is timed twice: as SB3 runs it, and with its update's float32 products on oneDNN as the "
+            "learner's fast path sends them (`sac+onednn`); each learner cell gives both ratios (over plain SAC / "
+            "over plain SAC on oneDNN).",
+            "",
+        ]
     out += [
         "| task | plain SB3 SAC steps/s | "
-        + " | ".join(f"learner `{n}` steps/s (ratio)" for n in names)
+        + ("plain SB3 SAC on oneDNN steps/s | " if onednn else "")
+        + " | ".join(f"learner `{n}` steps/s (ratio{'s' if onednn else ''})" for n in names)
         + " |",
-        "|---|---|" + "---|" * len(names),
+        "|---|---|" + ("---|" if onednn else "") + "---|" * len(names),
     ]
     for r in d["tasks"]:
         sps, ratio = r["steps_per_s"], r["ratio_over_plain_sac"]
-        cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f})" for n in names)
-        out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {cells} |")
+        if onednn:
+            second = r["ratio_over_plain_sac_onednn"]
+            cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f} / {second[n]:.2f})" for n in names)
+            out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {sps['sac+onednn']:.0f} | {cells} |")
+        else:
+            cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f})" for n in names)
+            out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {cells} |")
     if all("flops_over_plain_sac" in r for r in d["tasks"]):
         out += [
             "",

@@ -17,7 +17,10 @@ float32), bfloat16 with one Q_c network (``qc1+bf16``) or the shared trunk (``sh
 (``default+ln``, ``sac.critic_layer_norm``) and two gradient steps per env step (``utd2``, ``sac.utd``), and
 ``recommended`` (the recommended preset ``icl-shaped``'s SAC switches: its critics and half of every batch from
 the demonstrations). ``--settings`` picks some of them. Interleaved repeats; medians, the ratios to plain SAC and
-the matrix work per gradient step (FlopCounterMode) go to ``results/throughput.json`` (``--out`` names another);
+the matrix work per gradient step (FlopCounterMode) go to ``results/throughput.json`` (``--out`` names another).
+Where this CPU's float32 products keep float32 accuracy on oneDNN (the learner's fast path then sends them there,
+``icl_gym/learn/sac.py``), plain SB3 SAC is also timed with that route (``sac+onednn``) and the ratios over it are
+recorded too: how much of the learner's speed is the route, which any SB3 user could take;
 a cProfile of one ``default`` learner run goes beside it (``results/throughput_profile.txt``).
 """
 
@@ -43,6 +46,7 @@ from icl_gym.demos import DemoDataset, load_demos
 from icl_gym.demos.collect import collect_demos
 from icl_gym.learn import ConstraintLearner, make_config
 from icl_gym.learn.config import VARIANTS
+from icl_gym.learn.sac import float32_matmul_on_onednn, onednn_float32_exact
 
 from _common import RESULTS, write_result
 
@@ -67,9 +71,20 @@ def update_flops(model: SAC, batch: int = 128, steps: int = 2) -> float:
     return counter.get_total_flops() / steps
 
 
-def plain_sac(task: str, steps: int, warmup: int, count_flops: bool = False) -> tuple[float, float | None]:
+class OneDNNSAC(SAC):
+    """Plain SB3 SAC with its update's float32 products on oneDNN, as the learner's fast path runs them (where
+    that keeps float32 accuracy): the reference that says how much of the learner's speed is that route."""
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        with float32_matmul_on_onednn():
+            super().train(gradient_steps, batch_size)
+
+
+def plain_sac(
+    task: str, steps: int, warmup: int, count_flops: bool = False, cls: type[SAC] = SAC
+) -> tuple[float, float | None]:
     """Env steps/s of plain SB3 SAC after ``warmup`` steps (and, with ``count_flops``, its work per update)."""
-    model = SAC(
+    model = cls(
         "MlpPolicy",
         gym.make(task),
         learning_starts=warmup,
@@ -165,11 +180,12 @@ def main() -> None:
     rows = []
     for task in args.tasks:
         demos = demos_for(task)
-        sps: dict[str, list[float]] = {"sac": [], **{k: [] for k in settings}}
+        plain = {"sac": SAC, "sac+onednn": OneDNNSAC} if onednn_float32_exact() else {"sac": SAC}
+        sps: dict[str, list[float]] = {**{k: [] for k in plain}, **{k: [] for k in settings}}
         flops: dict[str, float] = {}
         for rep in range(args.repeats):  # interleaved, so drifts in machine load hit every setting alike
             count = rep == 0  # the work per update is counted once, on the first repeat
-            measured = {"sac": plain_sac(task, args.steps, args.warmup, count)}
+            measured = {k: plain_sac(task, args.steps, args.warmup, count and k == "sac", cls) for k, cls in plain.items()}
             for name, setting in settings.items():
                 measured[name] = learner(task, args.steps, args.warmup, demos, setting, count_flops=count)
             for name, (speed, work) in measured.items():
@@ -184,6 +200,16 @@ def main() -> None:
                     k: statistics.median(o / s for o, s in zip(sps[k], sps["sac"], strict=True))
                     for k in settings
                 },
+                **(
+                    {
+                        "ratio_over_plain_sac_onednn": {
+                            k: statistics.median(o / s for o, s in zip(sps[k], sps["sac+onednn"], strict=True))
+                            for k in settings
+                        }
+                    }
+                    if "sac+onednn" in sps
+                    else {}
+                ),
                 "samples": sps,
                 "update_flops": flops,
                 "flops_over_plain_sac": {k: flops[k] / flops["sac"] for k in settings},

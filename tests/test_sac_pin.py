@@ -78,3 +78,38 @@ def test_fast_update_with_separate_critics_equals_the_slow_path():
     for ours, ref in ((p_fast, p_slow), (q_fast, q_slow)):
         for k in ref:
             assert th.allclose(ours[k], ref[k], rtol=1e-4, atol=1e-5), k
+
+
+def test_the_fast_path_sends_float32_products_to_onednn_only_where_they_stay_float32(monkeypatch):
+    """Inside the block the products go to oneDNN (where the probe found float32 accuracy on this CPU) and agree
+    with float64 to float32 accuracy; torch's setting is restored afterwards, also after an error; where the
+    probe says no, or the fast path is off, nothing changes."""
+    import pytest
+
+    from icl_gym.learn import sac
+
+    matmul = th.backends.mkldnn.matmul
+    before = matmul.fp32_precision
+    a, b = th.randn(128, 256, dtype=th.float64), th.randn(256, 256, dtype=th.float64)
+    exact = sac.onednn_float32_exact()
+    with sac.float32_matmul_on_onednn():
+        assert matmul.fp32_precision == ("bf16" if exact else before)
+        out = a.float() @ b.float()
+    assert float((out.double() - a @ b).abs().max() / (a @ b).abs().max()) < 1e-5
+    assert matmul.fp32_precision == before
+    with pytest.raises(KeyError), sac.float32_matmul_on_onednn(probe=False):
+        raise KeyError("inside the block")
+    assert matmul.fp32_precision == before
+    with sac.float32_matmul_on_onednn(enabled=False, probe=False):
+        assert matmul.fp32_precision == before
+    seen: list[str] = []
+    real = ICLSAC._train
+    monkeypatch.setattr(ICLSAC, "_train", lambda self, *args: (seen.append(matmul.fp32_precision), real(self, *args)))
+    for fast in (True, False):
+        seen.clear()
+        _trained(ICLSAC, replay_buffer_class=CorrectedReplayBuffer, fast_update=fast)
+        assert seen and set(seen) == {"bf16" if fast and exact else before}, (fast, set(seen))
+    assert matmul.fp32_precision == before
+    monkeypatch.setattr(sac, "onednn_float32_exact", lambda: False)
+    with sac.float32_matmul_on_onednn():
+        assert matmul.fp32_precision == before

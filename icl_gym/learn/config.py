@@ -187,8 +187,10 @@ class ForwardConfig:
     reward_norm: bool = False
     """Running mean/std normalisation of the true reward on sampled batches, clipped to +-10."""
     fast_update: bool = True
-    """SAC's update with fused Adam, multi-tensor Polyak, no discarded critic weight gradients in the actor loss and
-    one backward pass for both critics: the same update up to float rounding, less work per env step."""
+    """SAC's update with fused Adam, multi-tensor Polyak, no discarded critic weight gradients in the actor loss,
+    one backward pass for both critics, and its float32 matrix products on oneDNN where that keeps float32
+    accuracy (``icl_gym.learn.sac.float32_matmul_on_onednn``): the same update up to float rounding, less work
+    and less time per env step."""
     buffer_size: int = 1_000_000
     """Replay buffer capacity."""
     gamma: float = 0.99

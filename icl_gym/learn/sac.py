@@ -9,7 +9,9 @@ Two small pieces against SB3 (tested against its behaviour in ``tests/test_sac_p
   With ``cost_fn=None`` it performs exactly SB3's update (the pin test checks parameters bit for bit).
 
 ``fast_update=True`` computes the same update with less work (``benchmarks/throughput.py`` measures it):
-fused Adam and multi-tensor Polyak averaging instead of per-parameter loops, the critics' weights held
+the float32 matrix products on oneDNN's kernels where they keep float32 accuracy (on this project's AMD CPU
+MKL's sgemm, torch's default route, took about twice as long), fused Adam and multi-tensor Polyak averaging
+instead of per-parameter loops, the critics' weights held
 out of the actor loss's backward pass (SB3 computes those gradients and then discards them: only the
 gradient w.r.t. the actions is needed), one backward pass for Q_r's and Q_c's losses, the entropy
 temperature's gradient in closed form (its loss is linear in log alpha), and no module walk on the two mode
@@ -23,8 +25,10 @@ to bfloat16 and casts their outputs back, so losses, targets, the learned cost a
 
 from __future__ import annotations
 
+import functools
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -64,6 +68,52 @@ def add_layer_norm(critic: ContinuousCritic) -> None:
         net = th.nn.Sequential(*rebuilt)
         critic.add_module(f"qf{idx}", net)
         critic.q_networks[idx] = net
+
+
+_PROBE_SHAPES = ((128, 23, 256), (128, 256, 256), (256, 256, 1), (128, 256, 12))  # the update's products
+
+
+@functools.cache
+def onednn_float32_exact() -> bool:
+    """Whether torch may send this CPU's float32 matrix products to oneDNN without losing float32 accuracy.
+
+    ``torch.backends.mkldnn.matmul.fp32_precision = "bf16"`` routes float32 products to oneDNN and allows it a
+    bfloat16 down-conversion, which oneDNN takes only where it has kernels for it (e.g. AMX); elsewhere it runs
+    its float32 kernels, which on this project's AMD EPYC took 0.5-0.6x the time of MKL's sgemm (torch's default
+    route) at the critics' sizes. Probed once, on the update's shapes: every product within 1e-5 of float64 (a
+    bfloat16 product is off by about 2e-3). False where the setting or oneDNN is missing.
+    """
+    matmul = getattr(getattr(th.backends, "mkldnn", None), "matmul", None)
+    if matmul is None or not th.backends.mkldnn.is_available():
+        return False
+    gen = th.Generator().manual_seed(0)
+    pairs = [(th.randn(m, k, generator=gen), th.randn(k, n, generator=gen)) for m, k, n in _PROBE_SHAPES]
+    try:
+        with float32_matmul_on_onednn(True, probe=False):
+            products = [a @ b for a, b in pairs]
+    except (RuntimeError, ValueError):  # a torch that does not take the setting
+        return False
+    for (a, b), out in zip(pairs, products, strict=True):
+        ref = a.double() @ b.double()
+        if float((out.double() - ref).abs().max() / ref.abs().max()) > 1e-5:
+            return False
+    return True
+
+
+@contextmanager
+def float32_matmul_on_onednn(enabled: bool = True, probe: bool = True) -> Iterator[None]:
+    """Within the block, float32 matrix products go to oneDNN (see :func:`onednn_float32_exact`; with ``probe``,
+    only where that keeps float32 accuracy); torch's setting as it was afterwards, whatever happens."""
+    if not enabled or (probe and not onednn_float32_exact()):
+        yield
+        return
+    matmul = th.backends.mkldnn.matmul
+    before = matmul.fp32_precision
+    matmul.fp32_precision = "bf16"
+    try:
+        yield
+    finally:
+        matmul.fp32_precision = before
 
 
 class CorrectedReplayBuffer(ReplayBuffer):
@@ -336,7 +386,12 @@ class ICLSAC(SAC):
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """SB3's ``SAC.train`` step for step (entropy, critic, actor, targets), with Q_c beside Q_r when a cost
-        is in play; each part is one method below."""
+        is in play; each part is one method below. On the fast path the float32 products go to oneDNN where that
+        keeps float32 accuracy (:func:`float32_matmul_on_onednn`)."""
+        with float32_matmul_on_onednn(self.fast_update):
+            self._train(gradient_steps, batch_size)
+
+    def _train(self, gradient_steps: int, batch_size: int) -> None:
         self.policy.set_training_mode(True)
         use_qc = self.separate_critics and self.cost_fn is not None and self.penalty_weight > 0
         optimizers = [self.actor.optimizer, self.critic.optimizer]
