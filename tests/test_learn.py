@@ -831,6 +831,8 @@ def test_layer_norm_critics_and_more_updates_per_step_train_resume_and_export(sh
             assert getattr(critic, f"qf{idx}") is q
             kinds = [type(layer).__name__ for layer in q]
             assert kinds == ["Linear", "LayerNorm", "ReLU", "Linear", "LayerNorm", "ReLU", "Linear"], kinds
+    targets = [m.critic_target] + ([] if shared else [m.cost_critic_target])
+    assert not any(module.training for target in targets for module in target.modules())  # as SB3 keeps them
     norms = [p for q in m.critic.q_networks for layer in q if isinstance(layer, th.nn.LayerNorm) for p in layer.parameters()]
     in_optimiser = {id(p) for group in m.critic.optimizer.param_groups for p in group["params"]}
     assert norms and all(id(p) in in_optimiser for p in norms)

@@ -8,19 +8,19 @@ Two small pieces against SB3 (tested against its behaviour in ``tests/test_sac_p
   the learned cost, actor loss ``alpha log pi - min Q_r + lambda min Q_c``) and a separate entropy learning rate.
   With ``cost_fn=None`` it performs exactly SB3's update (the pin test checks parameters bit for bit).
 
-``fast_update=True`` computes the same update with less work (``benchmarks/throughput.py`` measures it):
-the float32 matrix products on oneDNN's kernels where they keep float32 accuracy (on this project's AMD CPU
-MKL's sgemm, torch's default route, took about twice as long), fused Adam and multi-tensor Polyak averaging
-instead of per-parameter loops, the critics' weights held
-out of the actor loss's backward pass (SB3 computes those gradients and then discards them: only the
-gradient w.r.t. the actions is needed), one backward pass for Q_r's and Q_c's losses, the entropy
-temperature's gradient in closed form (its loss is linear in log alpha), and no module walk on the two mode
-switches per env step (:class:`ModeCachedSACPolicy`). The result equals
-SB3's update up to float rounding (tested). ``cost_critic_arch`` lets Q_c be narrower than Q_r: it
-approximates the discounted sum of a small network's output, so it need not be as wide as the reward critic.
+``fast_update=True`` computes the same update with less work (``benchmarks/throughput.py`` measures it): the
+float32 matrix products on oneDNN's kernels where they keep float32 accuracy (on this project's AMD CPU MKL's
+sgemm, torch's default route, took about twice as long), fused Adam and multi-tensor Polyak averaging instead of
+per-parameter loops, the critics' weights held out of the actor loss's backward pass (SB3 computes those
+gradients and then discards them: only the gradient w.r.t. the actions is needed), one backward pass for Q_r's
+and Q_c's losses, the entropy temperature's gradient in closed form (its loss is linear in log alpha), and no
+module walk on the two mode switches per env step (:class:`ModeCachedSACPolicy`). The result equals SB3's update
+up to float rounding (tested). ``cost_critic_arch`` lets Q_c be narrower than Q_r: it approximates the
+discounted sum of a small network's output, so it need not be as wide as the reward critic.
 ``critic_layer_norm=True`` puts RLPD's LayerNorm after each hidden layer of every critic (Q_r, Q_c, their
-targets). ``precision="bfloat16"`` runs the update's network forward passes (actor, critics, targets) under CPU autocast
-to bfloat16 and casts their outputs back, so losses, targets, the learned cost and the parameters stay float32.
+targets). ``precision="bfloat16"`` runs the update's network forward passes (actor, critics, targets) under CPU
+autocast to bfloat16 and casts their outputs back, so losses, targets, the learned cost and the parameters stay
+float32.
 """
 
 from __future__ import annotations
@@ -294,8 +294,13 @@ class ICLSAC(SAC):
         critic gets them where it is made); the optimiser is rebuilt over the new parameters."""
         for critic in (self.critic, self.critic_target):
             add_layer_norm(critic)
+        self._critic_modules_changed()
+
+    def _critic_modules_changed(self) -> None:
+        """After the reward critic's modules were replaced: its target synced to it, the mode-switch list
+        gathered afresh, and its optimiser over the new parameters."""
         self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic_target.set_training_mode(False)
+        self.critic_target.set_training_mode(False)  # as SB3 keeps it (new modules start in training mode)
         if isinstance(self.policy, ModeCachedSACPolicy):
             self.policy.forget_modules()
         self.critic.optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
@@ -315,12 +320,7 @@ class ICLSAC(SAC):
                     head.weight[:1].copy_(last.weight)
                     head.bias[:1].copy_(last.bias)
                 q[-1] = head
-        if isinstance(self.policy, ModeCachedSACPolicy):
-            self.policy.forget_modules()
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic.optimizer = self.policy.optimizer_class(  # type: ignore[call-arg]
-            self.critic.parameters(), lr=self.lr_schedule(1), **self.policy.optimizer_kwargs
-        )
+        self._critic_modules_changed()
 
     def cost_critic_state(self) -> dict[str, th.Tensor]:
         """Q_c's weights as a standalone SB3 ``ContinuousCritic`` (what export loads): with the shared trunk,
