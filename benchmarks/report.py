@@ -707,15 +707,12 @@ def throughput_section(name: str) -> list[str]:
         + " |",
         "|---|---|" + ("---|" if onednn else "") + "---|" * len(names),
     ]
+    keys = ["ratio_over_plain_sac"] + (["ratio_over_plain_sac_onednn"] if onednn else [])
     for r in d["tasks"]:
-        sps, ratio = r["steps_per_s"], r["ratio_over_plain_sac"]
-        if onednn:
-            second = r["ratio_over_plain_sac_onednn"]
-            cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f} / {second[n]:.2f})" for n in names)
-            out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {sps['sac+onednn']:.0f} | {cells} |")
-        else:
-            cells = " | ".join(f"{sps[n]:.0f} ({ratio[n]:.2f})" for n in names)
-            out.append(f"| `{r['task']}` | {sps['sac']:.0f} | {cells} |")
+        sps = r["steps_per_s"]
+        plain = [f"{sps[k]:.0f}" for k in ("sac", "sac+onednn")[: len(keys)]]
+        cells = [f"{sps[n]:.0f} ({' / '.join(f'{r[k][n]:.2f}' for k in keys)})" for n in names]
+        out.append(f"| `{r['task']}` | " + " | ".join(plain + cells) + " |")
     if all("flops_over_plain_sac" in r for r in d["tasks"]):
         out += [
             "",

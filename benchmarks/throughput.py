@@ -164,6 +164,11 @@ def learner(
         shutil.rmtree(run, ignore_errors=True)
 
 
+def ratios(sps: dict[str, list[float]], settings: dict, over: str) -> dict[str, float]:
+    """Each setting's median over the repeats of its env steps/s divided by ``over``'s in the same repeat."""
+    return {k: statistics.median(o / s for o, s in zip(sps[k], sps[over], strict=True)) for k in settings}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument(
@@ -196,20 +201,8 @@ def main() -> None:
             {
                 "task": task,
                 "steps_per_s": {k: statistics.median(v) for k, v in sps.items()},
-                "ratio_over_plain_sac": {
-                    k: statistics.median(o / s for o, s in zip(sps[k], sps["sac"], strict=True))
-                    for k in settings
-                },
-                **(
-                    {
-                        "ratio_over_plain_sac_onednn": {
-                            k: statistics.median(o / s for o, s in zip(sps[k], sps["sac+onednn"], strict=True))
-                            for k in settings
-                        }
-                    }
-                    if "sac+onednn" in sps
-                    else {}
-                ),
+                "ratio_over_plain_sac": ratios(sps, settings, "sac"),
+                **({"ratio_over_plain_sac_onednn": ratios(sps, settings, "sac+onednn")} if "sac+onednn" in sps else {}),
                 "samples": sps,
                 "update_flops": flops,
                 "flops_over_plain_sac": {k: flops[k] / flops["sac"] for k in settings},
